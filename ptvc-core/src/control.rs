@@ -1,0 +1,370 @@
+//! The control law, one function per equation of the paper.
+//!
+//! - [`computed_torque`]: the basic controller (36).
+//! - [`parametrise`]: the same law as τ = β1(σ) σ̈ + β2 (46), using the references (43)–(45).
+//! - [`acceleration_bounds`]: bounds on σ̈ from the torque limits (47).
+//! - [`least_violation`]: the σ̈ used when (47) leaves no admissible value.
+//! - [`scaling_rate`]: adaptive trajectory scaling γ̇ (48).
+//! - [`velocity_feedback`]: path-velocity feedback ψ (49).
+//! - [`saturate`]: the saturation Ξ (50).
+//! - [`transversal_velocity`]: the transversal references (41) and, below κ_l, (42).
+//!
+//! All are allocation-free, panic-free, and do a fixed amount of work for a given N.
+
+use crate::frame::NaturalFrame;
+use crate::robot::{Dynamics, JointVector, PositionJacobian};
+use crate::scalar::Real;
+use nalgebra::{SMatrix, SVector, Vector3};
+
+/// Computed-torque control (36): τ = M̂(q)(q̈_r + K_v(q̇_r − q̇) + K_p(q_r − q)) + Ĉq̇ + D̂q̇ + Ĝ.
+/// `kp`, `kv` are the diagonals of K_p, K_v.
+#[allow(clippy::too_many_arguments)]
+pub fn computed_torque<T: Real, const N: usize>(
+    model: &Dynamics<T, N>,
+    q: &JointVector<T, N>,
+    qd: &JointVector<T, N>,
+    q_r: &JointVector<T, N>,
+    qd_r: &JointVector<T, N>,
+    qdd_r: &JointVector<T, N>,
+    kp: &JointVector<T, N>,
+    kv: &JointVector<T, N>,
+) -> JointVector<T, N> {
+    model.mass * (qdd_r + kv.component_mul(&(qd_r - qd)) + kp.component_mul(&(q_r - q)))
+        + model.bias
+}
+
+/// τ = β1 σ̈ + β2 (46).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Parametrisation<T: Real, const N: usize> {
+    /// β1(σ) = M̂(q) f′(σ).
+    pub beta1: JointVector<T, N>,
+    /// β2 = M̂(q)(f″σ̇² + K_v(q̇_r − q̇) + K_p(q_r − q)) + Ĉq̇ + D̂q̇ + Ĝ.
+    pub beta2: JointVector<T, N>,
+}
+
+impl<T: Real, const N: usize> Parametrisation<T, N> {
+    /// The torque (46) for a path acceleration σ̈.
+    pub fn torque(&self, sigma_ddot: T) -> JointVector<T, N> {
+        self.beta1 * sigma_ddot + self.beta2
+    }
+}
+
+/// Writes (36) as (46). The references are (43)–(45): q_r = f(σ), q̇_r = f′σ̇ + q̇_r,⊥,
+/// q̈_r = f″σ̇² + f′σ̈ (39), so the σ̈-term is M̂ f′ and everything else is β2.
+#[allow(clippy::too_many_arguments)]
+pub fn parametrise<T: Real, const N: usize>(
+    model: &Dynamics<T, N>,
+    df: &JointVector<T, N>,
+    ddf: &JointVector<T, N>,
+    sigma_dot: T,
+    q: &JointVector<T, N>,
+    qd: &JointVector<T, N>,
+    q_r: &JointVector<T, N>,
+    qd_r: &JointVector<T, N>,
+    kp: &JointVector<T, N>,
+    kv: &JointVector<T, N>,
+) -> Parametrisation<T, N> {
+    let beta1 = model.mass * df;
+    let qdd_rest = ddf * (sigma_dot * sigma_dot);
+    let beta2 = computed_torque(model, q, qd, q_r, qd_r, &qdd_rest, kp, kv);
+    Parametrisation { beta1, beta2 }
+}
+
+/// Bounds σ̈_min ≤ σ̈ ≤ σ̈_max of (47), with the joints that set them.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct AccelerationBounds<T> {
+    /// σ̈_min = max_i σ̈_min^i (−T::MAX when no joint bounds it).
+    pub lower: T,
+    /// σ̈_max = min_i σ̈_max^i (T::MAX when no joint bounds it).
+    pub upper: T,
+    /// Joint that sets `lower`.
+    pub lower_joint: Option<u8>,
+    /// Joint that sets `upper`.
+    pub upper_joint: Option<u8>,
+}
+
+impl<T: Real> AccelerationBounds<T> {
+    /// True when no σ̈ satisfies every joint's limits (σ̈_min > σ̈_max).
+    pub fn is_empty(&self) -> bool {
+        !(self.lower <= self.upper)
+    }
+}
+
+fn unbounded<T: Real>() -> T {
+    T::max_value().unwrap_or(T::of(1e30))
+}
+
+/// |β1_i| at or below this fraction of max_j |β1_j| counts as β1_i = 0 in (47): that joint's
+/// torque does not depend on σ̈, so it cannot bound it.
+const BETA1_ZERO: f64 = 1e-6;
+
+fn beta1_floor<T: Real, const N: usize>(beta1: &JointVector<T, N>) -> T {
+    beta1.amax() * T::of(BETA1_ZERO)
+}
+
+/// Bounds on σ̈ (47) for per-joint limits `lower ≤ τ ≤ upper` of the current tick.
+pub fn acceleration_bounds<T: Real, const N: usize>(
+    p: &Parametrisation<T, N>,
+    lower: &JointVector<T, N>,
+    upper: &JointVector<T, N>,
+) -> AccelerationBounds<T> {
+    let big = unbounded::<T>();
+    let floor = beta1_floor(&p.beta1);
+    let mut b = AccelerationBounds {
+        lower: -big,
+        upper: big,
+        lower_joint: None,
+        upper_joint: None,
+    };
+    for i in 0..N {
+        let (b1, b2) = (p.beta1[i], p.beta2[i]);
+        if b1.abs() <= floor {
+            continue; // β1 = 0 in (47): ±∞.
+        }
+        let at_min = (lower[i] - b2) / b1;
+        let at_max = (upper[i] - b2) / b1;
+        let (lo, hi) = if b1 > T::zero() {
+            (at_min, at_max)
+        } else {
+            (at_max, at_min)
+        };
+        if lo > b.lower {
+            b.lower = lo;
+            b.lower_joint = Some(i as u8);
+        }
+        if hi < b.upper {
+            b.upper = hi;
+            b.upper_joint = Some(i as u8);
+        }
+    }
+    b
+}
+
+/// The σ̈ to use when (47) is empty: the one that minimises the worst torque violation,
+/// each joint's violation measured as a fraction of its torque range.
+///
+/// Joint i is violated by w_i · dist(σ̈, [σ̈_min^i, σ̈_max^i]) with w_i = |β1_i| / (τ_max,i −
+/// τ_min,i). The maximum over joints is convex and piecewise linear in σ̈, and its minimum lies
+/// where the steepest "too slow" branch of one joint meets the "too fast" branch of another:
+/// σ̈ = (w_i σ̈_min^i + w_j σ̈_max^j)/(w_i + w_j). All N² candidates are tried: O(N³) work.
+pub fn least_violation<T: Real, const N: usize>(
+    p: &Parametrisation<T, N>,
+    lower: &JointVector<T, N>,
+    upper: &JointVector<T, N>,
+) -> T {
+    let floor = beta1_floor(&p.beta1);
+    let tiny = T::default_epsilon();
+    // Per joint: (weight, lo, hi) of its admissible σ̈ interval, or None if β1_i = 0.
+    let interval = |i: usize| -> Option<(T, T, T)> {
+        let b1 = p.beta1[i];
+        if b1.abs() <= floor {
+            return None;
+        }
+        let at_min = (lower[i] - p.beta2[i]) / b1;
+        let at_max = (upper[i] - p.beta2[i]) / b1;
+        let (lo, hi) = if b1 > T::zero() {
+            (at_min, at_max)
+        } else {
+            (at_max, at_min)
+        };
+        Some((b1.abs() / (upper[i] - lower[i]).max(tiny), lo, hi))
+    };
+    let worst = |u: T| {
+        let mut w = T::zero();
+        for i in 0..N {
+            if let Some((wi, lo, hi)) = interval(i) {
+                w = w.max(wi * (lo - u).max(u - hi).max(T::zero()));
+            }
+        }
+        w
+    };
+    let mut best = T::zero();
+    let mut best_cost = unbounded::<T>();
+    for i in 0..N {
+        for j in 0..N {
+            if let (Some((wi, lo, _)), Some((wj, _, hi))) = (interval(i), interval(j)) {
+                let u = (wi * lo + wj * hi) / (wi + wj);
+                let cost = worst(u);
+                if cost < best_cost {
+                    best_cost = cost;
+                    best = u;
+                }
+            }
+        }
+    }
+    best
+}
+
+/// Saturation Ξ(u, lo, hi) of (50). Uses `max`/`min`, never panics (a NaN bound is ignored).
+pub fn saturate<T: Real>(u: T, lo: T, hi: T) -> T {
+    u.max(lo).min(hi)
+}
+
+/// Path-velocity feedback ψ (49): ξ_fb/2 (γ² ṡ(σ)² − σ̇²).
+pub fn velocity_feedback<T: Real>(gamma: T, s_dot: T, sigma_dot: T, xi_fb: T) -> T {
+    xi_fb * T::of(0.5) * (gamma * gamma * s_dot * s_dot - sigma_dot * sigma_dot)
+}
+
+/// Rate of the trajectory scaling γ (48): ξ_sc σ̇ (σ̇/ṡ(σ) − γ) while σ̈ is saturated and
+/// γ ṡ(σ) ≥ σ̇, else 0. Where ṡ(σ) ≈ 0 (the ends of the path) the ratio is undefined and γ is
+/// held.
+pub fn scaling_rate<T: Real>(gamma: T, s_dot: T, sigma_dot: T, saturated: bool, xi_sc: T) -> T {
+    let eps = T::of(1e-6);
+    if saturated && s_dot > eps && gamma * s_dot >= sigma_dot {
+        xi_sc * sigma_dot * (sigma_dot / s_dot - gamma)
+    } else {
+        T::zero()
+    }
+}
+
+/// Parameters of the transversal control (41)–(42).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TransversalGains<T: Real, const N: usize> {
+    /// Diagonal of K_⊥ (1/(m² s) in (41), 1/s in (42)).
+    pub k_perp: JointVector<T, N>,
+    /// κ_l: below this curvature the straight-line law (42) is used (1/m).
+    pub kappa_low: T,
+    /// Manipulability √det(JᵀJ) below which the inverse of J is damped (m^N).
+    pub dls_threshold: T,
+    /// Largest damping λ of the damped least-squares inverse, reached at a singularity (m).
+    pub dls_damping: T,
+}
+
+/// Cholesky factor L (A = L Lᵀ) of a symmetric matrix and det A = Π L_ii²; `None` when A is
+/// not positive definite (a pivot ≤ 0). O(N³) fixed work, no panics.
+fn cholesky<T: Real, const N: usize>(a: &SMatrix<T, N, N>) -> Option<(SMatrix<T, N, N>, T)> {
+    let mut l = SMatrix::<T, N, N>::zeros();
+    let mut det = T::one();
+    for j in 0..N {
+        let mut d = *a.get((j, j))?;
+        for k in 0..j {
+            let ljk = *l.get((j, k))?;
+            d -= ljk * ljk;
+        }
+        if !(d > T::zero()) {
+            return None;
+        }
+        det *= d;
+        let ljj = d.sqrt();
+        *l.get_mut((j, j))? = ljj;
+        for i in j + 1..N {
+            let mut v = *a.get((i, j))?;
+            for k in 0..j {
+                v -= *l.get((i, k))? * *l.get((j, k))?;
+            }
+            *l.get_mut((i, j))? = v / ljj;
+        }
+    }
+    Some((l, det))
+}
+
+/// Solves L Lᵀ x = b by forward and back substitution. No panics.
+fn cholesky_solve<T: Real, const N: usize>(
+    l: &SMatrix<T, N, N>,
+    b: &SVector<T, N>,
+) -> SVector<T, N> {
+    let mut y = *b;
+    for i in 0..N {
+        let mut v = y[i];
+        for k in 0..i {
+            v -= l.get((i, k)).copied().unwrap_or(T::zero()) * y[k];
+        }
+        y[i] = v / l.get((i, i)).copied().unwrap_or(T::one());
+    }
+    for i in (0..N).rev() {
+        let mut v = y[i];
+        for k in i + 1..N {
+            v -= l.get((k, i)).copied().unwrap_or(T::zero()) * y[k];
+        }
+        y[i] = v / l.get((i, i)).copied().unwrap_or(T::one());
+    }
+    y
+}
+
+/// (G + λ²I)⁻¹ r for a Gram matrix G (JᵀJ or JJᵀ), with λ² = λ_max²(1 − (w/w₀)²) below the
+/// manipulability threshold w₀, w = √det G. Zero when even the damped G is singular.
+fn damped_solve<T: Real, const M: usize>(
+    gram: &SMatrix<T, M, M>,
+    r: &SVector<T, M>,
+    threshold: T,
+    damping: T,
+) -> SVector<T, M> {
+    let w = cholesky(gram).map_or(T::zero(), |(_, det)| det.sqrt());
+    let lambda2 = if w < threshold {
+        let ratio = w / threshold;
+        damping * damping * (T::one() - ratio * ratio)
+    } else {
+        T::zero()
+    };
+    let damped = gram + SMatrix::<T, M, M>::identity() * lambda2;
+    cholesky(&damped).map_or_else(SVector::zeros, |(l, _)| cholesky_solve(&l, r))
+}
+
+/// J(q)⁻¹ v as a damped least-squares inverse: (JᵀJ + λ²I)⁻¹ Jᵀ v for N ≤ 3 (for N < 3 this
+/// is the pseudo-inverse of Remark 3) and Jᵀ(JJᵀ + λ²I)⁻¹ v for N > 3. λ² = λ_max²(1 − (w/w₀)²)
+/// when the manipulability w = √det is below w₀, else 0 (Nakamura–Hanafusa). Fixed work.
+pub fn damped_inverse_apply<T: Real, const N: usize>(
+    jac: &PositionJacobian<T, N>,
+    v: &Vector3<T>,
+    threshold: T,
+    damping: T,
+) -> JointVector<T, N> {
+    if N <= 3 {
+        damped_solve(
+            &(jac.transpose() * jac),
+            &(jac.transpose() * v),
+            threshold,
+            damping,
+        )
+    } else {
+        jac.transpose() * damped_solve(&(jac * jac.transpose()), v, threshold, damping)
+    }
+}
+
+/// The Cartesian correction of (41) or (42) before K_⊥ J⁻¹ is applied.
+///
+/// (41), κ ≥ κ_l: (R² − r²) n_op − ((x − x_o)·b) b, with x_o = p + n/κ the center of
+/// curvature, n_op = x^{π,n} − x_o the in-plane offset from it and r = ‖n_op‖ (40).
+/// R² − r² is evaluated as (R − r)(R + r) to keep f32 accurate at large R.
+/// (42), κ < κ_l: −((x − x_r)·n) n − ((x − x_r)·b) b.
+pub fn transversal_direction<T: Real>(
+    x: &Vector3<T>,
+    frame: &NaturalFrame<T>,
+    anchor: &Vector3<T>,
+    x_r: &Vector3<T>,
+    kappa_low: T,
+) -> Vector3<T> {
+    let b = &frame.binormal;
+    if frame.curvature >= kappa_low && frame.curvature > T::zero() {
+        let radius = T::one() / frame.curvature;
+        let x_o = anchor + frame.normal * radius;
+        let off = x - x_o;
+        let along_b = off.dot(b);
+        let n_op = off - b * along_b;
+        let r = n_op.norm();
+        n_op * ((radius - r) * (radius + r)) - b * along_b
+    } else {
+        let e = x - x_r;
+        let n = &frame.normal;
+        -(n * e.dot(n)) - b * e.dot(b)
+    }
+}
+
+/// Transversal velocity reference q̇_r,⊥ of (41)/(42): K_⊥ J(q)⁻¹ (correction).
+pub fn transversal_velocity<T: Real, const N: usize>(
+    x: &Vector3<T>,
+    jac: &PositionJacobian<T, N>,
+    frame: &NaturalFrame<T>,
+    anchor: &Vector3<T>,
+    x_r: &Vector3<T>,
+    gains: &TransversalGains<T, N>,
+) -> JointVector<T, N> {
+    let v = transversal_direction(x, frame, anchor, x_r, gains.kappa_low);
+    gains.k_perp.component_mul(&damped_inverse_apply(
+        jac,
+        &v,
+        gains.dls_threshold,
+        gains.dls_damping,
+    ))
+}

@@ -1,0 +1,245 @@
+//! Robot models: the one trait that planner (host, f64), controller (core, f32/f64) and plant
+//! (sim, true parameters) all use, and the paper's two manipulators.
+//!
+//! The dynamics have the form of the paper's (24): τ = M(q) q̈ + C(q, q̇) q̇ + D(q) q̇ + G(q).
+
+mod anthropomorphic3;
+mod planar2;
+
+pub use anthropomorphic3::Anthropomorphic3;
+pub use planar2::Planar2;
+
+use crate::scalar::Real;
+use nalgebra::{SMatrix, SVector, Vector3};
+
+/// Joint-space vector.
+pub type JointVector<T, const N: usize> = SVector<T, N>;
+/// Joint-space square matrix.
+pub type JointMatrix<T, const N: usize> = SMatrix<T, N, N>;
+/// Position Jacobian of the tool point (3 × N).
+pub type PositionJacobian<T, const N: usize> = SMatrix<T, 3, N>;
+
+/// The inertia matrix and the velocity/gravity terms of (24) at one state.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Dynamics<T: Real, const N: usize> {
+    /// M(q).
+    pub mass: JointMatrix<T, N>,
+    /// C(q, q̇) q̇ + D(q) q̇ + G(q): everything in (24) but the inertial term.
+    pub bias: JointVector<T, N>,
+}
+
+/// A rigid manipulator with N joints: dynamics (24), tool-point kinematics and Jacobian.
+///
+/// Every method is allocation-free, panic-free and does a fixed amount of work.
+pub trait Robot<T: Real, const N: usize> {
+    /// Inertia matrix M(q), symmetric positive definite.
+    fn mass_matrix(&self, q: &JointVector<T, N>) -> JointMatrix<T, N>;
+    /// Coriolis/centripetal matrix C(q, q̇) built from the Christoffel symbols of M, so that
+    /// Ṁ − 2C is skew-symmetric.
+    fn coriolis_matrix(&self, q: &JointVector<T, N>, qd: &JointVector<T, N>) -> JointMatrix<T, N>;
+    /// Viscous friction matrix D(q) of (24); zero unless a model says otherwise.
+    fn friction_matrix(&self, _q: &JointVector<T, N>) -> JointMatrix<T, N> {
+        JointMatrix::zeros()
+    }
+    /// Gravity vector G(q).
+    fn gravity(&self, q: &JointVector<T, N>) -> JointVector<T, N>;
+    /// Tool point x = FK(q) in the base frame (planar robots put 0 in z).
+    fn tool_position(&self, q: &JointVector<T, N>) -> Vector3<T>;
+    /// Position Jacobian J(q) = ∂FK/∂q (3 × N).
+    fn position_jacobian(&self, q: &JointVector<T, N>) -> PositionJacobian<T, N>;
+    /// A 32-bit fingerprint of the model's kind and parameters, written into tables so that a
+    /// table planned for one robot is refused by a tracker built for another. Computed from
+    /// the parameters rounded to `f32`, so the f32 and f64 builds of one robot agree.
+    fn fingerprint(&self) -> u32;
+
+    /// M(q) and C q̇ + D q̇ + G together. Models may override it to share trigonometry.
+    fn dynamics(&self, q: &JointVector<T, N>, qd: &JointVector<T, N>) -> Dynamics<T, N> {
+        let bias =
+            self.coriolis_matrix(q, qd) * qd + self.friction_matrix(q) * qd + self.gravity(q);
+        Dynamics {
+            mass: self.mass_matrix(q),
+            bias,
+        }
+    }
+
+    /// Inverse dynamics (24): τ = M q̈ + C q̇ + D q̇ + G.
+    fn inverse_dynamics(
+        &self,
+        q: &JointVector<T, N>,
+        qd: &JointVector<T, N>,
+        qdd: &JointVector<T, N>,
+    ) -> JointVector<T, N> {
+        let d = self.dynamics(q, qd);
+        d.mass * qdd + d.bias
+    }
+}
+
+/// C(q, q̇) from the partial derivatives of M: C_ij = Σ_k ½(∂M_ij/∂q_k + ∂M_ik/∂q_j − ∂M_jk/∂q_i) q̇_k
+/// (Christoffel symbols of the first kind). `dm[k]` is ∂M/∂q_k.
+pub(crate) fn christoffel<T: Real, const N: usize>(
+    dm: &[JointMatrix<T, N>; N],
+    qd: &JointVector<T, N>,
+) -> JointMatrix<T, N> {
+    let half = T::of(0.5);
+    JointMatrix::from_fn(|i, j| {
+        let mut c = T::zero();
+        for (k, dmk) in dm.iter().enumerate() {
+            c += half * (dmk[(i, j)] + dm[j][(i, k)] - dm[i][(j, k)]) * qd[k];
+        }
+        c
+    })
+}
+
+/// CRC-32 fingerprint of a model: a kind tag and its parameters as little-endian `f32`.
+pub(crate) fn fingerprint_of<T: Real>(kind: &[u8], params: &[T]) -> u32 {
+    let crc = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC);
+    let mut digest = crc.digest();
+    digest.update(kind);
+    for p in params {
+        digest.update(&(p.to_f64() as f32).to_le_bytes());
+    }
+    digest.finalize()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Vector2, Vector3 as V3};
+    use proptest::prelude::*;
+
+    /// ∂/∂t of M along q̇ by central differences.
+    fn mass_rate<R: Robot<f64, N>, const N: usize>(
+        r: &R,
+        q: &JointVector<f64, N>,
+        qd: &JointVector<f64, N>,
+    ) -> JointMatrix<f64, N> {
+        let h = 1e-6;
+        (r.mass_matrix(&(q + qd * h)) - r.mass_matrix(&(q - qd * h))) / (2.0 * h)
+    }
+
+    fn check_properties<R: Robot<f64, N>, const N: usize>(
+        r: &R,
+        q: JointVector<f64, N>,
+        qd: JointVector<f64, N>,
+    ) {
+        let m = r.mass_matrix(&q);
+        assert!((m - m.transpose()).amax() < 1e-12, "M symmetric");
+        assert!(m.cholesky().is_some(), "M positive definite at {q:?}");
+        let n = mass_rate(r, &q, &qd) - r.coriolis_matrix(&q, &qd) * 2.0;
+        assert!(
+            (n + n.transpose()).amax() < 1e-6,
+            "Ṁ − 2C skew-symmetric: {n}"
+        );
+        let h = 1e-6;
+        let jac = r.position_jacobian(&q);
+        for k in 0..N {
+            let mut e = JointVector::<f64, N>::zeros();
+            e[k] = h;
+            let fd = (r.tool_position(&(q + e)) - r.tool_position(&(q - e))) / (2.0 * h);
+            assert!(
+                (fd - jac.column(k)).amax() < 1e-7,
+                "J column {k} equals finite difference of FK"
+            );
+        }
+        let d = r.dynamics(&q, &qd);
+        let composed = r.coriolis_matrix(&q, &qd) * qd + r.gravity(&q);
+        assert!(
+            (d.bias - composed).amax() < 1e-10,
+            "dynamics() bias equals C q̇ + G"
+        );
+        assert!((d.mass - m).amax() < 1e-12);
+    }
+
+    fn odd_planar() -> Planar2<f64> {
+        Planar2 {
+            l1: 1.3,
+            l2: 0.7,
+            m1: 2.1,
+            m2: 0.6,
+            c1: 0.5,
+            c2: 0.4,
+            i1: 0.3,
+            i2: 0.05,
+            g: 9.81,
+        }
+    }
+
+    fn odd_anthropomorphic() -> Anthropomorphic3<f64> {
+        Anthropomorphic3 {
+            a2: 1.1,
+            a3: 0.8,
+            m2: 2.0,
+            m3: 1.3,
+            c2: 0.45,
+            c3: 0.3,
+            inertia1: [0.2, 0.7, 0.4],
+            inertia2: [0.1, 0.3, 0.25],
+            inertia3: [0.05, 0.2, 0.15],
+            g: 9.81,
+        }
+    }
+
+    proptest! {
+        #[test]
+        fn planar2_properties(q1 in -3.0..3.0f64, q2 in -3.0..3.0f64, v1 in -3.0..3.0f64, v2 in -3.0..3.0f64) {
+            let (q, qd) = (Vector2::new(q1, q2), Vector2::new(v1, v2));
+            check_properties(&Planar2::paper(), q, qd);
+            check_properties(&odd_planar(), q, qd);
+        }
+
+        #[test]
+        fn anthropomorphic3_properties(q in prop::array::uniform3(-3.0..3.0f64), v in prop::array::uniform3(-3.0..3.0f64)) {
+            let (q, qd) = (V3::from(q), V3::from(v));
+            check_properties(&Anthropomorphic3::paper(), q, qd);
+            check_properties(&odd_anthropomorphic(), q, qd);
+        }
+
+        #[test]
+        fn f32_agrees_with_f64(q in prop::array::uniform3(-3.0..3.0f64), v in prop::array::uniform3(-3.0..3.0f64)) {
+            let r64 = Anthropomorphic3::<f64>::paper();
+            let r32 = Anthropomorphic3::<f32>::paper();
+            let (q64, v64) = (V3::from(q), V3::from(v));
+            let (q32, v32) = (q64.cast::<f32>(), v64.cast::<f32>());
+            let d64 = r64.dynamics(&q64, &v64);
+            let d32 = r32.dynamics(&q32, &v32);
+            prop_assert!((d32.mass.cast::<f64>() - d64.mass).amax() < 1e-4);
+            prop_assert!((d32.bias.cast::<f64>() - d64.bias).amax() < 1e-3);
+        }
+    }
+
+    #[test]
+    fn planar2_matches_the_papers_closed_form() {
+        // (59)–(66) written out literally for m1 = m2 = 1, l = 2, I = 1.
+        let r = Planar2::<f64>::paper();
+        let (m1, m2, l, i, g) = (1.0, 1.0, 2.0, 1.0, 9.81);
+        let q = Vector2::new(0.4, -1.1);
+        let qd = Vector2::new(0.7, -0.3);
+        let m = r.mass_matrix(&q);
+        let m11 = m1 * l * l / 4.0 + m2 * l * l * (1.25 + q[1].cos()) + 2.0 * i;
+        let m12 = m2 * l * l / 2.0 * (0.5 + q[1].cos()) + i;
+        let m22 = m2 * l * l / 4.0 + i;
+        assert!((m - nalgebra::Matrix2::new(m11, m12, m12, m22)).amax() < 1e-12);
+        let c = -m2 * l * l / 2.0 * q[1].sin();
+        let cm = nalgebra::Matrix2::new(c * qd[1], c * (qd[0] + qd[1]), -c * qd[0], 0.0);
+        assert!((r.coriolis_matrix(&q, &qd) - cm).amax() < 1e-12);
+        let g1 = (m1 / 2.0 + m2) * g * l * q[0].cos() + m2 * g * l / 2.0 * (q[0] + q[1]).cos();
+        let g2 = m2 * g * l / 2.0 * (q[0] + q[1]).cos();
+        assert!((r.gravity(&q) - Vector2::new(g1, g2)).amax() < 1e-12);
+    }
+
+    #[test]
+    fn fingerprints_identify_the_model() {
+        let a = Planar2::<f64>::paper();
+        let b = Planar2 { m2: 1.1, ..a };
+        assert_ne!(a.fingerprint(), b.fingerprint());
+        assert_eq!(a.fingerprint(), Planar2::<f32>::paper().fingerprint());
+        assert_ne!(
+            Anthropomorphic3::<f64>::paper().fingerprint(),
+            a.fingerprint()
+        );
+        assert_eq!(
+            Anthropomorphic3::<f64>::paper().fingerprint(),
+            Anthropomorphic3::<f32>::paper().fingerprint()
+        );
+    }
+}

@@ -1,0 +1,147 @@
+//! Sampling the table at a path parameter σ between two rows.
+//!
+//! q_r = f(σ), f′(σ), f″(σ) come from one quintic Hermite interpolant per interval, built from
+//! f, f′, f″ at both rows, so the sampled f′ is exactly d/dσ of the sampled f (the reference
+//! (37)–(39) is self-consistent). The nominal b = ṡ² is linear on the interval and s̈ = a_k
+//! constant, as the planner's discretisation of (34) assumes.
+
+use crate::frame::NaturalFrame;
+use crate::robot::JointVector;
+use crate::scalar::Real;
+use crate::table::{Row, Table};
+use nalgebra::Vector3;
+
+/// The path and its nominal timing at one σ.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PathSample<T: Real, const N: usize> {
+    /// f(σ) = q_r,∥ (37).
+    pub f: JointVector<T, N>,
+    /// f′(σ).
+    pub df: JointVector<T, N>,
+    /// f″(σ).
+    pub ddf: JointVector<T, N>,
+    /// Nominal path velocity ṡ(σ) = √b(σ).
+    pub s_dot: T,
+    /// Nominal path acceleration s̈(σ) (piecewise constant).
+    pub s_ddot: T,
+    /// Natural frame of the interval.
+    pub frame: NaturalFrame<T>,
+    /// Path point of the interval's first row (with `frame`, gives the center of curvature).
+    pub anchor: Vector3<T>,
+    /// Index of the interval's first row.
+    pub interval: usize,
+}
+
+/// Quintic Hermite interpolation of f on [r0.s, r1.s] at σ: returns f, f′, f″. Fixed work.
+pub fn hermite5<T: Real, const N: usize>(
+    r0: &Row<T, N>,
+    r1: &Row<T, N>,
+    sigma: T,
+) -> (JointVector<T, N>, JointVector<T, N>, JointVector<T, N>) {
+    let h = r1.s - r0.s;
+    let t = (sigma - r0.s) / h;
+    let c = |x: f64| T::of(x);
+    let h2 = h * h;
+    let d = r1.f - r0.f;
+    let (v0, v1) = (r0.df * h, r1.df * h);
+    let (w0, w1) = (r0.ddf * h2, r1.ddf * h2);
+    // Monomial coefficients of p(t) = Σ c_i t^i on t ∈ [0, 1].
+    let c2 = w0 * c(0.5);
+    let c3 = d * c(10.0) - v0 * c(6.0) - v1 * c(4.0) - w0 * c(1.5) + w1 * c(0.5);
+    let c4 = d * c(-15.0) + v0 * c(8.0) + v1 * c(7.0) + w0 * c(1.5) - w1;
+    let c5 = d * c(6.0) - v0 * c(3.0) - v1 * c(3.0) - w0 * c(0.5) + w1 * c(0.5);
+    let f = r0.f + (v0 + (c2 + (c3 + (c4 + c5 * t) * t) * t) * t) * t;
+    let df =
+        (v0 + (c2 * c(2.0) + (c3 * c(3.0) + (c4 * c(4.0) + c5 * (c(5.0) * t)) * t) * t) * t) / h;
+    let ddf = (c2 * c(2.0) + (c3 * c(6.0) + (c4 * c(12.0) + c5 * (c(20.0) * t)) * t) * t) / h2;
+    (f, df, ddf)
+}
+
+/// Samples the interval [r0, r1] at σ (σ is clamped into the interval).
+pub fn sample_interval<T: Real, const N: usize>(
+    r0: &Row<T, N>,
+    r1: &Row<T, N>,
+    sigma: T,
+    interval: usize,
+) -> PathSample<T, N> {
+    let sigma = sigma.max(r0.s).min(r1.s);
+    let (f, df, ddf) = hermite5(r0, r1, sigma);
+    // b linear with slope 2a (34); never below zero from rounding.
+    let b = (r0.b + T::of(2.0) * r0.a * (sigma - r0.s)).max(T::zero());
+    PathSample {
+        f,
+        df,
+        ddf,
+        s_dot: b.sqrt(),
+        s_ddot: r0.a,
+        frame: r0.frame,
+        anchor: r0.p,
+        interval,
+    }
+}
+
+/// Remembers the interval of the last lookup so that tracking σ forward costs O(1) per tick.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Cursor {
+    interval: usize,
+}
+
+/// Intervals the cursor walks before it falls back to bisection.
+const WALK_STEPS: usize = 4;
+
+impl Cursor {
+    /// A cursor at the first interval.
+    pub const fn new() -> Self {
+        Cursor { interval: 0 }
+    }
+
+    /// The interval index k with s_k ≤ σ < s_k+1 (the last interval for σ ≥ s_f, the first for
+    /// σ < 0). At most [`WALK_STEPS`] steps from the previous interval, else bisection:
+    /// O(1) amortised for a σ that moves forward, O(log rows) worst case. No panics.
+    pub fn locate<T: Real, const N: usize>(&mut self, table: &Table<'_, T, N>, sigma: T) -> usize {
+        let last = table.rows() - 2;
+        let s = |k: usize| table.s(k).unwrap_or(T::zero());
+        let mut k = self.interval.min(last);
+        let mut steps = 0;
+        while steps < WALK_STEPS {
+            if k < last && sigma >= s(k + 1) {
+                k += 1;
+            } else if k > 0 && sigma < s(k) {
+                k -= 1;
+            } else {
+                self.interval = k;
+                return k;
+            }
+            steps += 1;
+        }
+        // Bisection for the largest k ≤ last with s_k ≤ σ.
+        let (mut lo, mut hi) = (0usize, last);
+        while lo < hi {
+            let mid = hi - (hi - lo) / 2;
+            if s(mid) <= sigma {
+                lo = mid;
+            } else {
+                hi = mid - 1;
+            }
+        }
+        self.interval = lo;
+        lo
+    }
+
+    /// Samples `table` at σ, moving the cursor. `None` only if the table were unreadable,
+    /// which a validated table is not.
+    pub fn sample<T: Real, const N: usize>(
+        &mut self,
+        table: &Table<'_, T, N>,
+        sigma: T,
+    ) -> Option<PathSample<T, N>> {
+        let k = self.locate(table, sigma);
+        Some(sample_interval(
+            &table.row(k)?,
+            &table.row(k + 1)?,
+            sigma,
+            k,
+        ))
+    }
+}

@@ -1,0 +1,74 @@
+//! The scalar the core computes in: `f32` (firmware-typical) or `f64`.
+
+use nalgebra::RealField;
+
+/// A real scalar the core can compute in and read from / write to a table.
+///
+/// Implemented for `f32` and `f64` only. Everything the control law needs comes from
+/// [`RealField`] (with nalgebra's `libm` feature, so it works without `std`); this trait only
+/// adds the little-endian byte encoding of the table and lossless-enough conversions.
+pub trait Real: RealField + Copy {
+    /// Scalar code in the table header: the size of one scalar in bytes (4 or 8).
+    const TABLE_CODE: u8;
+    /// Size of one encoded scalar in bytes.
+    const BYTES: usize;
+    /// Tolerance for "unit" and "orthogonal" checks on table frames.
+    const FRAME_TOLERANCE: f64;
+
+    /// Decodes a little-endian scalar from the first `BYTES` bytes; `None` if too short.
+    fn read_le(bytes: &[u8]) -> Option<Self>;
+    /// Encodes into the first `BYTES` bytes of `out`; `None` if too short.
+    fn write_le(self, out: &mut [u8]) -> Option<()>;
+    /// Converts from `f64` (rounding for `f32`).
+    fn of(x: f64) -> Self;
+    /// Converts to `f64`.
+    fn to_f64(self) -> f64;
+    /// True when neither NaN nor infinite.
+    fn finite(self) -> bool;
+}
+
+impl Real for f32 {
+    const TABLE_CODE: u8 = 4;
+    const BYTES: usize = 4;
+    const FRAME_TOLERANCE: f64 = 1e-4;
+
+    fn read_le(bytes: &[u8]) -> Option<Self> {
+        Some(f32::from_le_bytes(bytes.get(..4)?.try_into().ok()?))
+    }
+    fn write_le(self, out: &mut [u8]) -> Option<()> {
+        out.get_mut(..4)?.copy_from_slice(&self.to_le_bytes());
+        Some(())
+    }
+    fn of(x: f64) -> Self {
+        x as f32
+    }
+    fn to_f64(self) -> f64 {
+        self as f64
+    }
+    fn finite(self) -> bool {
+        self.is_finite()
+    }
+}
+
+impl Real for f64 {
+    const TABLE_CODE: u8 = 8;
+    const BYTES: usize = 8;
+    const FRAME_TOLERANCE: f64 = 1e-9;
+
+    fn read_le(bytes: &[u8]) -> Option<Self> {
+        Some(f64::from_le_bytes(bytes.get(..8)?.try_into().ok()?))
+    }
+    fn write_le(self, out: &mut [u8]) -> Option<()> {
+        out.get_mut(..8)?.copy_from_slice(&self.to_le_bytes());
+        Some(())
+    }
+    fn of(x: f64) -> Self {
+        x
+    }
+    fn to_f64(self) -> f64 {
+        self
+    }
+    fn finite(self) -> bool {
+        self.is_finite()
+    }
+}

@@ -1,0 +1,637 @@
+//! The trajectory table: the bytes the host writes and the firmware keeps in flash.
+//!
+//! # Format (version 1, all little-endian)
+//!
+//! A 32-byte header followed by `rows` fixed-size rows.
+//!
+//! | offset | size | field |
+//! |---|---|---|
+//! | 0 | 4 | magic `b"PTVC"` |
+//! | 4 | 2 | format version, `1` |
+//! | 6 | 1 | scalar type: bytes per scalar, `4` (f32) or `8` (f64) |
+//! | 7 | 1 | joint count N |
+//! | 8 | 4 | row count (≥ 2) |
+//! | 12 | 4 | bytes per row = (16 + 3N) × scalar size |
+//! | 16 | 4 | fingerprint of the robot model the table was planned for |
+//! | 20 | 4 | CRC-32 (ISO-HDLC) of bytes 0..20 followed by 24..end |
+//! | 24 | 8 | path length s_f (f64) = s of the last row |
+//!
+//! Each row, in scalars: s, b = ṡ², a = s̈ on [s_k, s_k+1] (0 in the last row), f (N),
+//! f′ (N), f″ (N), p (3), π (3), n (3), b̂ (3), κ. The frame (π, n, b̂, κ) of row k describes
+//! the curve on [s_k, s_k+1): at a junction of two path segments the row stores the frame of
+//! the segment that starts there.
+//!
+//! [`Table::from_bytes`] validates everything once; afterwards [`Table::row`] decodes rows
+//! in place with bounds-checked, non-panicking access.
+
+use crate::frame::NaturalFrame;
+use crate::robot::JointVector;
+use crate::scalar::Real;
+use core::fmt;
+use core::marker::PhantomData;
+use nalgebra::Vector3;
+
+/// The table's magic bytes.
+pub const MAGIC: [u8; 4] = *b"PTVC";
+/// The format version this crate reads and writes.
+pub const VERSION: u16 = 1;
+/// Size of the header in bytes.
+pub const HEADER_BYTES: usize = 32;
+
+const CRC32: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC);
+
+/// Number of scalars in one row for N joints.
+pub const fn row_scalars(joints: usize) -> usize {
+    16 + 3 * joints
+}
+
+/// Bytes of one row for N joints and a scalar of `scalar_bytes` bytes.
+pub const fn row_bytes(joints: usize, scalar_bytes: usize) -> usize {
+    row_scalars(joints) * scalar_bytes
+}
+
+/// Total bytes of a table with `rows` rows.
+pub const fn table_bytes(rows: usize, joints: usize, scalar_bytes: usize) -> usize {
+    HEADER_BYTES + rows * row_bytes(joints, scalar_bytes)
+}
+
+/// One table row, decoded.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Row<T: Real, const N: usize> {
+    /// Path coordinate s_k (m).
+    pub s: T,
+    /// Nominal b_k = ṡ² at s_k (m²/s²).
+    pub b: T,
+    /// Nominal path acceleration s̈ on [s_k, s_k+1] (m/s²); 0 in the last row.
+    pub a: T,
+    /// Joint path f(s_k) (rad).
+    pub f: JointVector<T, N>,
+    /// f′(s_k) (rad/m).
+    pub df: JointVector<T, N>,
+    /// f″(s_k) (rad/m²).
+    pub ddf: JointVector<T, N>,
+    /// Cartesian path point p(s_k) (m).
+    pub p: Vector3<T>,
+    /// Natural frame on [s_k, s_k+1).
+    pub frame: NaturalFrame<T>,
+}
+
+/// Which row field an error is about.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Field {
+    /// s
+    S,
+    /// b = ṡ²
+    B,
+    /// a = s̈
+    A,
+    /// f
+    F,
+    /// f′
+    Df,
+    /// f″
+    Ddf,
+    /// p
+    P,
+    /// π
+    Tangent,
+    /// n
+    Normal,
+    /// b̂
+    Binormal,
+    /// κ
+    Curvature,
+}
+
+/// Why a table was refused.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum TableError {
+    /// Fewer bytes than a header.
+    TooShort {
+        /// Bytes given.
+        len: usize,
+    },
+    /// The first four bytes are not `PTVC`.
+    BadMagic,
+    /// A format version this crate does not read.
+    UnsupportedVersion {
+        /// Version found.
+        found: u16,
+    },
+    /// The table's scalar type is not the tracker's.
+    ScalarMismatch {
+        /// Scalar bytes the reader expects.
+        expected: u8,
+        /// Scalar bytes found.
+        found: u8,
+    },
+    /// The table's joint count is not the robot's.
+    JointCountMismatch {
+        /// Joints the reader expects.
+        expected: u8,
+        /// Joints found.
+        found: u8,
+    },
+    /// Fewer than two rows.
+    TooFewRows {
+        /// Rows found.
+        rows: u32,
+    },
+    /// The row size field disagrees with N and the scalar type.
+    RowSizeMismatch {
+        /// Expected bytes per row.
+        expected: u32,
+        /// Found bytes per row.
+        found: u32,
+    },
+    /// The byte length disagrees with the header.
+    LengthMismatch {
+        /// Length implied by the header.
+        expected: usize,
+        /// Bytes given.
+        found: usize,
+    },
+    /// The CRC-32 does not match the contents.
+    CrcMismatch {
+        /// CRC stored in the header.
+        stored: u32,
+        /// CRC of the bytes.
+        computed: u32,
+    },
+    /// A NaN or infinite value.
+    NonFinite {
+        /// Row index.
+        row: u32,
+        /// Field.
+        field: Field,
+    },
+    /// The first row's s is not 0.
+    StartNotZero,
+    /// s does not strictly increase at this row.
+    NotIncreasing {
+        /// Row index.
+        row: u32,
+    },
+    /// b = ṡ² < 0.
+    NegativeSpeed {
+        /// Row index.
+        row: u32,
+    },
+    /// b ≠ 0 in the first or last row (the path starts and ends at rest).
+    NotAtRest {
+        /// Row index.
+        row: u32,
+    },
+    /// b_k+1 − b_k ≠ 2 a_k (s_k+1 − s_k), the discretised (34).
+    InconsistentAcceleration {
+        /// Row index.
+        row: u32,
+    },
+    /// A frame vector is not of unit length.
+    FrameNotUnit {
+        /// Row index.
+        row: u32,
+        /// Field.
+        field: Field,
+    },
+    /// π, n, b̂ are not an orthonormal right-handed triple.
+    FrameNotOrthogonal {
+        /// Row index.
+        row: u32,
+    },
+    /// κ < 0.
+    NegativeCurvature {
+        /// Row index.
+        row: u32,
+    },
+    /// The header's path length is not the last row's s.
+    PathLengthMismatch,
+}
+
+impl fmt::Display for Field {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let name = match self {
+            Field::S => "s",
+            Field::B => "b (ṡ²)",
+            Field::A => "a (s̈)",
+            Field::F => "f",
+            Field::Df => "f′",
+            Field::Ddf => "f″",
+            Field::P => "p",
+            Field::Tangent => "tangent π",
+            Field::Normal => "normal n",
+            Field::Binormal => "binormal b",
+            Field::Curvature => "curvature κ",
+        };
+        f.write_str(name)
+    }
+}
+
+impl fmt::Display for TableError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        use TableError::*;
+        match *self {
+            TooShort { len } => write!(
+                f,
+                "table too short: {len} bytes, header needs {HEADER_BYTES}"
+            ),
+            BadMagic => write!(f, "not a PTVC table (bad magic)"),
+            UnsupportedVersion { found } => {
+                write!(f, "unsupported table version {found}, expected {VERSION}")
+            }
+            ScalarMismatch { expected, found } => {
+                write!(
+                    f,
+                    "table scalar is {found}-byte, this build reads {expected}-byte"
+                )
+            }
+            JointCountMismatch { expected, found } => {
+                write!(f, "table has {found} joints, robot has {expected}")
+            }
+            TooFewRows { rows } => write!(f, "table has {rows} rows, needs at least 2"),
+            RowSizeMismatch { expected, found } => {
+                write!(f, "row size field is {found} bytes, expected {expected}")
+            }
+            LengthMismatch { expected, found } => {
+                write!(f, "table is {found} bytes, header implies {expected}")
+            }
+            CrcMismatch { stored, computed } => {
+                write!(
+                    f,
+                    "CRC mismatch: stored {stored:#010x}, computed {computed:#010x}"
+                )
+            }
+            NonFinite { row, field } => write!(f, "row {row}: {field} is not finite"),
+            StartNotZero => write!(f, "row 0: s must be 0"),
+            NotIncreasing { row } => write!(f, "row {row}: s does not strictly increase"),
+            NegativeSpeed { row } => write!(f, "row {row}: b = ṡ² is negative"),
+            NotAtRest { row } => {
+                write!(f, "row {row}: the path must start and end at rest (b = 0)")
+            }
+            InconsistentAcceleration { row } => {
+                write!(f, "row {row}: b_k+1 − b_k ≠ 2 a_k Δs (eq. 34)")
+            }
+            FrameNotUnit { row, field } => write!(f, "row {row}: {field} is not a unit vector"),
+            FrameNotOrthogonal { row } => {
+                write!(f, "row {row}: frame is not orthonormal and right-handed")
+            }
+            NegativeCurvature { row } => write!(f, "row {row}: curvature is negative"),
+            PathLengthMismatch => write!(f, "header path length differs from the last row's s"),
+        }
+    }
+}
+
+/// A writer failure.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum WriteError {
+    /// The output buffer is smaller than [`table_bytes`].
+    BufferTooSmall {
+        /// Bytes needed.
+        needed: usize,
+        /// Bytes given.
+        given: usize,
+    },
+    /// More rows or joints than the header can hold.
+    TooLarge,
+}
+
+impl fmt::Display for WriteError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            WriteError::BufferTooSmall { needed, given } => {
+                write!(f, "table needs {needed} bytes, buffer has {given}")
+            }
+            WriteError::TooLarge => write!(f, "too many rows or joints for the table header"),
+        }
+    }
+}
+
+fn le_u16(b: &[u8], at: usize) -> Option<u16> {
+    Some(u16::from_le_bytes(b.get(at..at + 2)?.try_into().ok()?))
+}
+fn le_u32(b: &[u8], at: usize) -> Option<u32> {
+    Some(u32::from_le_bytes(b.get(at..at + 4)?.try_into().ok()?))
+}
+fn le_f64(b: &[u8], at: usize) -> Option<f64> {
+    Some(f64::from_le_bytes(b.get(at..at + 8)?.try_into().ok()?))
+}
+
+/// CRC-32 of a table: everything but the CRC field itself.
+fn table_crc(bytes: &[u8]) -> u32 {
+    let mut digest = CRC32.digest();
+    digest.update(bytes.get(..20).unwrap_or(&[]));
+    digest.update(bytes.get(24..).unwrap_or(&[]));
+    digest.finalize()
+}
+
+/// Recomputes and stores the CRC of a table edited in place (for tools and tests). Does
+/// nothing on a buffer shorter than the header.
+pub fn reseal(bytes: &mut [u8]) {
+    let crc = table_crc(bytes);
+    if let Some(field) = bytes.get_mut(20..24) {
+        field.copy_from_slice(&crc.to_le_bytes());
+    }
+}
+
+/// Writes a table for a robot with `fingerprint` into `out`; returns the bytes written.
+///
+/// The writer does not judge the rows (the reader does); it only lays them out and seals
+/// them with the CRC. Allocation-free.
+pub fn write_table<T: Real, const N: usize>(
+    out: &mut [u8],
+    fingerprint: u32,
+    rows: &[Row<T, N>],
+) -> Result<usize, WriteError> {
+    let needed = table_bytes(rows.len(), N, T::BYTES);
+    let given = out.len();
+    let out = out
+        .get_mut(..needed)
+        .ok_or(WriteError::BufferTooSmall { needed, given })?;
+    let n_rows = u32::try_from(rows.len()).map_err(|_| WriteError::TooLarge)?;
+    let joints = u8::try_from(N).map_err(|_| WriteError::TooLarge)?;
+    let row_size = u32::try_from(row_bytes(N, T::BYTES)).map_err(|_| WriteError::TooLarge)?;
+    let path_length = rows.last().map_or(0.0, |r| r.s.to_f64());
+    let too_small = WriteError::BufferTooSmall { needed, given };
+    let head = out.get_mut(..HEADER_BYTES).ok_or(too_small)?;
+    head[0..4].copy_from_slice(&MAGIC);
+    head[4..6].copy_from_slice(&VERSION.to_le_bytes());
+    head[6] = T::TABLE_CODE;
+    head[7] = joints;
+    head[8..12].copy_from_slice(&n_rows.to_le_bytes());
+    head[12..16].copy_from_slice(&row_size.to_le_bytes());
+    head[16..20].copy_from_slice(&fingerprint.to_le_bytes());
+    head[20..24].copy_from_slice(&[0; 4]);
+    head[24..32].copy_from_slice(&path_length.to_le_bytes());
+    let body = out.get_mut(HEADER_BYTES..).ok_or(too_small)?;
+    for (row, chunk) in rows
+        .iter()
+        .zip(body.chunks_exact_mut(row_bytes(N, T::BYTES)))
+    {
+        let mut scalars = chunk.chunks_exact_mut(T::BYTES);
+        let mut put = |x: T| {
+            if let Some(c) = scalars.next() {
+                let _ = x.write_le(c);
+            }
+        };
+        put(row.s);
+        put(row.b);
+        put(row.a);
+        row.f
+            .iter()
+            .chain(row.df.iter())
+            .chain(row.ddf.iter())
+            .for_each(|x| put(*x));
+        let fr = &row.frame;
+        row.p
+            .iter()
+            .chain(fr.tangent.iter())
+            .chain(fr.normal.iter())
+            .chain(fr.binormal.iter())
+            .for_each(|x| put(*x));
+        put(fr.curvature);
+    }
+    reseal(out);
+    Ok(needed)
+}
+
+/// A validated, read-in-place view of table bytes for a robot with N joints, computing in T.
+#[derive(Clone, Copy, Debug)]
+pub struct Table<'a, T: Real, const N: usize> {
+    body: &'a [u8],
+    rows: usize,
+    fingerprint: u32,
+    _scalar: PhantomData<T>,
+}
+
+impl<'a, T: Real, const N: usize> Table<'a, T, N> {
+    /// Validates `bytes` once — header, sizes, CRC, finite values, s strictly increasing from
+    /// 0, ṡ² ≥ 0 and 0 at both ends, b and a consistent (34), unit right-handed frames, κ ≥ 0 —
+    /// and returns a view that reads rows in place. O(rows) work, no allocation, no panic.
+    pub fn from_bytes(bytes: &'a [u8]) -> Result<Self, TableError> {
+        let len = bytes.len();
+        let short = TableError::TooShort { len };
+        if len < HEADER_BYTES {
+            return Err(short);
+        }
+        if bytes.get(0..4) != Some(&MAGIC[..]) {
+            return Err(TableError::BadMagic);
+        }
+        let version = le_u16(bytes, 4).ok_or(short)?;
+        if version != VERSION {
+            return Err(TableError::UnsupportedVersion { found: version });
+        }
+        let scalar = *bytes.get(6).ok_or(short)?;
+        if scalar != T::TABLE_CODE {
+            return Err(TableError::ScalarMismatch {
+                expected: T::TABLE_CODE,
+                found: scalar,
+            });
+        }
+        let joints = *bytes.get(7).ok_or(short)?;
+        if usize::from(joints) != N {
+            return Err(TableError::JointCountMismatch {
+                expected: N as u8,
+                found: joints,
+            });
+        }
+        let rows = le_u32(bytes, 8).ok_or(short)?;
+        if rows < 2 {
+            return Err(TableError::TooFewRows { rows });
+        }
+        let row_size = le_u32(bytes, 12).ok_or(short)?;
+        let expected_row = row_bytes(N, T::BYTES) as u32;
+        if row_size != expected_row {
+            return Err(TableError::RowSizeMismatch {
+                expected: expected_row,
+                found: row_size,
+            });
+        }
+        let expected_len = (rows as usize)
+            .checked_mul(expected_row as usize)
+            .and_then(|b| b.checked_add(HEADER_BYTES))
+            .unwrap_or(usize::MAX);
+        if len != expected_len {
+            return Err(TableError::LengthMismatch {
+                expected: expected_len,
+                found: len,
+            });
+        }
+        let stored = le_u32(bytes, 20).ok_or(short)?;
+        let computed = table_crc(bytes);
+        if stored != computed {
+            return Err(TableError::CrcMismatch { stored, computed });
+        }
+        let table = Table {
+            body: bytes.get(HEADER_BYTES..).ok_or(short)?,
+            rows: rows as usize,
+            fingerprint: le_u32(bytes, 16).ok_or(short)?,
+            _scalar: PhantomData,
+        };
+        table.check_rows(le_f64(bytes, 24).ok_or(short)?)?;
+        Ok(table)
+    }
+
+    fn check_rows(&self, path_length: f64) -> Result<(), TableError> {
+        let tol = T::FRAME_TOLERANCE;
+        let last = self.rows - 1;
+        let mut prev: Option<Row<T, N>> = None;
+        for k in 0..self.rows {
+            let row_id = k as u32;
+            let row = self.decode(k).ok_or(TableError::TooShort { len: 0 })?;
+            check_finite(&row, row_id)?;
+            if k == 0 && row.s != T::zero() {
+                return Err(TableError::StartNotZero);
+            }
+            if row.b < T::zero() {
+                return Err(TableError::NegativeSpeed { row: row_id });
+            }
+            if (k == 0 || k == last) && row.b != T::zero() {
+                return Err(TableError::NotAtRest { row: row_id });
+            }
+            if let Some(p) = prev {
+                if !(row.s > p.s) {
+                    return Err(TableError::NotIncreasing { row: row_id });
+                }
+                // (34) discretised: b_k+1 − b_k = 2 a_k Δs, to rounding of the scalar type.
+                let (b0, b1) = (p.b.to_f64(), row.b.to_f64());
+                let residual = b1 - b0 - 2.0 * p.a.to_f64() * (row.s.to_f64() - p.s.to_f64());
+                if residual.abs() > 10.0 * tol * (1.0 + b0.abs() + b1.abs()) {
+                    return Err(TableError::InconsistentAcceleration { row: row_id - 1 });
+                }
+            }
+            check_frame(&row.frame, row_id, tol)?;
+            prev = Some(row);
+        }
+        let s_f = prev.map_or(0.0, |r| r.s.to_f64());
+        if (path_length - s_f).abs() > tol * (1.0 + s_f.abs()) {
+            return Err(TableError::PathLengthMismatch);
+        }
+        Ok(())
+    }
+
+    fn decode(&self, k: usize) -> Option<Row<T, N>> {
+        let size = row_bytes(N, T::BYTES);
+        let chunk = self
+            .body
+            .get(k.checked_mul(size)?..k.checked_mul(size)?.checked_add(size)?)?;
+        let at = |i: usize| T::read_le(chunk.get(i * T::BYTES..)?);
+        let vec_n = |base: usize| -> Option<JointVector<T, N>> {
+            let mut v = JointVector::<T, N>::zeros();
+            for (i, x) in v.iter_mut().enumerate() {
+                *x = at(base + i)?;
+            }
+            Some(v)
+        };
+        let vec3 = |base: usize| Some(Vector3::new(at(base)?, at(base + 1)?, at(base + 2)?));
+        let b3 = 3 + 3 * N;
+        Some(Row {
+            s: at(0)?,
+            b: at(1)?,
+            a: at(2)?,
+            f: vec_n(3)?,
+            df: vec_n(3 + N)?,
+            ddf: vec_n(3 + 2 * N)?,
+            p: vec3(b3)?,
+            frame: NaturalFrame {
+                tangent: vec3(b3 + 3)?,
+                normal: vec3(b3 + 6)?,
+                binormal: vec3(b3 + 9)?,
+                curvature: at(b3 + 12)?,
+            },
+        })
+    }
+
+    /// Row `k`, decoded from the bytes in place; `None` past the end. O(N), no panic.
+    pub fn row(&self, k: usize) -> Option<Row<T, N>> {
+        if k < self.rows {
+            self.decode(k)
+        } else {
+            None
+        }
+    }
+
+    /// Path coordinate of row `k` alone (for searching); `None` past the end.
+    pub fn s(&self, k: usize) -> Option<T> {
+        if k >= self.rows {
+            return None;
+        }
+        let at = k.checked_mul(row_bytes(N, T::BYTES))?;
+        T::read_le(self.body.get(at..)?)
+    }
+
+    /// Number of rows (≥ 2).
+    pub fn rows(&self) -> usize {
+        self.rows
+    }
+
+    /// Path length s_f = s of the last row.
+    pub fn path_length(&self) -> T {
+        self.s(self.rows - 1).unwrap_or(T::zero())
+    }
+
+    /// Fingerprint of the robot model the table was planned for.
+    pub fn fingerprint(&self) -> u32 {
+        self.fingerprint
+    }
+}
+
+fn check_finite<T: Real, const N: usize>(row: &Row<T, N>, row_id: u32) -> Result<(), TableError> {
+    let bad = |field| Err(TableError::NonFinite { row: row_id, field });
+    let all = |v: &[T]| v.iter().all(|x| x.finite());
+    if !row.s.finite() {
+        return bad(Field::S);
+    }
+    if !row.b.finite() {
+        return bad(Field::B);
+    }
+    if !row.a.finite() {
+        return bad(Field::A);
+    }
+    let fr = &row.frame;
+    let vectors: [(&[T], Field); 7] = [
+        (row.f.as_slice(), Field::F),
+        (row.df.as_slice(), Field::Df),
+        (row.ddf.as_slice(), Field::Ddf),
+        (row.p.as_slice(), Field::P),
+        (fr.tangent.as_slice(), Field::Tangent),
+        (fr.normal.as_slice(), Field::Normal),
+        (fr.binormal.as_slice(), Field::Binormal),
+    ];
+    for (v, field) in vectors {
+        if !all(v) {
+            return bad(field);
+        }
+    }
+    if !fr.curvature.finite() {
+        return bad(Field::Curvature);
+    }
+    Ok(())
+}
+
+fn check_frame<T: Real>(fr: &NaturalFrame<T>, row: u32, tol: f64) -> Result<(), TableError> {
+    for (v, field) in [
+        (&fr.tangent, Field::Tangent),
+        (&fr.normal, Field::Normal),
+        (&fr.binormal, Field::Binormal),
+    ] {
+        if (v.norm().to_f64() - 1.0).abs() > tol {
+            return Err(TableError::FrameNotUnit { row, field });
+        }
+    }
+    let handed = (fr.tangent.cross(&fr.normal) - fr.binormal).norm().to_f64();
+    let dots = [
+        fr.tangent.dot(&fr.normal),
+        fr.tangent.dot(&fr.binormal),
+        fr.normal.dot(&fr.binormal),
+    ];
+    if handed > 3.0 * tol || dots.iter().any(|d| d.to_f64().abs() > tol) {
+        return Err(TableError::FrameNotOrthogonal { row });
+    }
+    if fr.curvature < T::zero() {
+        return Err(TableError::NegativeCurvature { row });
+    }
+    Ok(())
+}
