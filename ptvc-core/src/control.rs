@@ -368,3 +368,193 @@ pub fn transversal_velocity<T: Real, const N: usize>(
         gains.dls_damping,
     ))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::robot::{Anthropomorphic3, Planar2, Robot};
+    use nalgebra::{Vector2, Vector3 as V3};
+    use proptest::prelude::*;
+
+    proptest! {
+        #[test]
+        fn parametrisation_equals_computed_torque(
+            q in prop::array::uniform3(-2.0..2.0f64), qd in prop::array::uniform3(-2.0..2.0f64),
+            qr in prop::array::uniform3(-2.0..2.0f64), perp in prop::array::uniform3(-1.0..1.0f64),
+            df in prop::array::uniform3(-2.0..2.0f64), ddf in prop::array::uniform3(-5.0..5.0f64),
+            sigma_dot in 0.0..3.0f64, sigma_ddot in -20.0..20.0f64,
+        ) {
+            let robot = Anthropomorphic3::<f64>::paper();
+            let (q, qd, q_r) = (V3::from(q), V3::from(qd), V3::from(qr));
+            let (df, ddf) = (V3::from(df), V3::from(ddf));
+            let model = robot.dynamics(&q, &qd);
+            let (kp, kv) = (V3::repeat(64.0), V3::repeat(16.0));
+            let qd_r = df * sigma_dot + V3::from(perp); // (44)
+            let qdd_r = ddf * sigma_dot * sigma_dot + df * sigma_ddot; // (39), (45)
+            let direct = computed_torque(&model, &q, &qd, &q_r, &qd_r, &qdd_r, &kp, &kv);
+            let p = parametrise(&model, &df, &ddf, sigma_dot, &q, &qd, &q_r, &qd_r, &kp, &kv);
+            prop_assert!((p.torque(sigma_ddot) - direct).amax() < 1e-9);
+        }
+
+        #[test]
+        fn bounds_keep_every_joint_inside_its_limits(
+            b1 in prop::array::uniform3(-5.0..5.0f64), b2 in prop::array::uniform3(-30.0..30.0f64),
+            t in 0.0..1.0f64,
+        ) {
+            let p = Parametrisation { beta1: V3::from(b1), beta2: V3::from(b2) };
+            let (lo, hi) = (V3::repeat(-40.0), V3::new(40.0, 35.0, 45.0));
+            let b = acceleration_bounds(&p, &lo, &hi);
+            if !b.is_empty() && b.lower.abs() < 1e20 && b.upper.abs() < 1e20 {
+                let u = b.lower + t * (b.upper - b.lower);
+                let tau = p.torque(u);
+                for i in 0..3 {
+                    prop_assert!(tau[i] >= lo[i] - 1e-9 && tau[i] <= hi[i] + 1e-9);
+                }
+            }
+        }
+
+        #[test]
+        fn least_violation_is_the_minimax(
+            b1 in prop::array::uniform3(-5.0..5.0f64), b2 in prop::array::uniform3(-80.0..80.0f64),
+        ) {
+            let p = Parametrisation { beta1: V3::from(b1), beta2: V3::from(b2) };
+            let (lo, hi) = (V3::repeat(-40.0), V3::repeat(40.0));
+            let worst = |u: f64| {
+                let tau = p.torque(u);
+                (0..3).map(|i| (tau[i] - hi[i]).max(lo[i] - tau[i]).max(0.0) / 80.0).fold(0.0, f64::max)
+            };
+            let u = least_violation(&p, &lo, &hi);
+            let best = worst(u);
+            // No σ̈ on a fine grid around it does better.
+            for k in -2000..=2000 {
+                let v = u + k as f64 * 0.01;
+                prop_assert!(worst(v) >= best - 1e-9, "σ̈ = {} beats {}: {} < {}", v, u, worst(v), best);
+            }
+        }
+    }
+
+    #[test]
+    fn bounds_follow_47() {
+        let p = Parametrisation {
+            beta1: Vector2::new(2.0, -4.0),
+            beta2: Vector2::new(10.0, 0.0),
+        };
+        let b = acceleration_bounds(&p, &Vector2::repeat(-40.0), &Vector2::repeat(40.0));
+        // joint 0: β1 > 0 → [(−40−10)/2, (40−10)/2] = [−25, 15]; joint 1: β1 < 0 → [−10, 10].
+        assert_eq!((b.lower, b.upper), (-10.0, 10.0));
+        assert_eq!((b.lower_joint, b.upper_joint), (Some(1), Some(1)));
+        let flat = Parametrisation {
+            beta1: Vector2::new(0.0, 0.0),
+            beta2: Vector2::new(10.0, 0.0),
+        };
+        let b = acceleration_bounds(&flat, &Vector2::repeat(-40.0), &Vector2::repeat(40.0));
+        assert!(
+            b.lower < -1e30 && b.upper > 1e30 && !b.is_empty(),
+            "β1 = 0: unbounded"
+        );
+    }
+
+    #[test]
+    fn saturation_feedback_and_scaling() {
+        assert_eq!(saturate(5.0, -1.0, 2.0), 2.0);
+        assert_eq!(saturate(-5.0, -1.0, 2.0), -1.0);
+        assert_eq!(saturate(0.5, -1.0, 2.0), 0.5);
+        assert_eq!(saturate(0.5, f64::NAN, 2.0), 0.5);
+        assert_eq!(velocity_feedback(1.0, 2.0, 1.0, 10.0), 15.0);
+        // (48): only when saturated and below the scaled nominal; γ moves toward σ̇/ṡ.
+        assert!(scaling_rate(1.0, 2.0, 1.0, true, 2.0) < 0.0);
+        assert_eq!(scaling_rate(1.0, 2.0, 1.0, false, 2.0), 0.0);
+        assert_eq!(
+            scaling_rate(0.4, 2.0, 1.0, true, 2.0),
+            0.0,
+            "γṡ < σ̇: no update"
+        );
+        assert_eq!(scaling_rate(1.0, 0.0, 0.0, true, 2.0), 0.0, "ṡ = 0: held");
+    }
+
+    fn circle_frame() -> (NaturalFrame<f64>, V3<f64>) {
+        // Bottom point of a counter-clockwise circle about (0.5, 1.5), R = 1.
+        (
+            NaturalFrame {
+                tangent: V3::x(),
+                normal: V3::y(),
+                binormal: V3::z(),
+                curvature: 1.0,
+            },
+            V3::new(0.5, 0.5, 0.0),
+        )
+    }
+
+    #[test]
+    fn transversal_41_pulls_toward_the_circle_and_its_plane() {
+        let (fr, anchor) = circle_frame();
+        let center = V3::new(0.5, 1.5, 0.0);
+        // Outside the circle the correction points inward (sign −1), inside outward (+1).
+        for (x, sign) in [
+            (V3::new(0.9, 0.3, 0.0), -1.0),
+            (V3::new(0.9, 0.9, 0.0), 1.0),
+        ] {
+            let v = transversal_direction(&x, &fr, &anchor, &anchor, 0.05);
+            let outward = (x - center).normalize();
+            assert!(sign * v.dot(&outward) > 0.0, "toward the circle from {x}");
+            let r = (x - center).norm();
+            assert!(
+                (v.norm() - (1.0 - r * r).abs() * r).abs() < 1e-12,
+                "(R² − r²) n_op"
+            );
+        }
+        let on = V3::new(0.5 + 0.6, 1.5 + 0.8, 0.0);
+        assert!(
+            transversal_direction(&on, &fr, &anchor, &anchor, 0.05).norm() < 1e-12,
+            "zero on the path"
+        );
+        let above = V3::new(0.5, 0.5, 0.2);
+        let v = transversal_direction(&above, &fr, &anchor, &anchor, 0.05);
+        assert!(
+            (v - V3::new(0.0, 0.0, -0.2)).norm() < 1e-12,
+            "binormal term −((x − x_o)·b) b"
+        );
+    }
+
+    #[test]
+    fn transversal_42_on_straight_pieces() {
+        let fr = NaturalFrame {
+            tangent: V3::x(),
+            normal: V3::y(),
+            binormal: V3::z(),
+            curvature: 0.0,
+        };
+        let x_r = V3::new(1.0, 2.0, 0.0);
+        let v = transversal_direction(&V3::new(1.3, 2.1, -0.05), &fr, &x_r, &x_r, 0.05);
+        assert!(
+            (v - V3::new(0.0, -0.1, 0.05)).norm() < 1e-12,
+            "tangential offset ignored"
+        );
+    }
+
+    #[test]
+    fn damped_inverse_is_exact_away_from_and_bounded_at_singularities() {
+        let robot = Planar2::<f64>::paper();
+        let q = Vector2::new(0.3, 1.0);
+        let jac = robot.position_jacobian(&q);
+        let qd = Vector2::new(0.2, -0.4);
+        let v = jac * qd;
+        assert!((damped_inverse_apply(&jac, &v, 0.05, 0.05) - qd).amax() < 1e-12);
+        // Stretched arm: the radial direction cannot be moved; the answer stays bounded.
+        for q2 in [1e-3, 1e-6, 0.0] {
+            let jac = robot.position_jacobian(&Vector2::new(0.0, q2));
+            let u = damped_inverse_apply(&jac, &V3::new(1.0, 0.0, 0.0), 0.05, 0.05);
+            assert!(
+                u.iter().all(|x| x.is_finite()) && u.amax() < 100.0,
+                "bounded at q2 = {q2}: {u}"
+            );
+        }
+        let robot3 = Anthropomorphic3::<f64>::paper();
+        let q = V3::new(0.2, 0.4, -0.9);
+        let jac = robot3.position_jacobian(&q);
+        let v = jac * V3::new(0.1, 0.2, 0.3);
+        assert!(
+            (damped_inverse_apply(&jac, &v, 0.05, 0.05) - V3::new(0.1, 0.2, 0.3)).amax() < 1e-10
+        );
+    }
+}

@@ -70,6 +70,8 @@
 #![no_std]
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
+// `!(a > b)` is used on purpose: it is true for NaN, which must fail every check.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod control;
 pub mod frame;

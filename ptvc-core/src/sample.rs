@@ -145,3 +145,108 @@ impl Cursor {
         ))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    extern crate std;
+    use super::*;
+    use crate::table::{table_bytes, write_table};
+    use nalgebra::Vector2;
+    use proptest::prelude::*;
+
+    fn row(s: f64, b: f64, a: f64, k: f64) -> Row<f64, 2> {
+        // f(s) = (sin ks, cos 2s)
+        Row {
+            s,
+            b,
+            a,
+            f: Vector2::new((k * s).sin(), (2.0 * s).cos()),
+            df: Vector2::new(k * (k * s).cos(), -2.0 * (2.0 * s).sin()),
+            ddf: Vector2::new(-k * k * (k * s).sin(), -4.0 * (2.0 * s).cos()),
+            p: Vector3::zeros(),
+            frame: NaturalFrame {
+                tangent: Vector3::x(),
+                normal: Vector3::y(),
+                binormal: Vector3::z(),
+                curvature: 0.0,
+            },
+        }
+    }
+
+    #[test]
+    fn hermite_matches_the_ends_and_is_self_consistent() {
+        let (r0, r1) = (row(0.3, 0.0, 0.0, 3.0), row(0.45, 0.0, 0.0, 3.0));
+        for (r, s) in [(&r0, r0.s), (&r1, r1.s)] {
+            let (f, df, ddf) = hermite5(&r0, &r1, s);
+            assert!(
+                (f - r.f).amax() < 1e-12
+                    && (df - r.df).amax() < 1e-10
+                    && (ddf - r.ddf).amax() < 1e-8
+            );
+        }
+        let h = 1e-6;
+        for i in 1..20 {
+            let s = 0.3 + 0.15 * i as f64 / 20.0;
+            let (f_plus, df_plus, _) = hermite5(&r0, &r1, s + h);
+            let (f_minus, df_minus, _) = hermite5(&r0, &r1, s - h);
+            let (f, df, ddf) = hermite5(&r0, &r1, s);
+            assert!(
+                ((f_plus - f_minus) / (2.0 * h) - df).amax() < 1e-7,
+                "d/dσ f = f′ at {s}"
+            );
+            assert!(
+                ((df_plus - df_minus) / (2.0 * h) - ddf).amax() < 1e-5,
+                "d/dσ f′ = f″ at {s}"
+            );
+            // and within the quintic Hermite error bound max|f⁽⁶⁾|/6! · h⁶ (t(1−t))³ ≤ 3⁶/720 · h⁶/64.
+            let bound = 729.0 / 720.0 * 0.15f64.powi(6) / 64.0;
+            assert!((f - Vector2::new((3.0 * s).sin(), (2.0 * s).cos())).amax() <= bound);
+        }
+    }
+
+    #[test]
+    fn speed_profile_is_linear_in_b() {
+        let (r0, r1) = (row(0.0, 0.0, 2.0, 1.0), row(0.5, 2.0, 0.0, 1.0));
+        let p = sample_interval(&r0, &r1, 0.125, 0);
+        assert!((p.s_dot - 0.5f64.sqrt()).abs() < 1e-12);
+        assert_eq!(p.s_ddot, 2.0);
+        // σ outside the interval is clamped into it.
+        assert_eq!(sample_interval(&r0, &r1, -1.0, 0).s_dot, 0.0);
+    }
+
+    fn table_bytes_for(n: usize) -> std::vec::Vec<u8> {
+        let rows: std::vec::Vec<Row<f64, 2>> = (0..n)
+            .map(|k| row(k as f64 * 0.01, 0.0, 0.0, 1.0))
+            .collect();
+        let mut out = std::vec![0u8; table_bytes(n, 2, 8)];
+        write_table(&mut out, 0, &rows).unwrap();
+        out
+    }
+
+    proptest! {
+        #[test]
+        fn cursor_finds_the_interval(sigmas in prop::collection::vec(-0.1..1.1f64, 1..60)) {
+            let bytes = table_bytes_for(101);
+            let t = Table::<f64, 2>::from_bytes(&bytes).unwrap();
+            let mut c = Cursor::new();
+            for sigma in sigmas {
+                let k = c.locate(&t, sigma);
+                let expected = (0..100).rev().find(|&k| t.s(k).unwrap() <= sigma).unwrap_or(0);
+                prop_assert_eq!(k, expected, "σ = {}", sigma);
+            }
+        }
+    }
+
+    #[test]
+    fn cursor_walks_forward_in_constant_steps() {
+        let bytes = table_bytes_for(101);
+        let t = Table::<f64, 2>::from_bytes(&bytes).unwrap();
+        let mut c = Cursor::new();
+        for i in 0..1000 {
+            let sigma = i as f64 * 0.001;
+            let k = c.locate(&t, sigma);
+            assert!(t.s(k).unwrap() <= sigma + 1e-15 && (k == 99 || sigma < t.s(k + 1).unwrap()));
+        }
+        assert!(c.sample(&t, 0.5).is_some());
+    }
+}

@@ -635,3 +635,263 @@ fn check_frame<T: Real>(fr: &NaturalFrame<T>, row: u32, tol: f64) -> Result<(), 
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector2;
+
+    fn rows() -> [Row<f64, 2>; 5] {
+        let frame = NaturalFrame {
+            tangent: Vector3::x(),
+            normal: Vector3::y(),
+            binormal: Vector3::z(),
+            curvature: 0.5,
+        };
+        let row = |s: f64, b: f64, a: f64| Row {
+            s,
+            b,
+            a,
+            f: Vector2::new(0.3 + s, 1.2 - s),
+            df: Vector2::new(1.0, -1.0),
+            ddf: Vector2::new(0.1, 0.2),
+            p: Vector3::new(s, 1.0, 0.0),
+            frame,
+        };
+        [
+            row(0.0, 0.0, 1.0),
+            row(0.1, 0.2, 1.0),
+            row(0.2, 0.4, -1.0),
+            row(0.3, 0.2, -1.0),
+            row(0.4, 0.0, 0.0),
+        ]
+    }
+
+    fn bytes_of<const R: usize>(rows: &[Row<f64, 2>; R]) -> std::vec::Vec<u8> {
+        let mut out = std::vec![0u8; table_bytes(R, 2, 8)];
+        assert_eq!(write_table(&mut out, 0xfeed, rows).unwrap(), out.len());
+        out
+    }
+
+    extern crate std;
+
+    #[test]
+    fn round_trip_f64_and_f32() {
+        let r = rows();
+        let bytes = bytes_of(&r);
+        let t = Table::<f64, 2>::from_bytes(&bytes).unwrap();
+        assert_eq!(t.rows(), 5);
+        assert_eq!(t.fingerprint(), 0xfeed);
+        assert_eq!(t.path_length(), 0.4);
+        for (k, row) in r.iter().enumerate() {
+            assert_eq!(t.row(k).unwrap(), *row);
+            assert_eq!(t.s(k), Some(row.s));
+        }
+        assert_eq!(t.row(5), None);
+        assert_eq!(t.s(5), None);
+
+        let r32: std::vec::Vec<Row<f32, 2>> = r
+            .iter()
+            .map(|x| Row {
+                s: x.s as f32,
+                b: x.b as f32,
+                a: x.a as f32,
+                f: x.f.cast(),
+                df: x.df.cast(),
+                ddf: x.ddf.cast(),
+                p: x.p.cast(),
+                frame: NaturalFrame {
+                    tangent: x.frame.tangent.cast(),
+                    normal: x.frame.normal.cast(),
+                    binormal: x.frame.binormal.cast(),
+                    curvature: x.frame.curvature as f32,
+                },
+            })
+            .collect();
+        let mut out = std::vec![0u8; table_bytes(5, 2, 4)];
+        write_table(&mut out, 7, &r32).unwrap();
+        let t = Table::<f32, 2>::from_bytes(&out).unwrap();
+        assert_eq!(t.row(3).unwrap(), r32[3]);
+        assert_eq!(
+            Table::<f64, 2>::from_bytes(&out).unwrap_err(),
+            TableError::ScalarMismatch {
+                expected: 8,
+                found: 4
+            }
+        );
+        assert_eq!(row_bytes(2, 4), 88);
+        assert_eq!(row_bytes(3, 8), 200);
+    }
+
+    #[test]
+    fn every_header_field_is_checked() {
+        let good = bytes_of(&rows());
+        let edited = |at: usize, value: &[u8], reseal_it: bool| {
+            let mut b = good.clone();
+            b[at..at + value.len()].copy_from_slice(value);
+            if reseal_it {
+                reseal(&mut b);
+            }
+            Table::<f64, 2>::from_bytes(&b).unwrap_err()
+        };
+        assert_eq!(edited(0, b"PTVD", true), TableError::BadMagic);
+        assert_eq!(
+            edited(4, &2u16.to_le_bytes(), true),
+            TableError::UnsupportedVersion { found: 2 }
+        );
+        assert_eq!(
+            edited(6, &[4], true),
+            TableError::ScalarMismatch {
+                expected: 8,
+                found: 4
+            }
+        );
+        assert_eq!(
+            edited(7, &[3], true),
+            TableError::JointCountMismatch {
+                expected: 2,
+                found: 3
+            }
+        );
+        assert_eq!(
+            edited(8, &1u32.to_le_bytes(), true),
+            TableError::TooFewRows { rows: 1 }
+        );
+        assert_eq!(
+            edited(8, &4u32.to_le_bytes(), true),
+            TableError::LengthMismatch {
+                expected: table_bytes(4, 2, 8),
+                found: good.len()
+            }
+        );
+        assert_eq!(
+            edited(12, &100u32.to_le_bytes(), true),
+            TableError::RowSizeMismatch {
+                expected: 176,
+                found: 100
+            }
+        );
+        assert!(matches!(
+            edited(20, &[0, 0, 0, 0], false),
+            TableError::CrcMismatch { .. }
+        ));
+        assert_eq!(
+            edited(24, &0.5f64.to_le_bytes(), true),
+            TableError::PathLengthMismatch
+        );
+        assert_eq!(
+            Table::<f64, 2>::from_bytes(&good[..31]).unwrap_err(),
+            TableError::TooShort { len: 31 }
+        );
+        let mut longer = good.clone();
+        longer.push(0);
+        assert!(matches!(
+            Table::<f64, 2>::from_bytes(&longer).unwrap_err(),
+            TableError::LengthMismatch { .. }
+        ));
+        assert!(matches!(
+            Table::<f64, 2>::from_bytes(&good[..good.len() - 1]).unwrap_err(),
+            TableError::LengthMismatch { .. }
+        ));
+        assert!(Table::<f64, 3>::from_bytes(&good).is_err());
+    }
+
+    #[test]
+    fn every_row_field_is_checked() {
+        let check = |edit: &dyn Fn(&mut [Row<f64, 2>; 5]), expected: TableError| {
+            let mut r = rows();
+            edit(&mut r);
+            assert_eq!(
+                Table::<f64, 2>::from_bytes(&bytes_of(&r)).unwrap_err(),
+                expected
+            );
+        };
+        let nan = f64::NAN;
+        let nf = |field| TableError::NonFinite { row: 2, field };
+        check(&|r| r[2].s = nan, nf(Field::S));
+        check(&|r| r[2].b = f64::INFINITY, nf(Field::B));
+        check(&|r| r[2].a = nan, nf(Field::A));
+        check(&|r| r[2].f[1] = nan, nf(Field::F));
+        check(&|r| r[2].df[0] = nan, nf(Field::Df));
+        check(&|r| r[2].ddf[1] = f64::NEG_INFINITY, nf(Field::Ddf));
+        check(&|r| r[2].p[2] = nan, nf(Field::P));
+        check(&|r| r[2].frame.tangent[0] = nan, nf(Field::Tangent));
+        check(&|r| r[2].frame.normal[1] = nan, nf(Field::Normal));
+        check(&|r| r[2].frame.binormal[2] = nan, nf(Field::Binormal));
+        check(&|r| r[2].frame.curvature = nan, nf(Field::Curvature));
+        check(&|r| r[0].s = 0.01, TableError::StartNotZero);
+        check(&|r| r[2].s = 0.1, TableError::NotIncreasing { row: 2 });
+        check(&|r| r[2].b = -0.1, TableError::NegativeSpeed { row: 2 });
+        check(
+            &|r| {
+                r[0].b = 0.1;
+                r[0].a = 0.5
+            },
+            TableError::NotAtRest { row: 0 },
+        );
+        check(
+            &|r| {
+                r[4].b = 0.1;
+                r[3].a = -0.5
+            },
+            TableError::NotAtRest { row: 4 },
+        );
+        check(
+            &|r| r[1].a = 1.5,
+            TableError::InconsistentAcceleration { row: 1 },
+        );
+        check(
+            &|r| r[3].frame.tangent = Vector3::new(1.1, 0.0, 0.0),
+            TableError::FrameNotUnit {
+                row: 3,
+                field: Field::Tangent,
+            },
+        );
+        check(
+            &|r| r[3].frame.normal = Vector3::new(0.0, 0.9, 0.0),
+            TableError::FrameNotUnit {
+                row: 3,
+                field: Field::Normal,
+            },
+        );
+        check(
+            &|r| r[3].frame.binormal = -Vector3::z(),
+            TableError::FrameNotOrthogonal { row: 3 },
+        );
+        check(
+            &|r| r[3].frame.normal = Vector3::x(),
+            TableError::FrameNotOrthogonal { row: 3 },
+        );
+        check(
+            &|r| r[3].frame.curvature = -0.1,
+            TableError::NegativeCurvature { row: 3 },
+        );
+    }
+
+    #[test]
+    fn a_flipped_bit_anywhere_is_rejected() {
+        let good = bytes_of(&rows());
+        for byte in 0..good.len() {
+            for bit in 0..8 {
+                let mut b = good.clone();
+                b[byte] ^= 1 << bit;
+                assert!(
+                    Table::<f64, 2>::from_bytes(&b).is_err(),
+                    "flip of bit {bit} in byte {byte} accepted"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn writer_needs_room() {
+        let mut small = [0u8; 100];
+        assert_eq!(
+            write_table(&mut small, 0, &rows()),
+            Err(WriteError::BufferTooSmall {
+                needed: table_bytes(5, 2, 8),
+                given: 100
+            })
+        );
+    }
+}

@@ -501,3 +501,214 @@ fn clip<T: Real, const N: usize>(
     });
     (out, clipped)
 }
+
+#[cfg(test)]
+mod tests {
+    extern crate std;
+    use super::*;
+    use crate::frame::NaturalFrame;
+    use crate::robot::Planar2;
+    use crate::table::{table_bytes, write_table, Row};
+    use nalgebra::{Vector2, Vector3};
+    use proptest::prelude::*;
+    use std::vec::Vec;
+
+    /// Joint 1 sweeps 0.4 rad with q2 = 1.2, triangular speed profile, 41 rows, in T.
+    fn table_bytes_in<T: Real>(robot: &Planar2<T>) -> Vec<u8> {
+        let n = 41;
+        let len = 0.4;
+        let peak_b = 0.4; // b at the middle, a = ±peak_b / len
+        let rows: Vec<Row<T, 2>> = (0..n)
+            .map(|k| {
+                let s = len * k as f64 / (n - 1) as f64;
+                let (b, a) = if s < len / 2.0 {
+                    (2.0 * peak_b / len * s, peak_b / len)
+                } else {
+                    (2.0 * peak_b / len * (len - s), -peak_b / len)
+                };
+                let a = if k == n - 1 { 0.0 } else { a };
+                let q = Vector2::new(T::of(0.3 + s), T::of(1.2));
+                Row {
+                    s: T::of(s),
+                    b: T::of(if k == n - 1 { 0.0 } else { b }),
+                    a: T::of(a),
+                    f: q,
+                    df: Vector2::new(T::one(), T::zero()),
+                    ddf: Vector2::zeros(),
+                    p: robot.tool_position(&q),
+                    frame: NaturalFrame {
+                        tangent: Vector3::x(),
+                        normal: Vector3::y(),
+                        binormal: Vector3::z(),
+                        curvature: T::zero(),
+                    },
+                }
+            })
+            .collect();
+        let mut out = std::vec![0u8; table_bytes(n, 2, T::BYTES)];
+        write_table(&mut out, robot.fingerprint(), &rows).unwrap();
+        out
+    }
+
+    fn run_perfect_plant<T: Real>(mode: Mode) -> (bool, usize) {
+        let robot = Planar2::<T>::paper();
+        let bytes = table_bytes_in(&robot);
+        let table = Table::<T, 2>::from_bytes(&bytes).unwrap();
+        let mut tracker = Tracker::new(
+            robot,
+            table,
+            TrackerConfig::paper(mode, T::of(10.0), TorqueLimits::symmetric(T::of(40.0))),
+        )
+        .unwrap();
+        let mut m = Measurement {
+            q: Vector2::new(T::of(0.3), T::of(1.2)),
+            qd: Vector2::zeros(),
+        };
+        let dt = T::of(1e-3);
+        for k in 0..10_000 {
+            let cmd = tracker.tick(&m, dt).unwrap();
+            assert!(cmd
+                .torque
+                .iter()
+                .all(|t| t.finite() && t.abs() <= T::of(40.0)));
+            let d = cmd.diagnostics;
+            assert!(
+                d.transversal.amax() < T::of(1e-3),
+                "on the path there is no transversal correction"
+            );
+            m.q = Vector2::new(T::of(0.3) + tracker.sigma(), T::of(1.2));
+            m.qd = Vector2::new(tracker.sigma_dot(), T::zero());
+            if cmd.status == Status::Finished {
+                let hold = tracker.tick(&m, dt).unwrap();
+                assert_eq!(hold.status, Status::Holding);
+                return (true, k);
+            }
+        }
+        (false, 10_000)
+    }
+
+    #[test]
+    fn reaches_the_end_in_every_mode_and_scalar() {
+        // Nominal time of the triangular profile: 2 · len / (peak speed / 2) = 2·0.4/√0.4 ≈ 1.26 s.
+        for mode in [Mode::Ptvc, Mode::Pvc, Mode::TrajectoryTracking] {
+            let (done, ticks) = run_perfect_plant::<f64>(mode);
+            assert!(done, "{mode:?} f64 finished");
+            assert!((1200..1400).contains(&ticks), "{mode:?}: {ticks} ticks");
+            let (done, ticks32) = run_perfect_plant::<f32>(mode);
+            assert!(done, "{mode:?} f32 finished");
+            assert!(
+                (ticks32 as i64 - ticks as i64).abs() < 5,
+                "f32 {ticks32} vs f64 {ticks}"
+            );
+        }
+    }
+
+    #[test]
+    fn refuses_a_table_for_another_robot_and_bad_gains() {
+        let robot = Planar2::<f64>::paper();
+        let bytes = table_bytes_in(&robot);
+        let table = Table::<f64, 2>::from_bytes(&bytes).unwrap();
+        let heavier = Planar2 { m2: 1.1, ..robot };
+        let cfg = TrackerConfig::paper(Mode::Ptvc, 10.0, TorqueLimits::symmetric(40.0));
+        assert!(matches!(
+            Tracker::new(heavier, table, cfg),
+            Err(ConfigError::RobotMismatch { .. })
+        ));
+        let mut bad = cfg;
+        bad.xi_fb = f64::NAN;
+        assert!(matches!(
+            Tracker::new(robot, table, bad),
+            Err(ConfigError::InvalidParameter)
+        ));
+        let mut bad = cfg;
+        bad.limits = TorqueLimits::Constant {
+            lower: Vector2::repeat(1.0),
+            upper: Vector2::repeat(-1.0),
+        };
+        assert!(matches!(
+            Tracker::new(robot, table, bad),
+            Err(ConfigError::InvalidParameter)
+        ));
+    }
+
+    #[test]
+    fn bad_input_gives_an_error_and_a_safe_command_then_recovers() {
+        let robot = Planar2::<f64>::paper();
+        let bytes = table_bytes_in(&robot);
+        let table = Table::<f64, 2>::from_bytes(&bytes).unwrap();
+        let cfg = TrackerConfig::paper(Mode::Ptvc, 10.0, TorqueLimits::symmetric(40.0));
+        let mut tracker = Tracker::new(robot, table, cfg).unwrap();
+        let good = Measurement {
+            q: Vector2::new(0.3, 1.2),
+            qd: Vector2::zeros(),
+        };
+        for _ in 0..100 {
+            tracker.tick(&good, 1e-3).unwrap();
+        }
+        let sigma = tracker.sigma();
+        for (m, dt, fault) in [
+            (
+                Measurement {
+                    q: Vector2::new(f64::NAN, 1.2),
+                    qd: Vector2::zeros(),
+                },
+                1e-3,
+                TickFault::NonFiniteMeasurement,
+            ),
+            (
+                Measurement {
+                    q: good.q,
+                    qd: Vector2::new(0.0, f64::INFINITY),
+                },
+                1e-3,
+                TickFault::NonFiniteMeasurement,
+            ),
+            (good, 0.0, TickFault::BadTimeStep),
+            (good, f64::NAN, TickFault::BadTimeStep),
+        ] {
+            let e = tracker.tick(&m, dt).unwrap_err();
+            assert_eq!(e.fault, fault);
+            assert!(e
+                .safe
+                .torque
+                .iter()
+                .all(|t| t.is_finite() && t.abs() <= 40.0));
+            assert!(
+                (e.safe.torque - robot.gravity(&good.q)).amax() < 1e-9,
+                "gravity compensation at rest"
+            );
+            assert_eq!(tracker.sigma(), sigma, "σ held");
+            assert_eq!(tracker.sigma_dot(), 0.0);
+        }
+        let again = tracker.tick(&good, 1e-3).unwrap();
+        assert_eq!(again.status, Status::Tracking);
+        for _ in 0..100 {
+            tracker.tick(&good, 1e-3).unwrap();
+        }
+        assert!(tracker.sigma() > sigma, "tracking resumes");
+    }
+
+    proptest! {
+        #[test]
+        fn torque_is_always_finite_and_inside_the_limits(
+            q in prop::array::uniform2(-1e3..1e3f64), qd in prop::array::uniform2(-1e3..1e3f64),
+            kperp in 0.0..1e3f64, stall in 0.0..100.0f64, slope in 0.0..20.0f64, ticks in 1usize..50,
+            mode in prop::sample::select(std::vec![Mode::Ptvc, Mode::Pvc, Mode::TrajectoryTracking]),
+        ) {
+            let robot = Planar2::<f64>::paper();
+            let bytes = table_bytes_in(&robot);
+            let table = Table::<f64, 2>::from_bytes(&bytes).unwrap();
+            let limits = TorqueLimits::BackEmf { stall: Vector2::repeat(stall), slope: Vector2::repeat(slope) };
+            let mut tracker = Tracker::new(robot, table, TrackerConfig::paper(mode, kperp, limits)).unwrap();
+            let m = Measurement { q: Vector2::from(q), qd: Vector2::from(qd) };
+            let (lo, hi) = limits.at(&m.qd);
+            for _ in 0..ticks {
+                let cmd = tracker.tick(&m, 1e-3).unwrap();
+                for i in 0..2 {
+                    prop_assert!(cmd.torque[i].is_finite() && cmd.torque[i] >= lo[i] && cmd.torque[i] <= hi[i]);
+                }
+                prop_assert!(tracker.sigma().is_finite() && tracker.sigma_dot() >= 0.0 && tracker.gamma() > 0.0);
+            }
+        }
+    }
+}
