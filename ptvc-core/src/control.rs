@@ -12,6 +12,7 @@
 //! All are allocation-free, panic-free, and do a fixed amount of work for a given N.
 
 use crate::frame::NaturalFrame;
+use crate::linalg::{cholesky, cholesky_solve};
 use crate::robot::{Dynamics, JointVector, PositionJacobian};
 use crate::scalar::Real;
 use nalgebra::{SMatrix, SVector, Vector3};
@@ -40,12 +41,25 @@ pub struct Parametrisation<T: Real, const N: usize> {
     pub beta1: JointVector<T, N>,
     /// β2 = M̂(q)(f″σ̇² + K_v(q̇_r − q̇) + K_p(q_r − q)) + Ĉq̇ + D̂q̇ + Ĝ.
     pub beta2: JointVector<T, N>,
+    /// The feedback part of β2: M̂(q)(K_v(q̇_r − q̇) + K_p(q_r − q)), which carries the
+    /// transversal correction q̇_r,⊥ through q̇_r.
+    pub feedback: JointVector<T, N>,
 }
 
 impl<T: Real, const N: usize> Parametrisation<T, N> {
     /// The torque (46) for a path acceleration σ̈.
     pub fn torque(&self, sigma_ddot: T) -> JointVector<T, N> {
         self.beta1 * sigma_ddot + self.beta2
+    }
+
+    /// The same law with its feedback part scaled by λ: β1σ̈ + (β2 − feedback) + λ·feedback.
+    pub fn with_feedback_scale(&self, lambda: T) -> Self {
+        let feedback = self.feedback * lambda;
+        Parametrisation {
+            beta1: self.beta1,
+            beta2: self.beta2 - self.feedback + feedback,
+            feedback,
+        }
     }
 }
 
@@ -65,9 +79,13 @@ pub fn parametrise<T: Real, const N: usize>(
     kv: &JointVector<T, N>,
 ) -> Parametrisation<T, N> {
     let beta1 = model.mass * df;
-    let qdd_rest = ddf * (sigma_dot * sigma_dot);
-    let beta2 = computed_torque(model, q, qd, q_r, qd_r, &qdd_rest, kp, kv);
-    Parametrisation { beta1, beta2 }
+    let feedback = model.mass * (kv.component_mul(&(qd_r - qd)) + kp.component_mul(&(q_r - q)));
+    let beta2 = model.mass * (ddf * (sigma_dot * sigma_dot)) + feedback + model.bias;
+    Parametrisation {
+        beta1,
+        beta2,
+        feedback,
+    }
 }
 
 /// Bounds σ̈_min ≤ σ̈ ≤ σ̈_max of (47), with the joints that set them.
@@ -196,6 +214,83 @@ pub fn least_violation<T: Real, const N: usize>(
     best
 }
 
+/// The largest feedback scale λ ∈ [0, 1] for which (47), written for the law with its
+/// feedback scaled by λ ([`Parametrisation::with_feedback_scale`]), admits some σ̈ ≤ `cap`;
+/// `None` when even the feedforward alone (λ = 0) admits none.
+///
+/// This is the rule for the two ways in which (47)–(50) break down under model errors:
+/// empty bounds (σ̈_min > σ̈_max), and a lower bound that forces the path to accelerate
+/// although σ̇ is already above the scaled nominal γṡ(σ) and the velocity feedback asks it to
+/// slow down (σ̈_min > u_r). The latter happens where the time-optimal plan runs along the
+/// maximum-velocity curve: slightly above it, following σ̈_min runs away, since a faster σ̇
+/// raises f″σ̇² and with it σ̈_min. Rather than clipping each joint's torque on its own —
+/// which turns the correction the feedback asks for, and with it the transversal term of
+/// (41)–(42), into some other direction — the whole feedback is shrunk until the torque fits
+/// the limits, so the correction keeps its direction at the largest size the actuators
+/// allow. Exact: each pair of joints (i, j), and each joint against the cap, gives one linear
+/// condition on λ. O(N²) work.
+pub fn feasible_feedback_scale<T: Real, const N: usize>(
+    p: &Parametrisation<T, N>,
+    lower: &JointVector<T, N>,
+    upper: &JointVector<T, N>,
+    cap: T,
+) -> Option<T> {
+    let floor = beta1_floor(&p.beta1);
+    let ff = p.beta2 - p.feedback;
+    let (mut lam_lo, mut lam_hi) = (T::zero(), T::one());
+    // Joint i admits σ̈ ∈ [lo_i + lo_slope_i λ, hi_i + hi_slope_i λ] (or constrains λ alone).
+    let line = |i: usize| -> Option<(T, T, T, T)> {
+        let b1 = p.beta1[i];
+        if b1.abs() <= floor {
+            return None;
+        }
+        let at_min = (lower[i] - ff[i]) / b1;
+        let at_max = (upper[i] - ff[i]) / b1;
+        let slope = -p.feedback[i] / b1;
+        Some(if b1 > T::zero() {
+            (at_min, slope, at_max, slope)
+        } else {
+            (at_max, slope, at_min, slope)
+        })
+    };
+    let mut restrict = |offset: T, slope: T| -> bool {
+        // offset + slope·λ ≤ 0
+        if slope > T::zero() {
+            lam_hi = lam_hi.min(-offset / slope);
+        } else if slope < T::zero() {
+            lam_lo = lam_lo.max(-offset / slope);
+        } else if offset > T::zero() {
+            return false;
+        }
+        true
+    };
+    for i in 0..N {
+        match line(i) {
+            None => {
+                // τ_i = ff_i + λ fb_i must lie in [lower_i, upper_i] by itself.
+                if !(restrict(ff[i] - upper[i], p.feedback[i])
+                    && restrict(lower[i] - ff[i], -p.feedback[i]))
+                {
+                    return None;
+                }
+            }
+            Some((lo_i, lo_slope, _, _)) => {
+                if !restrict(lo_i - cap, lo_slope) {
+                    return None;
+                }
+                for j in 0..N {
+                    if let Some((_, _, hi_j, hi_slope)) = line(j) {
+                        if !restrict(lo_i - hi_j, lo_slope - hi_slope) {
+                            return None;
+                        }
+                    }
+                }
+            }
+        }
+    }
+    (lam_lo <= lam_hi).then_some(lam_hi)
+}
+
 /// Saturation Ξ(u, lo, hi) of (50). Uses `max`/`min`, never panics (a NaN bound is ignored).
 pub fn saturate<T: Real>(u: T, lo: T, hi: T) -> T {
     u.max(lo).min(hi)
@@ -204,6 +299,23 @@ pub fn saturate<T: Real>(u: T, lo: T, hi: T) -> T {
 /// Path-velocity feedback ψ (49): ξ_fb/2 (γ² ṡ(σ)² − σ̇²).
 pub fn velocity_feedback<T: Real>(gamma: T, s_dot: T, sigma_dot: T, xi_fb: T) -> T {
     xi_fb * T::of(0.5) * (gamma * gamma * s_dot * s_dot - sigma_dot * sigma_dot)
+}
+
+/// The desired path acceleration u_r = ψ + ρ s̈(σ) of Section 5.6.2, with ρ = γ² as in the
+/// paper except while the plan brakes (s̈ < 0) and the path is slower than the scaled nominal
+/// (σ̇ < γṡ): then ρ = (σ̇/ṡ)², the braking of the nominal profile scaled through the current
+/// state. This is continuous at σ̇ = γṡ and changes nothing on the nominal, but it removes a
+/// stall of the plain law: at rest on a braking interval u_r = ψ + γ²s̈ is negative as soon
+/// as b(σ) < 2|s̈|/ξ_fb, and σ would stop short of s_f for ever.
+pub fn desired_acceleration<T: Real>(gamma: T, s_dot: T, s_ddot: T, sigma_dot: T, xi_fb: T) -> T {
+    let scaled = gamma * s_dot;
+    let rho = if s_ddot < T::zero() && sigma_dot < scaled && s_dot > T::zero() {
+        let ratio = sigma_dot / s_dot;
+        ratio * ratio
+    } else {
+        gamma * gamma
+    };
+    velocity_feedback(gamma, s_dot, sigma_dot, xi_fb) + rho * s_ddot
 }
 
 /// Rate of the trajectory scaling γ (48): ξ_sc σ̇ (σ̇/ṡ(σ) − γ) while σ̈ is saturated and
@@ -229,57 +341,6 @@ pub struct TransversalGains<T: Real, const N: usize> {
     pub dls_threshold: T,
     /// Largest damping λ of the damped least-squares inverse, reached at a singularity (m).
     pub dls_damping: T,
-}
-
-/// Cholesky factor L (A = L Lᵀ) of a symmetric matrix and det A = Π L_ii²; `None` when A is
-/// not positive definite (a pivot ≤ 0). O(N³) fixed work, no panics.
-fn cholesky<T: Real, const N: usize>(a: &SMatrix<T, N, N>) -> Option<(SMatrix<T, N, N>, T)> {
-    let mut l = SMatrix::<T, N, N>::zeros();
-    let mut det = T::one();
-    for j in 0..N {
-        let mut d = *a.get((j, j))?;
-        for k in 0..j {
-            let ljk = *l.get((j, k))?;
-            d -= ljk * ljk;
-        }
-        if !(d > T::zero()) {
-            return None;
-        }
-        det *= d;
-        let ljj = d.sqrt();
-        *l.get_mut((j, j))? = ljj;
-        for i in j + 1..N {
-            let mut v = *a.get((i, j))?;
-            for k in 0..j {
-                v -= *l.get((i, k))? * *l.get((j, k))?;
-            }
-            *l.get_mut((i, j))? = v / ljj;
-        }
-    }
-    Some((l, det))
-}
-
-/// Solves L Lᵀ x = b by forward and back substitution. No panics.
-fn cholesky_solve<T: Real, const N: usize>(
-    l: &SMatrix<T, N, N>,
-    b: &SVector<T, N>,
-) -> SVector<T, N> {
-    let mut y = *b;
-    for i in 0..N {
-        let mut v = y[i];
-        for k in 0..i {
-            v -= l.get((i, k)).copied().unwrap_or(T::zero()) * y[k];
-        }
-        y[i] = v / l.get((i, i)).copied().unwrap_or(T::one());
-    }
-    for i in (0..N).rev() {
-        let mut v = y[i];
-        for k in i + 1..N {
-            v -= l.get((k, i)).copied().unwrap_or(T::zero()) * y[k];
-        }
-        y[i] = v / l.get((i, i)).copied().unwrap_or(T::one());
-    }
-    y
 }
 
 /// (G + λ²I)⁻¹ r for a Gram matrix G (JᵀJ or JJᵀ), with λ² = λ_max²(1 − (w/w₀)²) below the
@@ -401,7 +462,7 @@ mod tests {
             b1 in prop::array::uniform3(-5.0..5.0f64), b2 in prop::array::uniform3(-30.0..30.0f64),
             t in 0.0..1.0f64,
         ) {
-            let p = Parametrisation { beta1: V3::from(b1), beta2: V3::from(b2) };
+            let p = Parametrisation { beta1: V3::from(b1), beta2: V3::from(b2), feedback: V3::zeros() };
             let (lo, hi) = (V3::repeat(-40.0), V3::new(40.0, 35.0, 45.0));
             let b = acceleration_bounds(&p, &lo, &hi);
             if !b.is_empty() && b.lower.abs() < 1e20 && b.upper.abs() < 1e20 {
@@ -417,7 +478,7 @@ mod tests {
         fn least_violation_is_the_minimax(
             b1 in prop::array::uniform3(-5.0..5.0f64), b2 in prop::array::uniform3(-80.0..80.0f64),
         ) {
-            let p = Parametrisation { beta1: V3::from(b1), beta2: V3::from(b2) };
+            let p = Parametrisation { beta1: V3::from(b1), beta2: V3::from(b2), feedback: V3::zeros() };
             let (lo, hi) = (V3::repeat(-40.0), V3::repeat(40.0));
             let worst = |u: f64| {
                 let tau = p.torque(u);

@@ -17,6 +17,7 @@
 //! | [`sample`] | quintic Hermite sampling of the table at σ, with an O(1) cursor |
 //! | [`control`] | the law, one function per equation: (36), (41)–(50) |
 //! | [`limits`] | torque limits, constant or velocity dependent (Section 7.2) |
+//! | [`linalg`] | fixed-work Cholesky for the small SPD systems |
 //! | [`tracker`] | the tick: measurement in, torque out (Figure 2) |
 //! | [`scalar`] | the [`Real`] scalar trait (f32 / f64 and their byte encoding) |
 //!
@@ -76,6 +77,7 @@
 pub mod control;
 pub mod frame;
 pub mod limits;
+pub mod linalg;
 pub mod robot;
 pub mod sample;
 pub mod scalar;

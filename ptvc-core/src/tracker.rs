@@ -7,12 +7,13 @@
 //! σ and σ̇ over the tick.
 
 use crate::control::{
-    acceleration_bounds, least_violation, parametrise, saturate, scaling_rate,
-    transversal_velocity, velocity_feedback, AccelerationBounds, TransversalGains,
+    acceleration_bounds, desired_acceleration, feasible_feedback_scale, least_violation,
+    parametrise, saturate, scaling_rate, transversal_velocity, AccelerationBounds,
+    TransversalGains,
 };
 use crate::limits::TorqueLimits;
 use crate::robot::{JointVector, Robot};
-use crate::sample::Cursor;
+use crate::sample::{Cursor, PathSample};
 use crate::scalar::Real;
 use crate::table::Table;
 use core::fmt;
@@ -64,6 +65,23 @@ pub struct TrackerConfig<T: Real, const N: usize> {
     pub gamma_min: T,
     /// σ within this distance of s_f counts as the end (m).
     pub end_tolerance: T,
+    /// What to do when the σ̈ bounds (47) are empty.
+    pub empty_bounds: EmptyBoundsRule,
+    /// Above the scaled nominal, never let (47) force the path to speed up against ψ; shrink
+    /// the feedback instead (see [`feasible_feedback_scale`]).
+    pub trap_guard: bool,
+}
+
+/// The rule for ticks whose σ̈ bounds (47) are empty (σ̈_min > σ̈_max).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum EmptyBoundsRule {
+    /// σ̈ minimising the worst torque violation, then every joint's torque clipped on its own
+    /// (the plain rule; [`least_violation`]).
+    LeastViolation,
+    /// Shrink the whole feedback until the torque fits ([`feasible_feedback_scale`]), so
+    /// that the correction keeps its direction.
+    ScaleFeedback,
 }
 
 impl<T: Real, const N: usize> TrackerConfig<T, N> {
@@ -86,6 +104,8 @@ impl<T: Real, const N: usize> TrackerConfig<T, N> {
             limits,
             gamma_min: T::of(0.05),
             end_tolerance: T::of(1e-6),
+            empty_bounds: EmptyBoundsRule::ScaleFeedback,
+            trap_guard: true,
         }
     }
 }
@@ -120,8 +140,14 @@ pub struct Diagnostics<T: Real, const N: usize> {
     pub torque_clipped: bool,
     /// q̇_r,⊥ of (41)/(42) (zero unless PTVC).
     pub transversal: JointVector<T, N>,
+    /// Scale λ ∈ [0, 1] applied to the feedback part of the law this tick (1 unless the
+    /// bounds were empty or forced the path to speed up; see
+    /// [`feasible_feedback_scale`](crate::control::feasible_feedback_scale)).
+    pub feedback_scale: T,
     /// Ticks so far whose (47) bounds were empty.
     pub empty_bound_ticks: u32,
+    /// Ticks so far whose feedback was scaled down.
+    pub feedback_scaled_ticks: u32,
 }
 
 /// The torque to apply this tick.
@@ -214,6 +240,7 @@ pub struct Tracker<'a, T: Real, R: Robot<T, N>, const N: usize> {
     finished: bool,
     last_good: Measurement<T, N>,
     empty_bound_ticks: u32,
+    feedback_scaled_ticks: u32,
     _scalar: PhantomData<T>,
 }
 
@@ -269,6 +296,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
                 qd: JointVector::zeros(),
             },
             empty_bound_ticks: 0,
+            feedback_scaled_ticks: 0,
             _scalar: PhantomData,
         })
     }
@@ -329,20 +357,9 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         let model = self.robot.dynamics(&m.q, &m.qd);
 
         // References (43)–(45), with the transversal term (41)/(42) in PTVC.
-        let transversal = if cfg.mode == Mode::Ptvc {
-            let x = self.robot.tool_position(&m.q);
-            let jac = self.robot.position_jacobian(&m.q);
-            let x_r = if path.frame.curvature < cfg.transversal.kappa_low {
-                self.robot.tool_position(&path.f)
-            } else {
-                path.anchor
-            };
-            transversal_velocity(&x, &jac, &path.frame, &path.anchor, &x_r, &cfg.transversal)
-        } else {
-            JointVector::zeros()
-        };
+        let transversal = self.transversal_term(m, &path);
         let qd_r = path.df * self.sigma_dot + transversal;
-        let law = parametrise(
+        let mut law = parametrise(
             &model,
             &path.df,
             &path.ddf,
@@ -358,16 +375,53 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         // σ̈ from (47)–(50).
         let bounds = acceleration_bounds(&law, &lower, &upper);
         let mut bounds_empty = false;
+        let mut feedback_scale = T::one();
+        let unbounded = T::max_value().unwrap_or(T::of(1e30));
         let (sigma_ddot, saturated) = match cfg.mode {
             Mode::TrajectoryTracking => (path.s_ddot, false),
             Mode::Ptvc | Mode::Pvc => {
-                let g2 = self.gamma * self.gamma;
-                let u_r = velocity_feedback(self.gamma, path.s_dot, self.sigma_dot, cfg.xi_fb)
-                    + g2 * path.s_ddot;
-                if bounds.is_empty() {
-                    bounds_empty = true;
+                // (49) with the nominal s̈ of Section 5.6.2.
+                let u_r = desired_acceleration(
+                    self.gamma,
+                    path.s_dot,
+                    path.s_ddot,
+                    self.sigma_dot,
+                    cfg.xi_fb,
+                );
+                // Above the scaled nominal the path must slow down at least as ψ asks (the
+                // trap guard); below it, a forced acceleration only catches up and is allowed.
+                let too_fast = self.sigma_dot > self.gamma * path.s_dot;
+                let cap = if cfg.trap_guard && too_fast {
+                    u_r
+                } else {
+                    unbounded
+                };
+                bounds_empty = bounds.is_empty();
+                let trapped = !bounds_empty && bounds.lower > cap;
+                if bounds_empty {
                     self.empty_bound_ticks = self.empty_bound_ticks.saturating_add(1);
-                    (least_violation(&law, &lower, &upper), true)
+                }
+                if trapped || (bounds_empty && cfg.empty_bounds == EmptyBoundsRule::ScaleFeedback) {
+                    self.feedback_scaled_ticks = self.feedback_scaled_ticks.saturating_add(1);
+                    match feasible_feedback_scale(&law, &lower, &upper, cap) {
+                        Some(lambda) => {
+                            feedback_scale = lambda;
+                            law = law.with_feedback_scale(lambda);
+                            let b = acceleration_bounds(&law, &lower, &upper);
+                            let hi = b.upper.min(cap).max(b.lower.min(cap));
+                            (saturate(u_r, b.lower.min(hi), hi), true)
+                        }
+                        None => {
+                            // Even the feedforward does not fit: no feedback, the σ̈ of least
+                            // violation, never faster than the cap; τ is clipped below.
+                            feedback_scale = T::zero();
+                            law = law.with_feedback_scale(T::zero());
+                            (least_violation(&law, &lower, &upper).min(cap), true)
+                        }
+                    }
+                } else if bounds_empty {
+                    // The plain rule: least worst violation, every joint clipped on its own.
+                    (least_violation(&law, &lower, &upper).min(cap), true)
                 } else {
                     let s = saturate(u_r, bounds.lower, bounds.upper);
                     (s, s != u_r)
@@ -391,7 +445,9 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
             bounds_empty,
             torque_clipped,
             transversal,
+            feedback_scale,
             empty_bound_ticks: self.empty_bound_ticks,
+            feedback_scaled_ticks: self.feedback_scaled_ticks,
         };
         let status = self.advance(sigma_ddot, dt);
         Ok(Command {
@@ -399,6 +455,26 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
             status,
             diagnostics,
         })
+    }
+
+    /// q̇_r,⊥ of (41)/(42) at the measured state for the path sample (zero unless PTVC).
+    fn transversal_term(
+        &self,
+        m: &Measurement<T, N>,
+        path: &PathSample<T, N>,
+    ) -> JointVector<T, N> {
+        let gains = &self.config.transversal;
+        if self.config.mode != Mode::Ptvc {
+            return JointVector::zeros();
+        }
+        let x = self.robot.tool_position(&m.q);
+        let jac = self.robot.position_jacobian(&m.q);
+        let x_r = if path.frame.curvature < gains.kappa_low {
+            self.robot.tool_position(&path.f)
+        } else {
+            path.anchor
+        };
+        transversal_velocity(&x, &jac, &path.frame, &path.anchor, &x_r, gains)
     }
 
     fn advance(&mut self, sigma_ddot: T, dt: T) -> Status {
@@ -425,12 +501,16 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         lower: &JointVector<T, N>,
         upper: &JointVector<T, N>,
     ) -> Command<T, N> {
-        let end = self.table.row(self.table.rows() - 1).map_or(m.q, |r| r.f);
+        let s_f = self.table.path_length();
+        let end = self.cursor.sample(&self.table, s_f);
+        let q_end = end.map_or(m.q, |p| p.f);
+        // PTVC keeps steering back across the path while it holds the end point.
+        let qd_r = end.map_or(JointVector::zeros(), |p| self.transversal_term(m, &p));
         let model = self.robot.dynamics(&m.q, &m.qd);
         let zero = JointVector::zeros();
         let cfg = &self.config;
         let tau = crate::control::computed_torque(
-            &model, &m.q, &m.qd, &end, &zero, &zero, &cfg.kp, &cfg.kv,
+            &model, &m.q, &m.qd, &q_end, &qd_r, &zero, &cfg.kp, &cfg.kv,
         );
         let (torque, torque_clipped) = clip(&tau, lower, upper);
         Command {
@@ -456,7 +536,9 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
             bounds_empty: false,
             torque_clipped,
             transversal: JointVector::zeros(),
+            feedback_scale: T::one(),
             empty_bound_ticks: self.empty_bound_ticks,
+            feedback_scaled_ticks: self.feedback_scaled_ticks,
         }
     }
 

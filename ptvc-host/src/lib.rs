@@ -1,1 +1,50 @@
+//! # ptvc-host
+//!
+//! The host side of PTVC: scenario files, Cartesian path geometry, inverse kinematics, the
+//! convex time-optimal planner (Clarabel), the table writer, the simulations and plots, and the
+//! `ptvc` command line.
+//!
+//! | module | concept |
+//! |---|---|
+//! | [`scenario`] | TOML scenario files |
+//! | [`geometry`] | lines and arcs in 3D, natural coordinates, distance to the curve |
+//! | [`arm`] | robots from scenarios, closed-form IK, differential IK |
+//! | [`joint_path`] | f(s), f′, f″ along a Cartesian path; the planning grid |
+//! | [`planner`] | the SOCP of (32)–(34) |
+//! | [`pipeline`] | scenario → plan → table |
+//! | [`experiment`] | simulated runs of PTVC, PVC and trajectory tracking, and their measures |
+//! | [`plots`] | the paper's figures as PNG and SVG |
+//! | [`cli`] | the `ptvc` command |
 
+pub mod arm;
+pub mod cli;
+pub mod experiment;
+pub mod geometry;
+pub mod joint_path;
+pub mod pipeline;
+pub mod planner;
+pub mod plots;
+pub mod scenario;
+
+/// Errors of the host. The CLI prints them as one line and exits with status 2.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// A bad file, argument or scenario value.
+    #[error("{0}")]
+    Input(String),
+    /// The path cannot be planned (unreachable, singular, …).
+    #[error("{0}")]
+    Plan(String),
+    /// The optimisation failed.
+    #[error(transparent)]
+    Planner(#[from] planner::PlanError),
+    /// A table was refused.
+    #[error("{0}")]
+    Table(String),
+    /// Reading or writing files.
+    #[error("{0}")]
+    Io(String),
+}
+
+/// Result with the host's error.
+pub type Result<T> = std::result::Result<T, Error>;

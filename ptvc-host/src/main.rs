@@ -1,1 +1,5 @@
-fn main() {}
+//! The `ptvc` command: plan, inspect, simulate, compare, demo, dynamics.
+
+fn main() {
+    std::process::exit(ptvc_host::cli::main());
+}

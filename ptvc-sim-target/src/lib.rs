@@ -1,1 +1,13 @@
+//! # ptvc-sim-target
+//!
+//! The simulated PTVC board: a firmware-shaped control loop ([`board`]) over small
+//! sensor/actuator traits with embedded-hal 1.0 adapters and fixed-point I/O ([`io`]), driving
+//! a software robot whose true masses and limits differ from the controller's model
+//! ([`plant`]). The table comes in as bytes, as from flash; the core runs in f32 or f64.
 
+pub mod board;
+pub mod io;
+pub mod plant;
+
+pub use board::{Board, TickRecord};
+pub use plant::Plant;

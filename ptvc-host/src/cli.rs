@@ -1,0 +1,532 @@
+//! The `ptvc` command line. Every command has `--help`; bad input prints one line on stderr
+//! and exits with status 2.
+
+use crate::arm::{anthropomorphic3, planar2, Arm};
+use crate::experiment::{self, Controller, RunOptions};
+use crate::pipeline::{self, DENSE_POINTS};
+use crate::scenario::{RobotKind, ScalarKind, Scenario};
+use crate::{Error, Result};
+use clap::{Parser, Subcommand};
+use nalgebra::SVector;
+use ptvc_core::robot::Robot;
+use ptvc_core::table::Table;
+use ptvc_core::Real;
+use serde_json::json;
+use std::path::{Path, PathBuf};
+
+/// Path-tracking velocity control: plan time-optimal tables, inspect them, and simulate PTVC
+/// against PVC and trajectory tracking on the paper's robots.
+#[derive(Parser, Debug)]
+#[command(name = "ptvc", version, about, long_about = None)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Plan the time-optimal speed profile of a scenario and write its table.
+    Plan {
+        /// Scenario file (TOML).
+        scenario: PathBuf,
+        /// Write the table here.
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+        /// Grid intervals (default: the scenario's).
+        #[arg(long)]
+        grid: Option<usize>,
+        /// Scalar type of the table.
+        #[arg(long, value_enum, default_value = "f32")]
+        scalar: ScalarArg,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Validate a table and summarise it, or export its rows as CSV.
+    Inspect {
+        /// Table file.
+        table: PathBuf,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+        /// Write the rows as CSV here.
+        #[arg(long)]
+        csv: Option<PathBuf>,
+    },
+    /// Print τ, M, C q̇, G, the tool position and its Jacobian for one state of a scenario's robot.
+    Dynamics {
+        /// Scenario file (TOML).
+        scenario: PathBuf,
+        /// Joint positions, comma separated (rad).
+        #[arg(
+            long,
+            value_delimiter = ',',
+            allow_hyphen_values = true,
+            required = true
+        )]
+        q: Vec<f64>,
+        /// Joint velocities (rad/s).
+        #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+        qd: Option<Vec<f64>>,
+        /// Joint accelerations (rad/s²).
+        #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+        qdd: Option<Vec<f64>>,
+        /// Use the true robot (the scenario's model errors) instead of the model.
+        #[arg(long)]
+        true_model: bool,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Simulate one controller on a scenario.
+    Simulate {
+        /// Scenario file (TOML).
+        scenario: PathBuf,
+        /// Controller.
+        #[arg(long, value_enum, default_value = "ptvc")]
+        controller: Controller,
+        /// Track this table instead of planning one.
+        #[arg(long)]
+        table: Option<PathBuf>,
+        /// Scalar of the core (default: the scenario's).
+        #[arg(long, value_enum)]
+        scalar: Option<ScalarArg>,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+        /// Write the per-tick log as CSV here.
+        #[arg(long)]
+        log: Option<PathBuf>,
+    },
+    /// Run PTVC, PVC and trajectory tracking on a scenario; write a summary and the plots.
+    Compare {
+        /// Scenario file (TOML).
+        scenario: PathBuf,
+        /// Output folder.
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// The main job: the paper's three scenarios, all controllers, summary and plots.
+    Demo {
+        /// Output folder.
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+        /// Print JSON instead of the table.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+/// Scalar choice on the command line.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum ScalarArg {
+    /// f32.
+    F32,
+    /// f64.
+    F64,
+}
+
+impl From<ScalarArg> for ScalarKind {
+    fn from(s: ScalarArg) -> Self {
+        match s {
+            ScalarArg::F32 => ScalarKind::F32,
+            ScalarArg::F64 => ScalarKind::F64,
+        }
+    }
+}
+
+/// Runs `f` with the scenario's nominal robot, whatever its joint count.
+macro_rules! with_arm {
+    ($scenario:expr, $arm:ident => $body:expr) => {
+        match $scenario.robot.kind {
+            RobotKind::Planar2 => {
+                let $arm = planar2(&$scenario.robot)?;
+                $body
+            }
+            RobotKind::Anthropomorphic3 => {
+                let $arm = anthropomorphic3(&$scenario.robot)?;
+                $body
+            }
+        }
+    };
+}
+
+/// Entry point; returns the process exit status.
+pub fn main() -> i32 {
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(()) => 0,
+        Err(e) => {
+            eprintln!("error: {e}");
+            2
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Plan {
+            scenario,
+            output,
+            grid,
+            scalar,
+            json,
+        } => plan_cmd(&scenario, output.as_deref(), grid, scalar.into(), json),
+        Command::Inspect { table, json, csv } => inspect_cmd(&table, json, csv.as_deref()),
+        Command::Dynamics {
+            scenario,
+            q,
+            qd,
+            qdd,
+            true_model,
+            json,
+        } => dynamics_cmd(&scenario, &q, qd, qdd, true_model, json),
+        Command::Simulate {
+            scenario,
+            controller,
+            table,
+            scalar,
+            json,
+            log,
+        } => simulate_cmd(
+            &scenario,
+            controller,
+            table.as_deref(),
+            scalar.map(Into::into),
+            json,
+            log.as_deref(),
+        ),
+        Command::Compare {
+            scenario,
+            out,
+            json,
+        } => {
+            let sc = Scenario::load(&scenario)?;
+            let report = crate::plots::compare(&sc, &out, None)?;
+            if json {
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&report.summaries)
+                        .map_err(|e| Error::Io(e.to_string()))?
+                );
+            } else {
+                print!("{}", report.markdown);
+                println!("plots and summary written to {}", out.display());
+            }
+            Ok(())
+        }
+        Command::Demo { out, json } => crate::plots::demo(&out, json),
+    }
+}
+
+fn write_file(path: &Path, bytes: &[u8]) -> Result<()> {
+    std::fs::write(path, bytes).map_err(|e| Error::Io(format!("{}: {e}", path.display())))
+}
+
+fn plan_cmd(
+    path: &Path,
+    output: Option<&Path>,
+    grid: Option<usize>,
+    scalar: ScalarKind,
+    json: bool,
+) -> Result<()> {
+    let sc = Scenario::load(path)?;
+    with_arm!(sc, arm => {
+        let planned = pipeline::plan(&sc, arm, grid)?;
+        let bytes = match scalar {
+            ScalarKind::F32 => planned.table::<f32>(arm.fingerprint())?,
+            ScalarKind::F64 => planned.table::<f64>(arm.fingerprint())?,
+        };
+        if let Some(o) = output {
+            write_file(o, &bytes)?;
+        }
+        let p = &planned.plan;
+        let peak_joint_speed: Vec<f64> = (0..sc.joints())
+            .map(|i| planned.samples.iter().zip(&p.b).map(|(x, b)| (x.df[i] * b.max(0.0).sqrt()).abs()).fold(0.0, f64::max))
+            .collect();
+        let static_ratio = planned
+            .samples
+            .iter()
+            .map(|x| {
+                let g = arm.gravity(&x.q);
+                (0..sc.joints()).map(|i| g[i].abs() / planned.limits.upper[i]).fold(0.0, f64::max)
+            })
+            .fold(0.0, f64::max);
+        if json {
+            let v = json!({
+                "scenario": sc.name,
+                "peak_gravity_torque_ratio": static_ratio,
+                "planned_time_s": p.time,
+                "grid_points": p.s.len(),
+                "solve_time_ms": p.solve_seconds * 1e3,
+                "iterations": p.iterations,
+                "status": p.status,
+                "max_dense_torque_ratio": planned.dense_torque_ratio,
+                "peak_joint_speed_rad_s": peak_joint_speed,
+                "dense_points_per_interval": DENSE_POINTS,
+                "refinements": planned.refinements,
+                "variables": p.variables,
+                "constraints": p.constraints,
+                "path_length_m": planned.path.path.length(),
+                "table_bytes": bytes.len(),
+                "fingerprint": format!("{:#010x}", arm.fingerprint()),
+                "table": output.map(|o| o.display().to_string()),
+            });
+            println!("{v:#}");
+        } else {
+            println!(
+                "{}: planned time T = {:.4} s over s_f = {:.4} m ({} grid points, {} iterations, {:.1} ms, {}; worst dense |τ|/limit = {:.4})",
+                sc.name,
+                p.time,
+                planned.path.path.length(),
+                p.s.len(),
+                p.iterations,
+                p.solve_seconds * 1e3,
+                p.status,
+                planned.dense_torque_ratio
+            );
+            if let Some(o) = output {
+                println!("table written to {} ({} bytes)", o.display(), bytes.len());
+            }
+        }
+        Ok(())
+    })
+}
+
+fn inspect_cmd(path: &Path, json: bool, csv: Option<&Path>) -> Result<()> {
+    let bytes = std::fs::read(path).map_err(|e| Error::Io(format!("{}: {e}", path.display())))?;
+    let fail = |e: ptvc_core::table::TableError| Error::Table(format!("{}: {e}", path.display()));
+    let (scalar, joints) = (
+        bytes.get(6).copied().unwrap_or(0),
+        bytes.get(7).copied().unwrap_or(0),
+    );
+    let summary = match (scalar, joints) {
+        (4, 2) => inspect_as::<f32, 2>(&bytes, csv).map_err(|e| e.map_table(fail))?,
+        (8, 2) => inspect_as::<f64, 2>(&bytes, csv).map_err(|e| e.map_table(fail))?,
+        (4, 3) => inspect_as::<f32, 3>(&bytes, csv).map_err(|e| e.map_table(fail))?,
+        (8, 3) => inspect_as::<f64, 3>(&bytes, csv).map_err(|e| e.map_table(fail))?,
+        _ => {
+            // Let the validator say precisely what is wrong.
+            let e = Table::<f32, 2>::from_bytes(&bytes)
+                .err()
+                .unwrap_or(ptvc_core::table::TableError::BadMagic);
+            return Err(fail(e));
+        }
+    };
+    if json {
+        println!("{summary:#}");
+    } else {
+        println!(
+            "{}: valid PTVC table, {} rows, {} joints, {}-byte scalars, s_f = {:.4} m, planned time {:.4} s, max ṡ {:.4} m/s, robot fingerprint {}",
+            path.display(),
+            summary["rows"],
+            summary["joints"],
+            summary["scalar_bytes"],
+            summary["path_length_m"].as_f64().unwrap_or(f64::NAN),
+            summary["planned_time_s"].as_f64().unwrap_or(f64::NAN),
+            summary["max_s_dot"].as_f64().unwrap_or(f64::NAN),
+            summary["fingerprint"].as_str().unwrap_or("?")
+        );
+        if let Some(c) = csv {
+            println!("rows written to {}", c.display());
+        }
+    }
+    Ok(())
+}
+
+enum InspectError {
+    Table(ptvc_core::table::TableError),
+    Other(Error),
+}
+
+impl InspectError {
+    fn map_table(self, f: impl FnOnce(ptvc_core::table::TableError) -> Error) -> Error {
+        match self {
+            InspectError::Table(t) => f(t),
+            InspectError::Other(e) => e,
+        }
+    }
+}
+
+fn inspect_as<T: Real, const N: usize>(
+    bytes: &[u8],
+    csv: Option<&Path>,
+) -> std::result::Result<serde_json::Value, InspectError> {
+    let table = Table::<T, N>::from_bytes(bytes).map_err(InspectError::Table)?;
+    let rows: Vec<_> = (0..table.rows()).filter_map(|k| table.row(k)).collect();
+    let max_s_dot = rows.iter().map(|r| r.b.to_f64().sqrt()).fold(0.0, f64::max);
+    if let Some(path) = csv {
+        let mut text = String::from("s,b,a");
+        for name in ["f", "df", "ddf"] {
+            for i in 0..N {
+                text += &format!(",{name}{}", i + 1);
+            }
+        }
+        text += ",px,py,pz,tx,ty,tz,nx,ny,nz,bx,by,bz,kappa\n";
+        for r in &rows {
+            let mut vals: Vec<f64> = vec![r.s.to_f64(), r.b.to_f64(), r.a.to_f64()];
+            vals.extend(
+                r.f.iter()
+                    .chain(r.df.iter())
+                    .chain(r.ddf.iter())
+                    .map(|x| x.to_f64()),
+            );
+            let fr = &r.frame;
+            vals.extend(
+                r.p.iter()
+                    .chain(fr.tangent.iter())
+                    .chain(fr.normal.iter())
+                    .chain(fr.binormal.iter())
+                    .map(|x| x.to_f64()),
+            );
+            vals.push(fr.curvature.to_f64());
+            text += &vals
+                .iter()
+                .map(|v| format!("{v}"))
+                .collect::<Vec<_>>()
+                .join(",");
+            text.push('\n');
+        }
+        write_file(path, text.as_bytes()).map_err(InspectError::Other)?;
+    }
+    Ok(json!({
+        "valid": true,
+        "rows": table.rows(),
+        "joints": N,
+        "scalar_bytes": T::BYTES,
+        "path_length_m": table.path_length().to_f64(),
+        "planned_time_s": experiment::table_time(&table),
+        "max_s_dot": max_s_dot,
+        "fingerprint": format!("{:#010x}", table.fingerprint()),
+    }))
+}
+
+fn dynamics_cmd(
+    path: &Path,
+    q: &[f64],
+    qd: Option<Vec<f64>>,
+    qdd: Option<Vec<f64>>,
+    true_model: bool,
+    json: bool,
+) -> Result<()> {
+    let sc = Scenario::load(path)?;
+    let n = sc.joints();
+    let zeros = vec![0.0; n];
+    let qd = qd.unwrap_or_else(|| zeros.clone());
+    let qdd = qdd.unwrap_or(zeros);
+    for (name, v) in [("--q", q), ("--qd", &qd[..]), ("--qdd", &qdd[..])] {
+        if v.len() != n {
+            return Err(Error::Input(format!(
+                "{name} needs {n} values for a {:?}, got {}",
+                sc.robot.kind,
+                v.len()
+            )));
+        }
+        if v.iter().any(|x| !x.is_finite()) {
+            return Err(Error::Input(format!(
+                "{name} has a value that is not finite"
+            )));
+        }
+    }
+    let value = with_arm!(sc, arm => {
+        let arm = if true_model { experiment::true_robot(&sc, &arm) } else { arm };
+        dynamics_json(&arm, q, &qd, &qdd)
+    });
+    if json {
+        println!("{value:#}");
+    } else {
+        for key in [
+            "tau",
+            "mass_matrix",
+            "coriolis_times_qd",
+            "gravity",
+            "position",
+            "jacobian_position",
+        ] {
+            println!("{key:>18}: {}", value[key]);
+        }
+    }
+    Ok(())
+}
+
+fn dynamics_json<A: Arm<N>, const N: usize>(
+    arm: &A,
+    q: &[f64],
+    qd: &[f64],
+    qdd: &[f64],
+) -> serde_json::Value {
+    let v = |x: &[f64]| SVector::<f64, N>::from_fn(|i, _| x[i]);
+    let (q, qd, qdd) = (v(q), v(qd), v(qdd));
+    let rows = |m: &dyn Fn(usize, usize) -> f64, r: usize, c: usize| -> Vec<Vec<f64>> {
+        (0..r).map(|i| (0..c).map(|j| m(i, j)).collect()).collect()
+    };
+    let mass = arm.mass_matrix(&q);
+    let jac = arm.position_jacobian(&q);
+    json!({
+        "q": q.as_slice(), "qd": qd.as_slice(), "qdd": qdd.as_slice(),
+        "tau": arm.inverse_dynamics(&q, &qd, &qdd).as_slice(),
+        "mass_matrix": rows(&|i, j| mass[(i, j)], N, N),
+        "coriolis_times_qd": (arm.coriolis_matrix(&q, &qd) * qd).as_slice(),
+        "gravity": arm.gravity(&q).as_slice(),
+        "position": arm.tool_position(&q).as_slice(),
+        "jacobian_position": rows(&|i, j| jac[(i, j)], 3, N),
+    })
+}
+
+fn simulate_cmd(
+    path: &Path,
+    controller: Controller,
+    table: Option<&Path>,
+    scalar: Option<ScalarKind>,
+    json: bool,
+    log: Option<&Path>,
+) -> Result<()> {
+    let sc = Scenario::load(path)?;
+    let table = match table {
+        Some(t) => Some(std::fs::read(t).map_err(|e| Error::Io(format!("{}: {e}", t.display())))?),
+        None => None,
+    };
+    let mut options = RunOptions { scalar, table };
+    if let Some(bytes) = &options.table {
+        // A table fixes the scalar: follow it unless told otherwise.
+        if options.scalar.is_none() {
+            options.scalar = match bytes.get(6) {
+                Some(8) => Some(ScalarKind::F64),
+                _ => Some(ScalarKind::F32),
+            };
+        }
+    }
+    let run = with_arm!(sc, arm => {
+        let prep = experiment::prepare(&sc, arm)?;
+        experiment::simulate(&prep, controller, &options)?
+    });
+    if let Some(l) = log {
+        crate::plots::write_log_csv(l, &run.log)?;
+    }
+    let s = &run.summary;
+    if json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(s).map_err(|e| Error::Io(e.to_string()))?
+        );
+    } else {
+        println!(
+            "{} {}: finished {}, traversal {:.3} s (T = {:.3} s, t*_true = {:.3} s), path error max {:.2} mm rms {:.2} mm, torque violations {}, empty-bound ticks {}, saturated {:.1}%",
+            s.scenario,
+            controller.label(),
+            s.finished,
+            s.traversal_time_s,
+            s.planned_time_s,
+            s.true_optimal_time_s,
+            s.max_path_error_m * 1e3,
+            s.rms_path_error_m * 1e3,
+            s.torque_violations,
+            s.clipped_ticks,
+            s.saturated_share * 100.0
+        );
+    }
+    Ok(())
+}

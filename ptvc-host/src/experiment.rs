@@ -1,0 +1,418 @@
+//! Simulated runs of the paper's experiments (Section 7) and their measures (DESIGN §7):
+//! the core ticks on the simulated board against the true robot, and every run is measured
+//! against the exact Cartesian curve.
+
+use crate::arm::Arm;
+use crate::geometry::CartesianPath;
+use crate::pipeline::{plan, Planned};
+use crate::planner::travel_time;
+use crate::scenario::{EmptyBounds, LimitLaw, ScalarKind, Scenario};
+use crate::{Error, Result};
+use nalgebra::SVector;
+use ptvc_core::control::TransversalGains;
+use ptvc_core::limits::TorqueLimits;
+use ptvc_core::robot::Robot;
+use ptvc_core::table::Table;
+use ptvc_core::tracker::{EmptyBoundsRule, Mode, Status, Tracker, TrackerConfig};
+use ptvc_core::Real;
+use ptvc_sim_target::io::{Encoders, IdealTorque, JointActuators, PwmTorque, SimDelay, SimPwm};
+use ptvc_sim_target::{Board, Plant};
+use serde::Serialize;
+use std::cell::RefCell;
+use std::rc::Rc;
+
+/// The controller of a run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Controller {
+    /// Path-tracking velocity control.
+    Ptvc,
+    /// Path-velocity control.
+    Pvc,
+    /// Trajectory tracking.
+    Tt,
+}
+
+impl Controller {
+    /// All three, in the order of the paper's comparisons.
+    pub const ALL: [Controller; 3] = [Controller::Ptvc, Controller::Pvc, Controller::Tt];
+
+    /// The core's mode.
+    pub fn mode(self) -> Mode {
+        match self {
+            Controller::Ptvc => Mode::Ptvc,
+            Controller::Pvc => Mode::Pvc,
+            Controller::Tt => Mode::TrajectoryTracking,
+        }
+    }
+
+    /// Short name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Controller::Ptvc => "ptvc",
+            Controller::Pvc => "pvc",
+            Controller::Tt => "tt",
+        }
+    }
+
+    /// Name as in the paper.
+    pub fn label(self) -> &'static str {
+        match self {
+            Controller::Ptvc => "PTVC",
+            Controller::Pvc => "PVC",
+            Controller::Tt => "trajectory tracking",
+        }
+    }
+}
+
+/// One control period of a run.
+#[derive(Clone, Debug, Serialize)]
+pub struct LogRow {
+    /// Time (s).
+    pub t: f64,
+    /// σ (m).
+    pub sigma: f64,
+    /// σ̇ (m/s).
+    pub sigma_dot: f64,
+    /// σ̈ chosen (m/s²).
+    pub sigma_ddot: f64,
+    /// σ̈_min of (47) (m/s²).
+    pub sigma_ddot_min: f64,
+    /// σ̈_max of (47) (m/s²).
+    pub sigma_ddot_max: f64,
+    /// Nominal ṡ(σ) (m/s).
+    pub s_dot_nominal: f64,
+    /// γ.
+    pub gamma: f64,
+    /// True joint positions (rad).
+    pub q: Vec<f64>,
+    /// True joint velocities (rad/s).
+    pub qd: Vec<f64>,
+    /// Commanded torque (N m).
+    pub tau: Vec<f64>,
+    /// True actuator limit at this tick (N m, symmetric).
+    pub tau_limit: Vec<f64>,
+    /// True tool position (m).
+    pub x: [f64; 3],
+    /// Distance of the tool to the path (m).
+    pub path_error: f64,
+    /// The σ̈ bounds of (47) were empty.
+    pub bounds_empty: bool,
+}
+
+/// Measures of one run.
+#[derive(Clone, Debug, Serialize)]
+pub struct RunSummary {
+    /// Scenario name.
+    pub scenario: String,
+    /// Controller.
+    pub controller: Controller,
+    /// Scalar of the core.
+    pub scalar: String,
+    /// σ reached s_f and the robot came to rest.
+    pub finished: bool,
+    /// Time until σ = s_f and the robot at rest (s).
+    pub traversal_time_s: f64,
+    /// Planned optimal time T with the nominal model (s).
+    pub planned_time_s: f64,
+    /// Optimal time with the true model, t*_true (s).
+    pub true_optimal_time_s: f64,
+    /// Largest distance of the tool to the path (m).
+    pub max_path_error_m: f64,
+    /// RMS distance of the tool to the path (m).
+    pub rms_path_error_m: f64,
+    /// Ticks whose commanded torque lay outside that tick's true limits.
+    pub torque_violations: u64,
+    /// Ticks whose σ̈ bounds (47) were empty, so τ was clipped.
+    pub clipped_ticks: u64,
+    /// Share of ticks with some joint at ≥ 95% of its limit.
+    pub saturated_share: f64,
+    /// Ticks run.
+    pub ticks: u64,
+    /// Median wall time of one tick (ns), on this machine.
+    pub tick_median_ns: u64,
+}
+
+/// A run: its measures and its log.
+#[derive(Clone, Debug)]
+pub struct Run {
+    /// Measures.
+    pub summary: RunSummary,
+    /// One row per tick.
+    pub log: Vec<LogRow>,
+}
+
+/// The plans a scenario's runs share: nominal table and the true-model optimum.
+#[derive(Clone, Debug)]
+pub struct Prepared<A, const N: usize> {
+    /// The scenario.
+    pub scenario: Scenario,
+    /// Nominal model.
+    pub model: A,
+    /// True robot.
+    pub truth: A,
+    /// Plan with the nominal model.
+    pub planned: Planned<A, N>,
+    /// t*_true.
+    pub true_optimal_time: f64,
+    /// The exact path.
+    pub path: CartesianPath,
+}
+
+/// The true robot of a scenario (its masses replaced).
+pub fn true_robot<A: Arm<N>, const N: usize>(scenario: &Scenario, model: &A) -> A {
+    match &scenario.true_robot.masses {
+        Some(m) => model.with_masses(m),
+        None => *model,
+    }
+}
+
+/// Plans a scenario with the nominal and with the true model.
+pub fn prepare<A: Arm<N>, const N: usize>(scenario: &Scenario, model: A) -> Result<Prepared<A, N>> {
+    let truth = true_robot(scenario, &model);
+    let planned = plan(scenario, model, None)?;
+    let true_optimal_time = plan(scenario, truth, None)
+        .map(|p| p.plan.time)
+        .unwrap_or(f64::NAN);
+    let path = CartesianPath::from_spec(&scenario.path)?;
+    Ok(Prepared {
+        scenario: scenario.clone(),
+        model,
+        truth,
+        planned,
+        true_optimal_time,
+        path,
+    })
+}
+
+fn limit_law<T: Real, const N: usize>(law: &LimitLaw, factor: f64) -> TorqueLimits<T, N> {
+    let v = |x: &[f64]| SVector::<T, N>::from_fn(|i, _| T::of(x[i] * factor));
+    match law {
+        LimitLaw::Constant { max } => TorqueLimits::Constant {
+            lower: -v(max),
+            upper: v(max),
+        },
+        LimitLaw::BackEmf { stall, slope } => TorqueLimits::BackEmf {
+            stall: v(stall),
+            slope: v(slope),
+        },
+    }
+}
+
+/// Tracker configuration of a scenario for a controller.
+pub fn tracker_config<T: Real, const N: usize>(
+    scenario: &Scenario,
+    controller: Controller,
+) -> TrackerConfig<T, N> {
+    let c = &scenario.controller;
+    let margin = if controller == Controller::Tt {
+        scenario.limits.trajectory_tracking_margin
+    } else {
+        1.0
+    };
+    let mut cfg = TrackerConfig::paper(
+        controller.mode(),
+        T::of(c.k_perp),
+        limit_law(&scenario.limits.actuator, margin),
+    );
+    cfg.kp = SVector::repeat(T::of(c.omega0 * c.omega0));
+    cfg.kv = SVector::repeat(T::of(2.0 * c.omega0));
+    cfg.xi_sc = T::of(c.xi_sc);
+    cfg.xi_fb = T::of(c.xi_fb);
+    cfg.empty_bounds = match c.empty_bounds {
+        EmptyBounds::LeastViolation => EmptyBoundsRule::LeastViolation,
+        EmptyBounds::ScaleFeedback => EmptyBoundsRule::ScaleFeedback,
+    };
+    cfg.trap_guard = c.trap_guard;
+    cfg.transversal = TransversalGains {
+        k_perp: SVector::repeat(T::of(c.k_perp)),
+        kappa_low: T::of(c.kappa_low),
+        dls_threshold: T::of(c.dls_threshold),
+        dls_damping: T::of(c.dls_damping),
+    };
+    cfg
+}
+
+/// Options of a run.
+#[derive(Clone, Debug, Default)]
+pub struct RunOptions {
+    /// Scalar of the core (the scenario's unless given).
+    pub scalar: Option<ScalarKind>,
+    /// Table bytes to track instead of the freshly planned table.
+    pub table: Option<Vec<u8>>,
+}
+
+/// Simulates one controller on a prepared scenario.
+pub fn simulate<A: Arm<N>, const N: usize>(
+    prep: &Prepared<A, N>,
+    controller: Controller,
+    options: &RunOptions,
+) -> Result<Run>
+where
+    A::F32: Robot<f32, N>,
+{
+    match options.scalar.unwrap_or(prep.scenario.simulation.scalar) {
+        ScalarKind::F32 => {
+            run_with::<f32, A::F32, A, N>(prep, prep.model.to_f32(), controller, options, "f32")
+        }
+        ScalarKind::F64 => run_with::<f64, A, A, N>(prep, prep.model, controller, options, "f64"),
+    }
+}
+
+fn run_with<T: Real, R: Robot<T, N>, A: Arm<N>, const N: usize>(
+    prep: &Prepared<A, N>,
+    model: R,
+    controller: Controller,
+    options: &RunOptions,
+    scalar: &str,
+) -> Result<Run> {
+    let sc = &prep.scenario;
+    let bytes = match &options.table {
+        Some(b) => b.clone(),
+        None => prep.planned.table::<T>(model.fingerprint())?,
+    };
+    let table = Table::<T, N>::from_bytes(&bytes)
+        .map_err(|e| Error::Table(format!("table refused: {e}")))?;
+    let planned_time = table_time(&table);
+    let start = table
+        .row(0)
+        .map(|r| SVector::<f64, N>::from_fn(|i, _| r.f[i].to_f64()))
+        .unwrap_or_else(SVector::zeros);
+    let cfg = tracker_config::<T, N>(sc, controller);
+    let mut tracker = Tracker::new(model, table, cfg).map_err(|e| Error::Table(e.to_string()))?;
+
+    let margin = if controller == Controller::Tt {
+        sc.limits.trajectory_tracking_margin
+    } else {
+        1.0
+    };
+    let true_limits = limit_law::<f64, N>(&sc.limits.actuator, margin);
+    let plant = Rc::new(RefCell::new(Plant::new(
+        prep.truth,
+        true_limits,
+        start,
+        sc.simulation.substeps,
+    )));
+    let period_ns = (1e9 / sc.simulation.control_rate_hz).round() as u32;
+    let quantised = sc.simulation.quantised_io;
+    let actuators: Box<dyn JointActuators<T, N>> = if quantised {
+        let (_, hi) = true_limits.at(&SVector::zeros());
+        let channels: [SimPwm<A, N>; N] =
+            std::array::from_fn(|i| SimPwm::new(plant.clone(), i, hi[i]));
+        Box::new(PwmTorque::new(channels, std::array::from_fn(|i| hi[i])))
+    } else {
+        Box::new(IdealTorque::new(plant.clone()))
+    };
+    let mut board = Board {
+        sensors: Encoders::new(plant.clone(), quantised),
+        actuators: BoxedActuators(actuators),
+        delay: SimDelay::new(plant.clone()),
+        period_ns,
+    };
+    let dt = f64::from(period_ns) * 1e-9;
+    let max_ticks = (sc.simulation.max_time_s / dt).ceil() as u64;
+    let mut log = Vec::new();
+    let mut violations = 0u64;
+    let mut saturated = 0u64;
+    let mut tick_ns = Vec::new();
+    let mut finished_at: Option<f64> = None;
+    let rest = sc.simulation.rest_tolerance;
+    let ticks = board.run(&mut tracker, max_ticks, |rec| {
+        let p = plant.borrow();
+        let t = rec.tick as f64 * dt;
+        let tau: Vec<f64> = rec.command.torque.iter().map(|x| x.to_f64()).collect();
+        let (lo, hi) = true_limits.at(&p.qd);
+        let slack = 1e-5;
+        let violated = (0..N).any(|i| {
+            tau[i] > hi[i] + slack * hi[i].abs().max(1.0)
+                || tau[i] < lo[i] - slack * lo[i].abs().max(1.0)
+        });
+        violations += u64::from(violated);
+        saturated += u64::from((0..N).any(|i| tau[i].abs() >= 0.95 * hi[i].abs().max(lo[i].abs())));
+        tick_ns.push(rec.tick_ns);
+        let x = prep.truth.tool_position(&p.q);
+        let d = rec.command.diagnostics;
+        log.push(LogRow {
+            t,
+            sigma: d.sigma.to_f64(),
+            sigma_dot: d.sigma_dot.to_f64(),
+            sigma_ddot: d.sigma_ddot.to_f64(),
+            sigma_ddot_min: d.bounds.lower.to_f64().max(-1e9),
+            sigma_ddot_max: d.bounds.upper.to_f64().min(1e9),
+            s_dot_nominal: d.s_dot_nominal.to_f64(),
+            gamma: d.gamma.to_f64(),
+            q: p.q.iter().copied().collect(),
+            qd: p.qd.iter().copied().collect(),
+            tau,
+            tau_limit: hi.iter().copied().collect(),
+            x: [x.x, x.y, x.z],
+            path_error: prep.path.distance(&x),
+            bounds_empty: d.bounds_empty,
+        });
+        let at_rest = p.qd.iter().all(|v| v.abs() < rest);
+        if matches!(rec.command.status, Status::Finished | Status::Holding) && at_rest {
+            finished_at = Some(t);
+            return false;
+        }
+        true
+    });
+    let n = log.len().max(1) as f64;
+    let max_err = log.iter().map(|r| r.path_error).fold(0.0, f64::max);
+    let rms_err = (log.iter().map(|r| r.path_error * r.path_error).sum::<f64>() / n).sqrt();
+    tick_ns.sort_unstable();
+    let summary = RunSummary {
+        scenario: sc.name.clone(),
+        controller,
+        scalar: scalar.to_string(),
+        finished: finished_at.is_some(),
+        traversal_time_s: finished_at.unwrap_or(f64::NAN),
+        planned_time_s: planned_time,
+        true_optimal_time_s: prep.true_optimal_time,
+        max_path_error_m: max_err,
+        rms_path_error_m: rms_err,
+        torque_violations: violations,
+        clipped_ticks: u64::from(tracker.config().mode != Mode::TrajectoryTracking)
+            * log.iter().filter(|r| r.bounds_empty).count() as u64,
+        saturated_share: saturated as f64 / n,
+        ticks,
+        tick_median_ns: tick_ns.get(tick_ns.len() / 2).copied().unwrap_or(0),
+    };
+    Ok(Run { summary, log })
+}
+
+struct BoxedActuators<T: Real, const N: usize>(Box<dyn JointActuators<T, N>>);
+
+impl<T: Real, const N: usize> JointActuators<T, N> for BoxedActuators<T, N> {
+    fn apply(&mut self, torque: &SVector<T, N>) {
+        self.0.apply(torque)
+    }
+}
+
+/// The planned time of a table: Σ 2Δs/(√b_k + √b_k+1).
+pub fn table_time<T: Real, const N: usize>(table: &Table<'_, T, N>) -> f64 {
+    let s: Vec<f64> = (0..table.rows())
+        .filter_map(|k| table.s(k))
+        .map(|x| x.to_f64())
+        .collect();
+    let b: Vec<f64> = (0..table.rows())
+        .filter_map(|k| table.row(k))
+        .map(|r| r.b.to_f64())
+        .collect();
+    travel_time(&s, &b)
+}
+
+/// The nominal time law of a plan: (t_k, s_k, ṡ_k) at the grid points (35).
+pub fn nominal_time_law(planned_s: &[f64], b: &[f64]) -> Vec<(f64, f64, f64)> {
+    let mut t = 0.0;
+    let mut out = vec![(0.0, planned_s[0], b[0].max(0.0).sqrt())];
+    for k in 0..planned_s.len() - 1 {
+        let v = b[k].max(0.0).sqrt() + b[k + 1].max(0.0).sqrt();
+        t += if v > 0.0 {
+            2.0 * (planned_s[k + 1] - planned_s[k]) / v
+        } else {
+            0.0
+        };
+        out.push((t, planned_s[k + 1], b[k + 1].max(0.0).sqrt()));
+    }
+    out
+}

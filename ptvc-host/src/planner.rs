@@ -1,0 +1,363 @@
+//! The time-optimal speed profile (paper (32)–(34)) as a second-order cone program, after
+//! Verscheure et al., *Time-optimal path tracking for robots: a convex optimization approach*
+//! (IEEE TAC 2009), solved with Clarabel.
+//!
+//! With b = ṡ² and a = s̈, the torque (29)–(31) along the path is linear in (a, b):
+//! τ(s) = m(s) a + c(s) b + g(s) with m = M f′, c = M f″ + C(f, f′) f′, g = G (D = 0 keeps it
+//! convex). On a grid s_0 < … < s_K, b is linear and a = (b_k+1 − b_k)/(2Δs_k) constant on each
+//! interval (34), so a is eliminated and b_0 = b_K = 0 are fixed: the only free variables are
+//! b_1 … b_K−1, plus c_k ≤ √b_k and d_k ≥ 1/(c_k + c_k+1) that express the travel time
+//! Σ 2Δs_k/(√b_k + √b_k+1) with two 3-dimensional cones per interval.
+//!
+//! The torque limits are imposed at *both* ends of every interval (where a jumps), not only
+//! at the midpoint, so that the torque between grid points — which varies smoothly with s —
+//! overshoots its limit only by O(Δs²); [`Plan::dense_torque_ratio`] measures it.
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+};
+use nalgebra::SVector;
+use std::time::Instant;
+
+/// The path quantities of (30)–(31) at one grid point.
+#[derive(Clone, Copy, Debug)]
+pub struct GridPoint<const N: usize> {
+    /// s (m).
+    pub s: f64,
+    /// m = M(f) f′.
+    pub m: SVector<f64, N>,
+    /// c = M(f) f″ + C(f, f′) f′.
+    pub c: SVector<f64, N>,
+    /// g = G(f).
+    pub g: SVector<f64, N>,
+    /// f′ (for joint velocity and acceleration limits).
+    pub df: SVector<f64, N>,
+    /// f″.
+    pub ddf: SVector<f64, N>,
+}
+
+/// Limits of the program.
+#[derive(Clone, Debug)]
+pub struct PlanLimits<const N: usize> {
+    /// τ ≥ lower.
+    pub lower: SVector<f64, N>,
+    /// τ ≤ upper.
+    pub upper: SVector<f64, N>,
+    /// |q̇_i| ≤ v_i.
+    pub velocity: Option<SVector<f64, N>>,
+    /// |q̈_i| ≤ a_i.
+    pub acceleration: Option<SVector<f64, N>>,
+}
+
+/// A solved speed profile.
+#[derive(Clone, Debug)]
+pub struct Plan {
+    /// Grid s_k.
+    pub s: Vec<f64>,
+    /// b_k = ṡ².
+    pub b: Vec<f64>,
+    /// a_k = s̈ on [s_k, s_k+1] (K values).
+    pub a: Vec<f64>,
+    /// Optimal traversal time T (s).
+    pub time: f64,
+    /// Wall time of building and solving the program (s).
+    pub solve_seconds: f64,
+    /// Interior-point iterations.
+    pub iterations: u32,
+    /// Solver status.
+    pub status: String,
+    /// Variables of the program.
+    pub variables: usize,
+    /// Constraint rows of the program.
+    pub constraints: usize,
+}
+
+/// Why no plan came out.
+#[derive(Debug, thiserror::Error)]
+pub enum PlanError {
+    /// The path cannot be held even at rest somewhere.
+    #[error("path not executable within the torque limits: needs {torque:.1} N m on joint {joint} at s = {s:.3} m to hold the path at rest (limit {limit:.1} N m)")]
+    GravityExceedsLimits {
+        /// Joint (1-based).
+        joint: usize,
+        /// s (m).
+        s: f64,
+        /// Torque needed (N m).
+        torque: f64,
+        /// The limit (N m).
+        limit: f64,
+    },
+    /// The solver proved the program infeasible.
+    #[error("path not executable within the torque limits (solver: {status}); tightest point: joint {joint} at s = {s:.3} m needs {torque:.1} N m at rest")]
+    Infeasible {
+        /// Solver status.
+        status: String,
+        /// Joint (1-based) of the tightest static point.
+        joint: usize,
+        /// Its s.
+        s: f64,
+        /// Its static torque.
+        torque: f64,
+    },
+    /// The solver stopped without a solution.
+    #[error("the planner did not converge: {0}")]
+    Solver(String),
+}
+
+/// Program size for a grid of K intervals and N joints: (variables, constraint rows).
+pub fn program_size(intervals: usize, joints: usize) -> (usize, usize) {
+    let k = intervals;
+    (3 * k - 2, 4 * joints * k + 3 * (k - 1) + 3 * k)
+}
+
+/// Solves (32)–(34) on the grid of `points`.
+pub fn solve<const N: usize>(
+    points: &[GridPoint<N>],
+    limits: &PlanLimits<N>,
+) -> Result<Plan, PlanError> {
+    let started = Instant::now();
+    let k_int = points.len() - 1;
+    // Static feasibility at the ends: the path starts and ends at rest.
+    for p in [&points[0], &points[k_int]] {
+        for i in 0..N {
+            if p.g[i] > limits.upper[i] || p.g[i] < limits.lower[i] {
+                let limit = if p.g[i] > 0.0 {
+                    limits.upper[i]
+                } else {
+                    limits.lower[i]
+                };
+                return Err(PlanError::GravityExceedsLimits {
+                    joint: i + 1,
+                    s: p.s,
+                    torque: p.g[i],
+                    limit,
+                });
+            }
+        }
+    }
+    // Variable layout: b_1..b_{K−1}, c_1..c_{K−1}, d_0..d_{K−1}.
+    let nb = k_int - 1;
+    let bi = |k: usize| -> Option<usize> { (k >= 1 && k < k_int).then(|| k - 1) };
+    let ci = |k: usize| -> Option<usize> { (k >= 1 && k < k_int).then(|| nb + k - 1) };
+    let di = |k: usize| 2 * nb + k;
+    let n_var = 2 * nb + k_int;
+
+    let (mut rows, mut cols, mut vals, mut rhs) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let mut row = 0usize;
+    let mut push = |r: usize, c: Option<usize>, v: f64| {
+        if let Some(c) = c {
+            if v != 0.0 {
+                rows.push(r);
+                cols.push(c);
+                vals.push(v);
+            }
+        }
+    };
+
+    // Linear inequalities (nonnegative cone: rhs − A x ≥ 0).
+    for k in 0..k_int {
+        let ds = points[k + 1].s - points[k].s;
+        let inv = 1.0 / (2.0 * ds);
+        for (end, p) in [(k, &points[k]), (k + 1, &points[k + 1])] {
+            for i in 0..N {
+                // τ_i = m_i (b_k+1 − b_k)/(2Δs) + c_i b_end + g_i
+                let coef_k = -p.m[i] * inv + if end == k { p.c[i] } else { 0.0 };
+                let coef_k1 = p.m[i] * inv + if end == k + 1 { p.c[i] } else { 0.0 };
+                for sign in [1.0, -1.0] {
+                    push(row, bi(k), sign * coef_k);
+                    push(row, bi(k + 1), sign * coef_k1);
+                    rhs.push(if sign > 0.0 {
+                        limits.upper[i] - p.g[i]
+                    } else {
+                        p.g[i] - limits.lower[i]
+                    });
+                    row += 1;
+                }
+                if let Some(amax) = &limits.acceleration {
+                    // q̈_i = f′_i a + f″_i b_end
+                    let ak = -p.df[i] * inv + if end == k { p.ddf[i] } else { 0.0 };
+                    let ak1 = p.df[i] * inv + if end == k + 1 { p.ddf[i] } else { 0.0 };
+                    for sign in [1.0, -1.0] {
+                        push(row, bi(k), sign * ak);
+                        push(row, bi(k + 1), sign * ak1);
+                        rhs.push(amax[i]);
+                        row += 1;
+                    }
+                }
+            }
+        }
+    }
+    if let Some(vmax) = &limits.velocity {
+        for (k, p) in points.iter().enumerate() {
+            if let Some(b) = bi(k) {
+                let f = p.df.amax();
+                let bound = (0..N)
+                    .map(|i| (vmax[i] / p.df[i].abs()).powi(2))
+                    .fold(f64::INFINITY, f64::min);
+                if f > 0.0 && bound.is_finite() {
+                    push(row, Some(b), 1.0);
+                    rhs.push(bound);
+                    row += 1;
+                }
+            }
+        }
+    }
+    let n_linear = row;
+    let mut cones: Vec<SupportedConeT<f64>> = vec![SupportedConeT::NonnegativeConeT(n_linear)];
+    // c_k² ≤ b_k: (b_k + 1, 2c_k, b_k − 1) ∈ SOC.
+    for k in 1..k_int {
+        push(row, bi(k), -1.0);
+        rhs.push(1.0);
+        push(row + 1, ci(k), -2.0);
+        rhs.push(0.0);
+        push(row + 2, bi(k), -1.0);
+        rhs.push(-1.0);
+        row += 3;
+        cones.push(SupportedConeT::SecondOrderConeT(3));
+    }
+    // d_k (c_k + c_k+1) ≥ 1: (d_k + e, 2, d_k − e) ∈ SOC, e = c_k + c_k+1.
+    for k in 0..k_int {
+        push(row, Some(di(k)), -1.0);
+        push(row, ci(k), -1.0);
+        push(row, ci(k + 1), -1.0);
+        rhs.push(0.0);
+        rhs.push(2.0);
+        push(row + 2, Some(di(k)), -1.0);
+        push(row + 2, ci(k), 1.0);
+        push(row + 2, ci(k + 1), 1.0);
+        rhs.push(0.0);
+        row += 3;
+        cones.push(SupportedConeT::SecondOrderConeT(3));
+    }
+    let mut q = vec![0.0; n_var];
+    for k in 0..k_int {
+        q[di(k)] = 2.0 * (points[k + 1].s - points[k].s);
+    }
+    let a = CscMatrix::new_from_triplets(row, n_var, rows, cols, vals);
+    let p = CscMatrix::zeros((n_var, n_var));
+    let settings = DefaultSettingsBuilder::default()
+        .verbose(false)
+        .build()
+        .map_err(|e| PlanError::Solver(format!("{e:?}")))?;
+    let mut solver = DefaultSolver::new(&p, &q, &a, &rhs, &cones, settings)
+        .map_err(|e| PlanError::Solver(format!("{e:?}")))?;
+    solver.solve();
+    let status = solver.solution.status;
+    let status_text = format!("{status:?}");
+    match status {
+        SolverStatus::Solved | SolverStatus::AlmostSolved => {}
+        SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
+            let (joint, s, torque) = tightest_static_point(points, limits);
+            return Err(PlanError::Infeasible {
+                status: status_text,
+                joint,
+                s,
+                torque,
+            });
+        }
+        _ => return Err(PlanError::Solver(status_text)),
+    }
+    let x = &solver.solution.x;
+    let mut b: Vec<f64> = (0..=k_int)
+        .map(|k| bi(k).map_or(0.0, |i| x[i].max(0.0)))
+        .collect();
+    b[0] = 0.0;
+    b[k_int] = 0.0;
+    let s: Vec<f64> = points.iter().map(|p| p.s).collect();
+    let a: Vec<f64> = (0..k_int)
+        .map(|k| (b[k + 1] - b[k]) / (2.0 * (s[k + 1] - s[k])))
+        .collect();
+    let time = travel_time(&s, &b);
+    Ok(Plan {
+        s,
+        b,
+        a,
+        time,
+        solve_seconds: started.elapsed().as_secs_f64(),
+        iterations: solver.solution.iterations,
+        status: status_text,
+        variables: n_var,
+        constraints: row,
+    })
+}
+
+/// T = Σ 2Δs_k/(√b_k + √b_k+1): exact for constant acceleration on each interval (35).
+pub fn travel_time(s: &[f64], b: &[f64]) -> f64 {
+    (0..s.len() - 1)
+        .map(|k| {
+            let v = b[k].max(0.0).sqrt() + b[k + 1].max(0.0).sqrt();
+            if v > 0.0 {
+                2.0 * (s[k + 1] - s[k]) / v
+            } else {
+                f64::INFINITY
+            }
+        })
+        .sum()
+}
+
+fn tightest_static_point<const N: usize>(
+    points: &[GridPoint<N>],
+    limits: &PlanLimits<N>,
+) -> (usize, f64, f64) {
+    let mut best = (1, points[0].s, 0.0, f64::NEG_INFINITY);
+    for p in points {
+        for i in 0..N {
+            let limit = if p.g[i] >= 0.0 {
+                limits.upper[i]
+            } else {
+                -limits.lower[i]
+            };
+            let ratio = p.g[i].abs() / limit.max(1e-12);
+            if ratio > best.3 {
+                best = (i + 1, p.s, p.g[i], ratio);
+            }
+        }
+    }
+    (best.0, best.1, best.2)
+}
+
+impl Plan {
+    /// Nominal ṡ at s (b linear per interval).
+    pub fn s_dot(&self, s: f64) -> f64 {
+        let k = self
+            .s
+            .partition_point(|&x| x <= s)
+            .saturating_sub(1)
+            .min(self.a.len() - 1);
+        (self.b[k] + 2.0 * self.a[k] * (s - self.s[k]))
+            .max(0.0)
+            .sqrt()
+    }
+
+    /// The worst |τ_i| / limit_i over `per_interval` points in every interval, with τ from the
+    /// exact path quantities `eval(s, near_interval)` → (m, c, g): how far the plan exceeds the
+    /// limits between grid points (≤ 1 means never).
+    pub fn dense_torque_ratio<const N: usize>(
+        &self,
+        per_interval: usize,
+        limits: &PlanLimits<N>,
+        mut eval: impl FnMut(f64, usize) -> (SVector<f64, N>, SVector<f64, N>, SVector<f64, N>),
+    ) -> (f64, usize) {
+        let mut worst = (0.0f64, 0usize);
+        for k in 0..self.a.len() {
+            for j in 0..=per_interval {
+                let s = self.s[k] + (self.s[k + 1] - self.s[k]) * j as f64 / per_interval as f64;
+                let b = (self.b[k] + 2.0 * self.a[k] * (s - self.s[k])).max(0.0);
+                let (m, c, g) = eval(s, k);
+                let tau = m * self.a[k] + c * b + g;
+                for i in 0..N {
+                    let r = if tau[i] >= 0.0 {
+                        tau[i] / limits.upper[i]
+                    } else {
+                        tau[i] / limits.lower[i]
+                    };
+                    if r > worst.0 {
+                        worst = (r, k);
+                    }
+                }
+            }
+        }
+        worst
+    }
+}

@@ -1,0 +1,513 @@
+//! Scenario files (TOML): every parameter of an experiment — the robot, the model errors of
+//! the true robot, torque limits, the path, the planner grid and the controller gains.
+
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// One experiment.
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Short name, e.g. `s1-circle`.
+    pub name: String,
+    /// One line on what it shows.
+    #[serde(default)]
+    pub description: String,
+    /// The nominal model the planner and controller use.
+    pub robot: RobotSpec,
+    /// How the real robot differs from the model.
+    #[serde(default)]
+    pub true_robot: TrueRobot,
+    /// Torque limits.
+    pub limits: Limits,
+    /// Inverse-kinematics configuration.
+    #[serde(default)]
+    pub ik: IkConfig,
+    /// The Cartesian path.
+    pub path: PathSpec,
+    /// Planner settings.
+    #[serde(default)]
+    pub planner: PlannerSpec,
+    /// Controller gains.
+    #[serde(default)]
+    pub controller: ControllerSpec,
+    /// Simulation settings.
+    #[serde(default)]
+    pub simulation: SimulationSpec,
+}
+
+/// Which arm.
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum RobotKind {
+    /// Planar two-link arm, paper (58)–(66).
+    Planar2,
+    /// Siciliano §2.9.4 anthropomorphic arm.
+    Anthropomorphic3,
+}
+
+/// The robot: kind, gravity and one entry per link.
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotSpec {
+    /// Which arm.
+    pub kind: RobotKind,
+    /// Gravitational acceleration (m/s²).
+    pub gravity: f64,
+    /// Links from the base: planar2 has 2, anthropomorphic3 has 3 (link 1 is the base
+    /// rotation: length 0, only its inertia counts).
+    pub links: Vec<LinkSpec>,
+}
+
+/// One link.
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct LinkSpec {
+    /// Length (m); DH a_i for the anthropomorphic arm.
+    pub length: f64,
+    /// Mass (kg).
+    pub mass: f64,
+    /// Distance of the CoM from the link's proximal joint, along the link (m).
+    pub com: f64,
+    /// Inertia about the CoM (kg m²): one value (planar, about z) or the diagonal
+    /// [Ixx, Iyy, Izz] in the DH frame (anthropomorphic).
+    pub inertia: Vec<f64>,
+}
+
+/// Model errors of the real robot.
+#[derive(Clone, Debug, Default, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrueRobot {
+    /// True link masses (kg), one per link; omitted = as the model.
+    pub masses: Option<Vec<f64>>,
+}
+
+/// A torque-limit law.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(tag = "law", rename_all = "snake_case", deny_unknown_fields)]
+pub enum LimitLaw {
+    /// |τ_i| ≤ max_i.
+    Constant {
+        /// Per-joint limit (N m).
+        max: Vec<f64>,
+    },
+    /// |τ_i| ≤ stall_i − slope_i |q̇_i| (back-EMF, paper Section 7.2).
+    BackEmf {
+        /// Torque at rest (N m).
+        stall: Vec<f64>,
+        /// Loss per unit joint speed (N m s/rad).
+        slope: Vec<f64>,
+    },
+}
+
+/// Torque limits of the planner, the controller and the real actuators.
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Limits {
+    /// Constant symmetric limits the planner uses, per joint (N m).
+    pub plan: Vec<f64>,
+    /// The real actuators' law; PVC and PTVC use it in (47), the plant saturates at it.
+    pub actuator: LimitLaw,
+    /// Extra torque given to trajectory tracking, as a factor on the actuator law
+    /// (the paper gives it 5%: 1.05).
+    #[serde(default = "one")]
+    pub trajectory_tracking_margin: f64,
+    /// Fraction of `plan` the planner may use (a torque reserve for feedback); the paper
+    /// plans with 1.0.
+    #[serde(default = "one")]
+    pub plan_reserve: f64,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+/// Sign of the elbow angle chosen by the inverse kinematics.
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum Elbow {
+    /// q2 (planar) or q3 (anthropomorphic) ≥ 0.
+    #[default]
+    Positive,
+    /// The elbow angle ≤ 0.
+    Negative,
+}
+
+/// Anthropomorphic shoulder choice.
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum Shoulder {
+    /// q1 = atan2(y, x): the arm faces the point.
+    #[default]
+    Front,
+    /// q1 = atan2(−y, −x): the arm reaches over its back.
+    Back,
+}
+
+/// Inverse-kinematics configuration.
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct IkConfig {
+    /// Elbow sign.
+    #[serde(default)]
+    pub elbow: Elbow,
+    /// Shoulder (anthropomorphic only).
+    #[serde(default)]
+    pub shoulder: Shoulder,
+}
+
+/// The Cartesian path: a start point and tangent-continuous segments.
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct PathSpec {
+    /// Start point (m).
+    pub start: [f64; 3],
+    /// Initial direction of travel; needed when the first segment continues "along the
+    /// tangent" (a line given by `length`, an arc given by `radius`).
+    pub start_tangent: Option<[f64; 3]>,
+    /// Segments, each starting where the previous one ends.
+    pub segments: Vec<SegmentSpec>,
+}
+
+/// One segment. Either explicit (`to` for a line; `center`, `axis` for an arc) or continuing
+/// along the current tangent (`length`; `radius`, `axis`).
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum SegmentSpec {
+    /// A straight line.
+    Line {
+        /// Where the segment is declared to start; checked against the previous end.
+        from: Option<[f64; 3]>,
+        /// End point.
+        to: Option<[f64; 3]>,
+        /// Length along the current tangent.
+        length: Option<f64>,
+    },
+    /// A circular arc, turning right-handedly about `axis`.
+    Arc {
+        /// Where the segment is declared to start; checked against the previous end.
+        from: Option<[f64; 3]>,
+        /// Center (m); omitted = the arc leaves tangentially with `radius`.
+        center: Option<[f64; 3]>,
+        /// Radius (m) of a tangential arc.
+        radius: Option<f64>,
+        /// Rotation axis (the arc's binormal).
+        axis: [f64; 3],
+        /// Swept angle (degrees, > 0).
+        sweep_deg: f64,
+    },
+}
+
+/// Planner settings.
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlannerSpec {
+    /// Grid intervals along s.
+    #[serde(default = "default_grid")]
+    pub grid: usize,
+    /// Optional joint speed limits (rad/s).
+    pub joint_velocity_limit: Option<Vec<f64>>,
+    /// Optional joint acceleration limits (rad/s²).
+    pub joint_acceleration_limit: Option<Vec<f64>>,
+}
+
+fn default_grid() -> usize {
+    1000
+}
+
+impl Default for PlannerSpec {
+    fn default() -> Self {
+        PlannerSpec {
+            grid: default_grid(),
+            joint_velocity_limit: None,
+            joint_acceleration_limit: None,
+        }
+    }
+}
+
+/// Controller gains (paper Section 7 defaults).
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerSpec {
+    /// Natural frequency ω0 of the computed-torque loop: K_v = 2ω0 I, K_p = ω0² I (rad/s).
+    #[serde(default = "d_omega0")]
+    pub omega0: f64,
+    /// ξ_sc of (48).
+    #[serde(default = "d_xi_sc")]
+    pub xi_sc: f64,
+    /// ξ_fb of (49).
+    #[serde(default = "d_xi_fb")]
+    pub xi_fb: f64,
+    /// K_⊥ = k_perp I of (41)–(42).
+    #[serde(default = "d_k_perp")]
+    pub k_perp: f64,
+    /// κ_l of Section 5.3.2 (1/m).
+    #[serde(default = "d_kappa_low")]
+    pub kappa_low: f64,
+    /// Manipulability below which J⁻¹ is damped.
+    #[serde(default = "d_dls")]
+    pub dls_threshold: f64,
+    /// Largest damping λ of the damped least-squares inverse (m).
+    #[serde(default = "d_dls")]
+    pub dls_damping: f64,
+    /// What PVC/PTVC do when the σ̈ bounds (47) are empty.
+    #[serde(default)]
+    pub empty_bounds: EmptyBounds,
+    /// Above the scaled nominal, never let (47) force the path to speed up against ψ.
+    #[serde(default = "d_true")]
+    pub trap_guard: bool,
+}
+
+/// The empty-bounds rule (see `ptvc_core::tracker::EmptyBoundsRule`).
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum EmptyBounds {
+    /// σ̈ of least worst violation, torques clipped per joint.
+    LeastViolation,
+    /// Shrink the feedback until the torque fits.
+    #[default]
+    ScaleFeedback,
+}
+
+fn d_true() -> bool {
+    true
+}
+
+fn d_omega0() -> f64 {
+    8.0
+}
+fn d_xi_sc() -> f64 {
+    2.0
+}
+fn d_xi_fb() -> f64 {
+    10.0
+}
+fn d_k_perp() -> f64 {
+    10.0
+}
+fn d_kappa_low() -> f64 {
+    0.05
+}
+fn d_dls() -> f64 {
+    0.05
+}
+
+impl Default for ControllerSpec {
+    fn default() -> Self {
+        ControllerSpec {
+            omega0: d_omega0(),
+            xi_sc: d_xi_sc(),
+            xi_fb: d_xi_fb(),
+            k_perp: d_k_perp(),
+            kappa_low: d_kappa_low(),
+            dls_threshold: d_dls(),
+            dls_damping: d_dls(),
+            empty_bounds: EmptyBounds::default(),
+            trap_guard: true,
+        }
+    }
+}
+
+/// Scalar of the simulated core.
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum ScalarKind {
+    /// Firmware-typical single precision.
+    #[default]
+    F32,
+    /// Double precision.
+    F64,
+}
+
+/// Simulation settings.
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimulationSpec {
+    /// Control rate (Hz).
+    #[serde(default = "d_rate")]
+    pub control_rate_hz: f64,
+    /// RK4 sub-steps of the plant per control tick.
+    #[serde(default = "d_substeps")]
+    pub substeps: usize,
+    /// Scalar of the core.
+    #[serde(default)]
+    pub scalar: ScalarKind,
+    /// Give up after this long (s).
+    #[serde(default = "d_max_time")]
+    pub max_time_s: f64,
+    /// "At rest": every |q̇_i| below this (rad/s).
+    #[serde(default = "d_rest")]
+    pub rest_tolerance: f64,
+    /// Quantise encoders and duty cycles like the firmware's fixed-point I/O.
+    #[serde(default)]
+    pub quantised_io: bool,
+}
+
+fn d_rate() -> f64 {
+    1000.0
+}
+fn d_substeps() -> usize {
+    10
+}
+fn d_max_time() -> f64 {
+    20.0
+}
+fn d_rest() -> f64 {
+    1e-2
+}
+
+impl Default for SimulationSpec {
+    fn default() -> Self {
+        SimulationSpec {
+            control_rate_hz: d_rate(),
+            substeps: d_substeps(),
+            scalar: ScalarKind::default(),
+            max_time_s: d_max_time(),
+            rest_tolerance: d_rest(),
+            quantised_io: false,
+        }
+    }
+}
+
+impl Scenario {
+    /// Reads and checks a scenario file. Errors name the file (and line, for TOML errors).
+    pub fn load(path: &Path) -> Result<Self, crate::Error> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| crate::Error::Input(format!("{}: {e}", path.display())))?;
+        Self::parse(&text, &path.display().to_string())
+    }
+
+    /// Parses scenario text; `origin` names it in errors.
+    pub fn parse(text: &str, origin: &str) -> Result<Self, crate::Error> {
+        let s: Scenario = toml::from_str(text).map_err(|e| {
+            let line = e
+                .span()
+                .map(|sp| text[..sp.start.min(text.len())].lines().count().max(1));
+            let msg = e.message().to_string();
+            match line {
+                Some(l) => crate::Error::Input(format!("{origin}:{l}: {msg}")),
+                None => crate::Error::Input(format!("{origin}: {msg}")),
+            }
+        })?;
+        s.check()
+            .map_err(|m| crate::Error::Input(format!("{origin}: {m}")))?;
+        Ok(s)
+    }
+
+    fn check(&self) -> Result<(), String> {
+        let n = match self.robot.kind {
+            RobotKind::Planar2 => 2,
+            RobotKind::Anthropomorphic3 => 3,
+        };
+        let finite = |name: &str, v: &[f64]| -> Result<(), String> {
+            match v.iter().position(|x| !x.is_finite()) {
+                Some(i) => Err(format!("{name}[{i}] is not a finite number")),
+                None => Ok(()),
+            }
+        };
+        let len = |name: &str, v: &[f64], want: usize| -> Result<(), String> {
+            if v.len() != want {
+                return Err(format!(
+                    "{name} needs {want} values (one per joint), has {}",
+                    v.len()
+                ));
+            }
+            finite(name, v)
+        };
+        if self.robot.links.len() != n {
+            return Err(format!(
+                "robot.links: {:?} has {n} links, {} given",
+                self.robot.kind,
+                self.robot.links.len()
+            ));
+        }
+        finite("robot.gravity", &[self.robot.gravity])?;
+        for (i, l) in self.robot.links.iter().enumerate() {
+            finite(&format!("robot.links[{i}]"), &[l.length, l.mass, l.com])?;
+            finite(&format!("robot.links[{i}].inertia"), &l.inertia)?;
+            if l.mass < 0.0 || l.length < 0.0 || l.inertia.iter().any(|x| *x < 0.0) {
+                return Err(format!(
+                    "robot.links[{i}]: mass, length and inertia must be ≥ 0"
+                ));
+            }
+            let want = if self.robot.kind == RobotKind::Planar2 {
+                1
+            } else {
+                3
+            };
+            if l.inertia.len() != want {
+                return Err(format!(
+                    "robot.links[{i}].inertia needs {want} value(s), has {}",
+                    l.inertia.len()
+                ));
+            }
+        }
+        if let Some(m) = &self.true_robot.masses {
+            len("true_robot.masses", m, n)?;
+        }
+        len("limits.plan", &self.limits.plan, n)?;
+        if self.limits.plan.iter().any(|x| *x <= 0.0) {
+            return Err("limits.plan must be > 0".into());
+        }
+        match &self.limits.actuator {
+            LimitLaw::Constant { max } => len("limits.actuator.max", max, n)?,
+            LimitLaw::BackEmf { stall, slope } => {
+                len("limits.actuator.stall", stall, n)?;
+                len("limits.actuator.slope", slope, n)?;
+            }
+        }
+        finite(
+            "limits",
+            &[
+                self.limits.trajectory_tracking_margin,
+                self.limits.plan_reserve,
+            ],
+        )?;
+        if !(self.limits.plan_reserve > 0.0 && self.limits.plan_reserve <= 1.0) {
+            return Err("limits.plan_reserve must be in (0, 1]".into());
+        }
+        finite("path.start", &self.path.start)?;
+        if self.path.segments.is_empty() {
+            return Err("path.segments is empty".into());
+        }
+        if self.planner.grid < 2 {
+            return Err("planner.grid must be at least 2".into());
+        }
+        if let Some(v) = &self.planner.joint_velocity_limit {
+            len("planner.joint_velocity_limit", v, n)?;
+        }
+        if let Some(v) = &self.planner.joint_acceleration_limit {
+            len("planner.joint_acceleration_limit", v, n)?;
+        }
+        let c = &self.controller;
+        finite(
+            "controller",
+            &[
+                c.omega0,
+                c.xi_sc,
+                c.xi_fb,
+                c.k_perp,
+                c.kappa_low,
+                c.dls_threshold,
+                c.dls_damping,
+            ],
+        )?;
+        let sim = &self.simulation;
+        finite(
+            "simulation",
+            &[sim.control_rate_hz, sim.max_time_s, sim.rest_tolerance],
+        )?;
+        if sim.control_rate_hz <= 0.0 || sim.substeps == 0 || sim.max_time_s <= 0.0 {
+            return Err("simulation: control_rate_hz, substeps and max_time_s must be > 0".into());
+        }
+        Ok(())
+    }
+
+    /// Joint count of the robot.
+    pub fn joints(&self) -> usize {
+        match self.robot.kind {
+            RobotKind::Planar2 => 2,
+            RobotKind::Anthropomorphic3 => 3,
+        }
+    }
+}
