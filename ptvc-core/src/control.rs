@@ -341,6 +341,10 @@ pub struct TransversalGains<T: Real, const N: usize> {
     pub dls_threshold: T,
     /// Largest damping λ of the damped least-squares inverse, reached at a singularity (m).
     pub dls_damping: T,
+    /// Bound on max_i |q̇_r,⊥,i| (rad/s); a larger correction is scaled down as a whole,
+    /// keeping its direction. Not in the paper: far from the path (41) grows like r³ and
+    /// would ask for joint speeds no actuator gives.
+    pub max_correction_rate: T,
 }
 
 /// (G + λ²I)⁻¹ r for a Gram matrix G (JᵀJ or JJᵀ), with λ² = λ_max²(1 − (w/w₀)²) below the

@@ -100,6 +100,7 @@ impl<T: Real, const N: usize> TrackerConfig<T, N> {
                 kappa_low: T::of(0.05),
                 dls_threshold: T::of(0.05),
                 dls_damping: T::of(0.05),
+                max_correction_rate: T::of(1.0),
             },
             limits,
             gamma_min: T::of(0.05),
@@ -486,12 +487,20 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
             self.sigma = s_f;
             self.sigma_dot = T::zero();
             self.finished = true;
-            Status::Finished
-        } else {
-            self.sigma = next.max(T::zero());
-            self.sigma_dot = next_dot;
-            Status::Tracking
+            return Status::Finished;
         }
+        self.sigma = next.max(T::zero());
+        self.sigma_dot = next_dot;
+        if self.config.mode == Mode::TrajectoryTracking {
+            // The planned time law exactly: ṡ = √b(σ) with b linear per interval (35); the
+            // step above only moves σ. (At σ = 0, b = 0 and the step starts the motion.)
+            if let Some(p) = self.cursor.sample(&self.table, self.sigma) {
+                if p.s_dot > T::zero() {
+                    self.sigma_dot = p.s_dot;
+                }
+            }
+        }
+        Status::Tracking
     }
 
     /// After the end: computed torque (36) to the end point f(s_f) with q̇_r = q̈_r = 0.

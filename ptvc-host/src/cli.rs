@@ -1,10 +1,10 @@
 //! The `ptvc` command line. Every command has `--help`; bad input prints one line on stderr
 //! and exits with status 2.
 
-use crate::arm::{anthropomorphic3, planar2, Arm};
+use crate::arm::Arm;
 use crate::experiment::{self, Controller, RunOptions};
 use crate::pipeline::{self, DENSE_POINTS};
-use crate::scenario::{RobotKind, ScalarKind, Scenario};
+use crate::scenario::{ScalarKind, Scenario};
 use crate::{Error, Result};
 use clap::{Parser, Subcommand};
 use nalgebra::SVector;
@@ -142,17 +142,18 @@ impl From<ScalarArg> for ScalarKind {
 macro_rules! with_arm {
     ($scenario:expr, $arm:ident => $body:expr) => {
         match $scenario.robot.kind {
-            RobotKind::Planar2 => {
-                let $arm = planar2(&$scenario.robot)?;
+            $crate::scenario::RobotKind::Planar2 => {
+                let $arm = $crate::arm::planar2(&$scenario.robot)?;
                 $body
             }
-            RobotKind::Anthropomorphic3 => {
-                let $arm = anthropomorphic3(&$scenario.robot)?;
+            $crate::scenario::RobotKind::Anthropomorphic3 => {
+                let $arm = $crate::arm::anthropomorphic3(&$scenario.robot)?;
                 $body
             }
         }
     };
 }
+pub(crate) use with_arm;
 
 /// Entry point; returns the process exit status.
 pub fn main() -> i32 {
@@ -514,11 +515,12 @@ fn simulate_cmd(
         );
     } else {
         println!(
-            "{} {}: finished {}, traversal {:.3} s (T = {:.3} s, t*_true = {:.3} s), path error max {:.2} mm rms {:.2} mm, torque violations {}, empty-bound ticks {}, saturated {:.1}%",
+            "{} {}: finished {}, traversal {:.3} s + {:.3} s to rest (T = {:.3} s, t*_true = {:.3} s), path error max {:.2} mm rms {:.2} mm, torque violations {}, empty-bound ticks {}, saturated {:.1}%",
             s.scenario,
             controller.label(),
             s.finished,
             s.traversal_time_s,
+            s.settle_time_s,
             s.planned_time_s,
             s.true_optimal_time_s,
             s.max_path_error_m * 1e3,

@@ -111,8 +111,10 @@ pub struct RunSummary {
     pub scalar: String,
     /// σ reached s_f and the robot came to rest.
     pub finished: bool,
-    /// Time until σ = s_f and the robot at rest (s).
+    /// Time until σ reached s_f (s).
     pub traversal_time_s: f64,
+    /// Further time until every joint was at rest within the scenario's tolerance (s).
+    pub settle_time_s: f64,
     /// Planned optimal time T with the nominal model (s).
     pub planned_time_s: f64,
     /// Optimal time with the true model, t*_true (s).
@@ -229,6 +231,7 @@ pub fn tracker_config<T: Real, const N: usize>(
         kappa_low: T::of(c.kappa_low),
         dls_threshold: T::of(c.dls_threshold),
         dls_damping: T::of(c.dls_damping),
+        max_correction_rate: T::of(c.max_correction_rate),
     };
     cfg
 }
@@ -316,6 +319,7 @@ fn run_with<T: Real, R: Robot<T, N>, A: Arm<N>, const N: usize>(
     let mut saturated = 0u64;
     let mut tick_ns = Vec::new();
     let mut finished_at: Option<f64> = None;
+    let mut path_done_at: Option<f64> = None;
     let rest = sc.simulation.rest_tolerance;
     let ticks = board.run(&mut tracker, max_ticks, |rec| {
         let p = plant.borrow();
@@ -349,6 +353,9 @@ fn run_with<T: Real, R: Robot<T, N>, A: Arm<N>, const N: usize>(
             path_error: prep.path.distance(&x),
             bounds_empty: d.bounds_empty,
         });
+        if rec.command.status == Status::Finished {
+            path_done_at = Some(t + dt);
+        }
         let at_rest = p.qd.iter().all(|v| v.abs() < rest);
         if matches!(rec.command.status, Status::Finished | Status::Holding) && at_rest {
             finished_at = Some(t);
@@ -365,7 +372,11 @@ fn run_with<T: Real, R: Robot<T, N>, A: Arm<N>, const N: usize>(
         controller,
         scalar: scalar.to_string(),
         finished: finished_at.is_some(),
-        traversal_time_s: finished_at.unwrap_or(f64::NAN),
+        traversal_time_s: path_done_at.unwrap_or(f64::NAN),
+        settle_time_s: match (finished_at, path_done_at) {
+            (Some(rest), Some(done)) => (rest - done).max(0.0),
+            _ => f64::NAN,
+        },
         planned_time_s: planned_time,
         true_optimal_time_s: prep.true_optimal_time,
         max_path_error_m: max_err,

@@ -1,9 +1,18 @@
-//! Plots, comparisons and the demo.
+//! The paper's figures (PNG and SVG), comparisons of the three controllers, and the demo.
+//!
+//! Text is drawn with plotters' pure-Rust `ab_glyph` path from a TrueType font found at run
+//! time in the usual system folders (or `PTVC_FONT`); without one the plots are still written,
+//! without labels.
 
-use crate::experiment::LogRow;
-use crate::scenario::Scenario;
+use crate::arm::Arm;
+use crate::cli::with_arm;
+use crate::experiment::{self, Controller, LogRow, Prepared, Run, RunOptions, RunSummary};
+use crate::scenario::{RobotKind, Scenario};
 use crate::{Error, Result};
-use std::path::Path;
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
 
 /// Writes a run's log as CSV.
 pub fn write_log_csv(path: &Path, log: &[LogRow]) -> Result<()> {
@@ -40,24 +49,561 @@ pub fn write_log_csv(path: &Path, log: &[LogRow]) -> Result<()> {
     std::fs::write(path, text).map_err(|e| Error::Io(format!("{}: {e}", path.display())))
 }
 
+/// True once a font is registered for plot text.
+fn fonts_available() -> bool {
+    static FONT: OnceLock<bool> = OnceLock::new();
+    *FONT.get_or_init(|| {
+        let mut candidates: Vec<PathBuf> = std::env::var_os("PTVC_FONT")
+            .map(PathBuf::from)
+            .into_iter()
+            .collect();
+        for dir in [
+            "/usr/share/fonts",
+            "/usr/local/share/fonts",
+            "/Library/Fonts",
+            "/System/Library/Fonts",
+            "C:\\Windows\\Fonts",
+        ] {
+            collect_fonts(Path::new(dir), 0, &mut candidates);
+        }
+        // Prefer a plain sans face.
+        candidates.sort_by_key(|p| {
+            let name = p
+                .file_name()
+                .map(|n| n.to_string_lossy().to_lowercase())
+                .unwrap_or_default();
+            let plain = name.contains("sans")
+                && !name.contains("bold")
+                && !name.contains("oblique")
+                && !name.contains("italic")
+                && !name.contains("mono");
+            (!name.starts_with("dejavusans.") && !plain, name.len())
+        });
+        for path in candidates {
+            if let Ok(bytes) = std::fs::read(&path) {
+                let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+                if plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).is_ok() {
+                    return true;
+                }
+            }
+        }
+        false
+    })
+}
+
+fn collect_fonts(dir: &Path, depth: usize, out: &mut Vec<PathBuf>) {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let p = e.path();
+        if p.is_dir() && depth < 4 {
+            collect_fonts(&p, depth + 1, out);
+        } else if p.extension().is_some_and(|x| x.eq_ignore_ascii_case("ttf")) {
+            out.push(p);
+        }
+    }
+}
+
+/// One line of a chart.
+pub struct Series {
+    /// Legend label.
+    pub label: String,
+    /// Colour.
+    pub color: RGBColor,
+    /// Points.
+    pub points: Vec<(f64, f64)>,
+    /// Dashed (for references and limits).
+    pub dashed: bool,
+}
+
+/// One panel: title, axes and lines.
+pub struct Panel {
+    /// Title.
+    pub title: String,
+    /// x-axis label.
+    pub x_label: String,
+    /// y-axis label.
+    pub y_label: String,
+    /// Lines.
+    pub series: Vec<Series>,
+    /// Equal scale on both axes (for paths in the plane).
+    pub equal_axes: bool,
+}
+
+const PTVC_COLOR: RGBColor = RGBColor(200, 30, 30);
+const PVC_COLOR: RGBColor = RGBColor(30, 90, 200);
+const TT_COLOR: RGBColor = RGBColor(230, 150, 20);
+const REF_COLOR: RGBColor = RGBColor(0, 0, 0);
+const LIMIT_COLOR: RGBColor = RGBColor(20, 150, 60);
+
+fn color_of(c: Controller) -> RGBColor {
+    match c {
+        Controller::Ptvc => PTVC_COLOR,
+        Controller::Pvc => PVC_COLOR,
+        Controller::Tt => TT_COLOR,
+    }
+}
+
+fn bounds(panel: &Panel) -> (f64, f64, f64, f64) {
+    let pts = panel
+        .series
+        .iter()
+        .flat_map(|s| s.points.iter())
+        .filter(|p| p.0.is_finite() && p.1.is_finite());
+    let (mut x0, mut x1, mut y0, mut y1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
+    for &(x, y) in pts {
+        x0 = x0.min(x);
+        x1 = x1.max(x);
+        y0 = y0.min(y);
+        y1 = y1.max(y);
+    }
+    if !x0.is_finite() {
+        return (0.0, 1.0, 0.0, 1.0);
+    }
+    let pad = |a: f64, b: f64| {
+        let d = (b - a).abs().max(1e-6) * 0.05;
+        (a - d, b + d)
+    };
+    let (mut x0, mut x1) = pad(x0, x1);
+    let (mut y0, mut y1) = pad(y0, y1);
+    if panel.equal_axes {
+        let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
+        let half = (x1 - x0).max(y1 - y0) / 2.0;
+        (x0, x1, y0, y1) = (cx - half, cx + half, cy - half, cy + half);
+    }
+    (x0, x1, y0, y1)
+}
+
+fn draw_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    panel: &Panel,
+) -> std::result::Result<(), String> {
+    let (x0, x1, y0, y1) = bounds(panel);
+    let text = fonts_available();
+    let mut builder = ChartBuilder::on(area);
+    builder.margin(12);
+    if text {
+        builder
+            .caption(&panel.title, ("sans-serif", 18))
+            .x_label_area_size(36)
+            .y_label_area_size(56);
+    } else {
+        builder.x_label_area_size(0).y_label_area_size(0);
+    }
+    let mut chart = builder
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(|e| e.to_string())?;
+    let mut mesh = chart.configure_mesh();
+    mesh.light_line_style(RGBColor(235, 235, 235));
+    if text {
+        mesh.x_desc(&panel.x_label)
+            .y_desc(&panel.y_label)
+            .label_style(("sans-serif", 13));
+    } else {
+        mesh.disable_x_axis().disable_y_axis();
+    }
+    mesh.draw().map_err(|e| e.to_string())?;
+    for s in &panel.series {
+        // One-pixel solid lines only: plotters draws stray segments for steep thick or
+        // dashed lines (one-tick torque jumps are steep).
+        let style = ShapeStyle::from(&s.color).stroke_width(1);
+        let pts: Vec<(f64, f64)> = s
+            .points
+            .iter()
+            .copied()
+            .filter(|p| p.0.is_finite() && p.1.is_finite())
+            .collect();
+        let color = s.color;
+        let drawn = chart
+            .draw_series(LineSeries::new(pts, style))
+            .map_err(|e| e.to_string())?;
+        if !s.label.is_empty() {
+            drawn.label(s.label.clone()).legend(move |(x, y)| {
+                PathElement::new(
+                    vec![(x, y), (x + 18, y)],
+                    ShapeStyle::from(&color).stroke_width(2),
+                )
+            });
+        }
+    }
+    if text {
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(RGBColor(180, 180, 180))
+            .label_font(("sans-serif", 13))
+            .position(SeriesLabelPosition::UpperRight)
+            .draw()
+            .map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
+fn draw_all<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    panels: &[Panel],
+) -> std::result::Result<(), String> {
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    let areas = root.split_evenly((panels.len(), 1));
+    for (area, panel) in areas.iter().zip(panels) {
+        draw_panel(area, panel)?;
+    }
+    root.present().map_err(|e| e.to_string())
+}
+
+/// Writes stacked panels as `stem.png` and `stem.svg`.
+pub fn write_figure(
+    stem: &Path,
+    panels: &[Panel],
+    width: u32,
+    height_per_panel: u32,
+) -> Result<()> {
+    let size = (width, height_per_panel * panels.len() as u32);
+    let png = stem.with_extension("png");
+    let svg = stem.with_extension("svg");
+    let fail = |p: &Path, e: String| Error::Io(format!("{}: {e}", p.display()));
+    draw_all(BitMapBackend::new(&png, size).into_drawing_area(), panels)
+        .map_err(|e| fail(&png, e))?;
+    draw_all(SVGBackend::new(&svg, size).into_drawing_area(), panels).map_err(|e| fail(&svg, e))?;
+    Ok(())
+}
+
 /// A comparison's output.
 pub struct CompareReport {
     /// Summaries of the runs.
-    pub summaries: Vec<crate::experiment::RunSummary>,
+    pub summaries: Vec<RunSummary>,
     /// Markdown table.
     pub markdown: String,
 }
 
-/// Runs all controllers on a scenario; writes summary and plots to `out`.
-pub fn compare(
-    _scenario: &Scenario,
-    _out: &Path,
-    _progress: Option<&indicatif::ProgressBar>,
-) -> Result<CompareReport> {
-    Err(Error::Input("compare: not built yet".into()))
+/// The Markdown table of a set of runs.
+pub fn markdown_table(summaries: &[RunSummary]) -> String {
+    let mut md = String::from(
+        "| scenario | controller | max dev (mm) | RMS dev (mm) | traversal (s) | to rest (s) | T (s) | t*_true (s) | violations | empty-bound ticks | saturated |\n\
+         |---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+    );
+    for s in summaries {
+        md += &format!(
+            "| {} | {} | {:.1} | {:.1} | {:.3} | {:.3} | {:.3} | {:.3} | {} | {} | {:.0}% |\n",
+            s.scenario,
+            s.controller.label(),
+            s.max_path_error_m * 1e3,
+            s.rms_path_error_m * 1e3,
+            s.traversal_time_s,
+            s.settle_time_s,
+            s.planned_time_s,
+            s.true_optimal_time_s,
+            s.torque_violations,
+            s.clipped_ticks,
+            s.saturated_share * 100.0
+        );
+    }
+    md
 }
 
-/// The demo.
-pub fn demo(_out: &Path, _json: bool) -> Result<()> {
-    Err(Error::Input("demo: not built yet".into()))
+fn write_text(path: &Path, text: &str) -> Result<()> {
+    std::fs::write(path, text).map_err(|e| Error::Io(format!("{}: {e}", path.display())))
+}
+
+/// Runs all controllers on a scenario; writes `summary.json`, `summary.md` and the plots to
+/// `out/<scenario>/`.
+pub fn compare(
+    scenario: &Scenario,
+    out: &Path,
+    progress: Option<&indicatif::ProgressBar>,
+) -> Result<CompareReport> {
+    let dir = out.join(&scenario.name);
+    std::fs::create_dir_all(&dir).map_err(|e| Error::Io(format!("{}: {e}", dir.display())))?;
+    let runs = with_arm!(scenario, arm => {
+        let prep = experiment::prepare(scenario, arm)?;
+        let mut runs = Vec::new();
+        for c in Controller::ALL {
+            if let Some(p) = progress {
+                p.set_message(format!("{} {}", scenario.name, c.label()));
+            }
+            runs.push(experiment::simulate(&prep, c, &RunOptions::default())?);
+            if let Some(p) = progress {
+                p.inc(1);
+            }
+        }
+        figures(&prep, &runs, &dir)?;
+        runs
+    });
+    let summaries: Vec<RunSummary> = runs.iter().map(|r| r.summary.clone()).collect();
+    let markdown = markdown_table(&summaries);
+    write_text(&dir.join("summary.md"), &markdown)?;
+    write_text(
+        &dir.join("summary.json"),
+        &serde_json::to_string_pretty(&summaries).map_err(|e| Error::Io(e.to_string()))?,
+    )?;
+    Ok(CompareReport {
+        summaries,
+        markdown,
+    })
+}
+
+fn tool_series(run: &Run, a: usize, b: usize) -> Vec<(f64, f64)> {
+    run.log.iter().map(|r| (r.x[a], r.x[b])).collect()
+}
+
+/// The paper's three figures for a scenario, plus the path deviation over time.
+fn figures<A: Arm<N>, const N: usize>(
+    prep: &Prepared<A, N>,
+    runs: &[Run],
+    dir: &Path,
+) -> Result<()> {
+    let sc = &prep.scenario;
+    // The desired Cartesian path, sampled densely.
+    let length = prep.path.length();
+    let desired: Vec<[f64; 3]> = (0..=2000)
+        .map(|k| {
+            let p = prep.path.at(length * k as f64 / 2000.0).p;
+            [p.x, p.y, p.z]
+        })
+        .collect();
+    let planar = sc.robot.kind == RobotKind::Planar2;
+    let projections: &[(usize, usize)] = if planar {
+        &[(0, 1)]
+    } else {
+        &[(0, 1), (0, 2), (1, 2)]
+    };
+    let mut panels = Vec::new();
+    for &(a, b) in projections {
+        let mut series = vec![Series {
+            label: "desired".into(),
+            color: REF_COLOR,
+            points: desired.iter().map(|p| (p[a], p[b])).collect(),
+            dashed: true,
+        }];
+        for run in runs {
+            series.push(Series {
+                label: run.summary.controller.label().into(),
+                color: color_of(run.summary.controller),
+                points: tool_series(run, a, b),
+                dashed: false,
+            });
+        }
+        panels.push(Panel {
+            title: format!(
+                "{}: tool position, desired vs actual (x{} vs x{})",
+                sc.name,
+                a + 1,
+                b + 1
+            ),
+            x_label: format!("x{} (m)", a + 1),
+            y_label: format!("x{} (m)", b + 1),
+            series,
+            equal_axes: true,
+        });
+    }
+    write_figure(
+        &dir.join("path"),
+        &panels,
+        760,
+        if planar { 700 } else { 520 },
+    )?;
+
+    // Torques with the true limits, per joint (Figures 6, 9, 12).
+    let mut panels = Vec::new();
+    for i in 0..N {
+        let mut series = Vec::new();
+        for run in runs
+            .iter()
+            .filter(|r| r.summary.controller != Controller::Tt)
+        {
+            let c = run.summary.controller;
+            series.push(Series {
+                label: format!("τ{} {}", i + 1, c.label()),
+                color: color_of(c),
+                points: run.log.iter().map(|r| (r.t, r.tau[i])).collect(),
+                dashed: false,
+            });
+        }
+        if let Some(run) = runs
+            .iter()
+            .find(|r| r.summary.controller == Controller::Ptvc)
+        {
+            let lim: Vec<(f64, f64)> = run.log.iter().map(|r| (r.t, r.tau_limit[i])).collect();
+            series.push(Series {
+                label: "true limit (PTVC run)".into(),
+                color: LIMIT_COLOR,
+                points: lim.clone(),
+                dashed: true,
+            });
+            series.push(Series {
+                label: String::new(),
+                color: LIMIT_COLOR,
+                points: lim.iter().map(|&(t, l)| (t, -l)).collect(),
+                dashed: true,
+            });
+        }
+        let plan = sc.limits.plan[i] * sc.limits.plan_reserve;
+        let t_end = runs
+            .iter()
+            .filter_map(|r| r.log.last())
+            .map(|r| r.t)
+            .fold(0.0, f64::max);
+        series.push(Series {
+            label: "planned limit".into(),
+            color: RGBColor(120, 120, 120),
+            points: vec![(0.0, plan), (t_end, plan)],
+            dashed: true,
+        });
+        series.push(Series {
+            label: String::new(),
+            color: RGBColor(120, 120, 120),
+            points: vec![(0.0, -plan), (t_end, -plan)],
+            dashed: true,
+        });
+        panels.push(Panel {
+            title: format!("{}: joint {} torque", sc.name, i + 1),
+            x_label: "t (s)".into(),
+            y_label: "τ (N m)".into(),
+            series,
+            equal_axes: false,
+        });
+    }
+    write_figure(&dir.join("torques"), &panels, 900, 330)?;
+
+    // Path velocity against the nominal (Figures 7, 10, 13).
+    let law = experiment::nominal_time_law(&prep.planned.plan.s, &prep.planned.plan.b);
+    let mut series = vec![Series {
+        label: "nominal ṡ (time optimal)".into(),
+        color: REF_COLOR,
+        points: law.iter().map(|&(t, _, v)| (t, v)).collect(),
+        dashed: true,
+    }];
+    for run in runs
+        .iter()
+        .filter(|r| r.summary.controller != Controller::Tt)
+    {
+        let c = run.summary.controller;
+        series.push(Series {
+            label: format!("σ̇ {}", c.label()),
+            color: color_of(c),
+            points: run.log.iter().map(|r| (r.t, r.sigma_dot)).collect(),
+            dashed: false,
+        });
+    }
+    let velocity = Panel {
+        title: format!("{}: path velocity over time", sc.name),
+        x_label: "t (s)".into(),
+        y_label: "σ̇ (m/s)".into(),
+        series,
+        equal_axes: false,
+    };
+    let mut series = vec![Series {
+        label: "nominal ṡ(s)".into(),
+        color: REF_COLOR,
+        points: law.iter().map(|&(_, s, v)| (s, v)).collect(),
+        dashed: true,
+    }];
+    for run in runs
+        .iter()
+        .filter(|r| r.summary.controller != Controller::Tt)
+    {
+        let c = run.summary.controller;
+        series.push(Series {
+            label: format!("σ̇ {}", c.label()),
+            color: color_of(c),
+            points: run.log.iter().map(|r| (r.sigma, r.sigma_dot)).collect(),
+            dashed: false,
+        });
+    }
+    let along = Panel {
+        title: format!("{}: path velocity along the path", sc.name),
+        x_label: "σ (m)".into(),
+        y_label: "σ̇ (m/s)".into(),
+        series,
+        equal_axes: false,
+    };
+    let mut series = Vec::new();
+    for run in runs {
+        let c = run.summary.controller;
+        series.push(Series {
+            label: c.label().into(),
+            color: color_of(c),
+            points: run.log.iter().map(|r| (r.t, r.path_error * 1e3)).collect(),
+            dashed: false,
+        });
+    }
+    let deviation = Panel {
+        title: format!("{}: distance of the tool to the path", sc.name),
+        x_label: "t (s)".into(),
+        y_label: "deviation (mm)".into(),
+        series,
+        equal_axes: false,
+    };
+    write_figure(&dir.join("velocity"), &[velocity, along], 900, 380)?;
+    write_figure(&dir.join("deviation"), &[deviation], 900, 380)?;
+    Ok(())
+}
+
+/// The paper's scenarios, built into the binary.
+pub const BUILT_IN_SCENARIOS: [(&str, &str); 3] = [
+    (
+        "s1-circle.toml",
+        include_str!("../../scenarios/s1-circle.toml"),
+    ),
+    (
+        "s2-arcs-line.toml",
+        include_str!("../../scenarios/s2-arcs-line.toml"),
+    ),
+    (
+        "s3-3d-arcs.toml",
+        include_str!("../../scenarios/s3-3d-arcs.toml"),
+    ),
+];
+
+/// The demo: every built-in scenario, all controllers, summary and plots in `out`.
+pub fn demo(out: &Path, json: bool) -> Result<()> {
+    let started = std::time::Instant::now();
+    std::fs::create_dir_all(out).map_err(|e| Error::Io(format!("{}: {e}", out.display())))?;
+    let bar =
+        indicatif::ProgressBar::new((BUILT_IN_SCENARIOS.len() * Controller::ALL.len()) as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} runs  {msg}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let mut all = Vec::new();
+    for (file, text) in BUILT_IN_SCENARIOS {
+        let sc = Scenario::parse(text, file)?;
+        bar.set_message(format!("planning {}", sc.name));
+        let report = compare(&sc, out, Some(&bar))?;
+        all.extend(report.summaries);
+    }
+    bar.finish_and_clear();
+    let markdown = markdown_table(&all);
+    write_text(&out.join("summary.md"), &markdown)?;
+    write_text(
+        &out.join("summary.json"),
+        &serde_json::to_string_pretty(&all).map_err(|e| Error::Io(e.to_string()))?,
+    )?;
+    if json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&all).map_err(|e| Error::Io(e.to_string()))?
+        );
+    } else {
+        print!("{markdown}");
+        println!(
+            "\nplots (PNG, SVG) and summaries written to {}/ in {:.1} s{}",
+            out.display(),
+            started.elapsed().as_secs_f64(),
+            if fonts_available() {
+                ""
+            } else {
+                " (no TrueType font found: plots have no labels; set PTVC_FONT)"
+            }
+        );
+    }
+    Ok(())
 }

@@ -250,6 +250,9 @@ pub struct ControllerSpec {
     /// Largest damping λ of the damped least-squares inverse (m).
     #[serde(default = "d_dls")]
     pub dls_damping: f64,
+    /// Bound on the largest joint component of the transversal term q̇_r,⊥ (rad/s).
+    #[serde(default = "d_max_correction")]
+    pub max_correction_rate: f64,
     /// What PVC/PTVC do when the σ̈ bounds (47) are empty.
     #[serde(default)]
     pub empty_bounds: EmptyBounds,
@@ -267,6 +270,10 @@ pub enum EmptyBounds {
     /// Shrink the feedback until the torque fits.
     #[default]
     ScaleFeedback,
+}
+
+fn d_max_correction() -> f64 {
+    1.0
 }
 
 fn d_true() -> bool {
@@ -302,6 +309,7 @@ impl Default for ControllerSpec {
             kappa_low: d_kappa_low(),
             dls_threshold: d_dls(),
             dls_damping: d_dls(),
+            max_correction_rate: d_max_correction(),
             empty_bounds: EmptyBounds::default(),
             trap_guard: true,
         }
