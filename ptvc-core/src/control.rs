@@ -30,8 +30,7 @@ pub fn computed_torque<T: Real, const N: usize>(
     kp: &JointVector<T, N>,
     kv: &JointVector<T, N>,
 ) -> JointVector<T, N> {
-    model.mass * (qdd_r + kv.component_mul(&(qd_r - qd)) + kp.component_mul(&(q_r - q)))
-        + model.bias
+    model.mass * (qdd_r + kv.component_mul(&(qd_r - qd)) + kp.component_mul(&(q_r - q))) + model.bias
 }
 
 /// τ = β1 σ̈ + β2 (46).
@@ -55,11 +54,7 @@ impl<T: Real, const N: usize> Parametrisation<T, N> {
     /// The same law with its feedback part scaled by λ: β1σ̈ + (β2 − feedback) + λ·feedback.
     pub fn with_feedback_scale(&self, lambda: T) -> Self {
         let feedback = self.feedback * lambda;
-        Parametrisation {
-            beta1: self.beta1,
-            beta2: self.beta2 - self.feedback + feedback,
-            feedback,
-        }
+        Parametrisation { beta1: self.beta1, beta2: self.beta2 - self.feedback + feedback, feedback }
     }
 }
 
@@ -81,11 +76,7 @@ pub fn parametrise<T: Real, const N: usize>(
     let beta1 = model.mass * df;
     let feedback = model.mass * (kv.component_mul(&(qd_r - qd)) + kp.component_mul(&(q_r - q)));
     let beta2 = model.mass * (ddf * (sigma_dot * sigma_dot)) + feedback + model.bias;
-    Parametrisation {
-        beta1,
-        beta2,
-        feedback,
-    }
+    Parametrisation { beta1, beta2, feedback }
 }
 
 /// Bounds σ̈_min ≤ σ̈ ≤ σ̈_max of (47), with the joints that set them.
@@ -129,12 +120,7 @@ pub fn acceleration_bounds<T: Real, const N: usize>(
 ) -> AccelerationBounds<T> {
     let big = unbounded::<T>();
     let floor = beta1_floor(&p.beta1);
-    let mut b = AccelerationBounds {
-        lower: -big,
-        upper: big,
-        lower_joint: None,
-        upper_joint: None,
-    };
+    let mut b = AccelerationBounds { lower: -big, upper: big, lower_joint: None, upper_joint: None };
     for i in 0..N {
         let (b1, b2) = (p.beta1[i], p.beta2[i]);
         if b1.abs() <= floor {
@@ -142,11 +128,7 @@ pub fn acceleration_bounds<T: Real, const N: usize>(
         }
         let at_min = (lower[i] - b2) / b1;
         let at_max = (upper[i] - b2) / b1;
-        let (lo, hi) = if b1 > T::zero() {
-            (at_min, at_max)
-        } else {
-            (at_max, at_min)
-        };
+        let (lo, hi) = if b1 > T::zero() { (at_min, at_max) } else { (at_max, at_min) };
         if lo > b.lower {
             b.lower = lo;
             b.lower_joint = Some(i as u8);
@@ -181,11 +163,7 @@ pub fn least_violation<T: Real, const N: usize>(
         }
         let at_min = (lower[i] - p.beta2[i]) / b1;
         let at_max = (upper[i] - p.beta2[i]) / b1;
-        let (lo, hi) = if b1 > T::zero() {
-            (at_min, at_max)
-        } else {
-            (at_max, at_min)
-        };
+        let (lo, hi) = if b1 > T::zero() { (at_min, at_max) } else { (at_max, at_min) };
         Some((b1.abs() / (upper[i] - lower[i]).max(tiny), lo, hi))
     };
     let worst = |u: T| {
@@ -247,11 +225,7 @@ pub fn feasible_feedback_scale<T: Real, const N: usize>(
         let at_min = (lower[i] - ff[i]) / b1;
         let at_max = (upper[i] - ff[i]) / b1;
         let slope = -p.feedback[i] / b1;
-        Some(if b1 > T::zero() {
-            (at_min, slope, at_max, slope)
-        } else {
-            (at_max, slope, at_min, slope)
-        })
+        Some(if b1 > T::zero() { (at_min, slope, at_max, slope) } else { (at_max, slope, at_min, slope) })
     };
     let mut restrict = |offset: T, slope: T| -> bool {
         // offset + slope·λ ≤ 0
@@ -268,8 +242,7 @@ pub fn feasible_feedback_scale<T: Real, const N: usize>(
         match line(i) {
             None => {
                 // τ_i = ff_i + λ fb_i must lie in [lower_i, upper_i] by itself.
-                if !(restrict(ff[i] - upper[i], p.feedback[i])
-                    && restrict(lower[i] - ff[i], -p.feedback[i]))
+                if !(restrict(ff[i] - upper[i], p.feedback[i]) && restrict(lower[i] - ff[i], -p.feedback[i]))
                 {
                     return None;
                 }
@@ -376,12 +349,7 @@ pub fn damped_inverse_apply<T: Real, const N: usize>(
     damping: T,
 ) -> JointVector<T, N> {
     if N <= 3 {
-        damped_solve(
-            &(jac.transpose() * jac),
-            &(jac.transpose() * v),
-            threshold,
-            damping,
-        )
+        damped_solve(&(jac.transpose() * jac), &(jac.transpose() * v), threshold, damping)
     } else {
         jac.transpose() * damped_solve(&(jac * jac.transpose()), v, threshold, damping)
     }
@@ -426,12 +394,14 @@ pub fn transversal_velocity<T: Real, const N: usize>(
     gains: &TransversalGains<T, N>,
 ) -> JointVector<T, N> {
     let v = transversal_direction(x, frame, anchor, x_r, gains.kappa_low);
-    gains.k_perp.component_mul(&damped_inverse_apply(
-        jac,
-        &v,
-        gains.dls_threshold,
-        gains.dls_damping,
-    ))
+    let qd =
+        gains.k_perp.component_mul(&damped_inverse_apply(jac, &v, gains.dls_threshold, gains.dls_damping));
+    let peak = qd.amax();
+    if peak > gains.max_correction_rate && peak > T::zero() {
+        qd * (gains.max_correction_rate / peak)
+    } else {
+        qd
+    }
 }
 
 #[cfg(test)]
@@ -503,6 +473,7 @@ mod tests {
         let p = Parametrisation {
             beta1: Vector2::new(2.0, -4.0),
             beta2: Vector2::new(10.0, 0.0),
+            feedback: Vector2::zeros(),
         };
         let b = acceleration_bounds(&p, &Vector2::repeat(-40.0), &Vector2::repeat(40.0));
         // joint 0: β1 > 0 → [(−40−10)/2, (40−10)/2] = [−25, 15]; joint 1: β1 < 0 → [−10, 10].
@@ -511,11 +482,75 @@ mod tests {
         let flat = Parametrisation {
             beta1: Vector2::new(0.0, 0.0),
             beta2: Vector2::new(10.0, 0.0),
+            feedback: Vector2::zeros(),
         };
         let b = acceleration_bounds(&flat, &Vector2::repeat(-40.0), &Vector2::repeat(40.0));
-        assert!(
-            b.lower < -1e30 && b.upper > 1e30 && !b.is_empty(),
-            "β1 = 0: unbounded"
+        assert!(b.lower < -1e30 && b.upper > 1e30 && !b.is_empty(), "β1 = 0: unbounded");
+    }
+
+    proptest! {
+        #[test]
+        fn feedback_scale_is_the_largest_feasible_one(
+            b1 in prop::array::uniform3(-5.0..5.0f64), ff in prop::array::uniform3(-30.0..30.0f64),
+            fb in prop::array::uniform3(-60.0..60.0f64), cap in prop::option::of(-20.0..20.0f64),
+        ) {
+            let full = Parametrisation { beta1: V3::from(b1), beta2: V3::from(ff) + V3::from(fb), feedback: V3::from(fb) };
+            let (lo, hi) = (V3::repeat(-40.0), V3::repeat(40.0));
+            let cap = cap.unwrap_or(f64::MAX);
+            let admits = |lambda: f64| {
+                let b = acceleration_bounds(&full.with_feedback_scale(lambda), &lo, &hi);
+                b.lower <= b.upper.min(cap) + 1e-9
+            };
+            match feasible_feedback_scale(&full, &lo, &hi, cap) {
+                Some(lambda) => {
+                    prop_assert!((0.0..=1.0).contains(&lambda));
+                    prop_assert!(admits(lambda), "λ = {} admits some σ̈", lambda);
+                    prop_assert!(lambda == 1.0 || !admits((lambda + 1e-6).min(1.0)), "λ = {} is the largest", lambda);
+                }
+                None => prop_assert!(!admits(0.0) && !admits(0.5) && !admits(1.0)),
+            }
+        }
+    }
+
+    #[test]
+    fn desired_acceleration_never_stalls_at_rest() {
+        // On the nominal, (49) plus γ²s̈ as in the paper.
+        assert_eq!(desired_acceleration(0.9, 2.0, -3.0, 1.8, 10.0), 0.81 * -3.0);
+        // At rest on a braking interval near the end (b = 0.01): the paper's u_r = ψ + γ²s̈ is
+        // negative and σ would stay put; the scaled feedforward leaves ψ > 0.
+        let (s_dot, s_ddot) = (0.1, -3.0);
+        assert!(velocity_feedback(1.0, s_dot, 0.0, 10.0) + s_ddot < 0.0);
+        assert!(desired_acceleration(1.0, s_dot, s_ddot, 0.0, 10.0) > 0.0);
+        // Faster than the nominal, the paper's law is unchanged.
+        assert_eq!(
+            desired_acceleration(1.0, 2.0, -3.0, 2.5, 10.0),
+            velocity_feedback(1.0, 2.0, 2.5, 10.0) - 3.0
+        );
+    }
+
+    #[test]
+    fn the_transversal_term_is_bounded_far_from_the_path() {
+        let robot = Planar2::<f64>::paper();
+        let q = Vector2::new(0.3, 1.4);
+        let (fr, anchor) = circle_frame();
+        let gains = TransversalGains {
+            k_perp: Vector2::repeat(10.0),
+            kappa_low: 0.05,
+            dls_threshold: 0.05,
+            dls_damping: 0.05,
+            max_correction_rate: 1.0,
+        };
+        let far = robot.tool_position(&q) + V3::new(0.0, 3.0, 0.0);
+        let jac = robot.position_jacobian(&q);
+        let qd = transversal_velocity(&far, &jac, &fr, &anchor, &anchor, &gains);
+        assert!((qd.amax() - 1.0).abs() < 1e-12, "scaled to the bound: {qd}");
+        let near = anchor + V3::new(0.0, 0.01, 0.0);
+        let small = transversal_velocity(&near, &jac, &fr, &anchor, &anchor, &gains);
+        let unbounded = TransversalGains { max_correction_rate: f64::MAX, ..gains };
+        assert_eq!(
+            small,
+            transversal_velocity(&near, &jac, &fr, &anchor, &anchor, &unbounded),
+            "untouched near the path"
         );
     }
 
@@ -529,23 +564,14 @@ mod tests {
         // (48): only when saturated and below the scaled nominal; γ moves toward σ̇/ṡ.
         assert!(scaling_rate(1.0, 2.0, 1.0, true, 2.0) < 0.0);
         assert_eq!(scaling_rate(1.0, 2.0, 1.0, false, 2.0), 0.0);
-        assert_eq!(
-            scaling_rate(0.4, 2.0, 1.0, true, 2.0),
-            0.0,
-            "γṡ < σ̇: no update"
-        );
+        assert_eq!(scaling_rate(0.4, 2.0, 1.0, true, 2.0), 0.0, "γṡ < σ̇: no update");
         assert_eq!(scaling_rate(1.0, 0.0, 0.0, true, 2.0), 0.0, "ṡ = 0: held");
     }
 
     fn circle_frame() -> (NaturalFrame<f64>, V3<f64>) {
         // Bottom point of a counter-clockwise circle about (0.5, 1.5), R = 1.
         (
-            NaturalFrame {
-                tangent: V3::x(),
-                normal: V3::y(),
-                binormal: V3::z(),
-                curvature: 1.0,
-            },
+            NaturalFrame { tangent: V3::x(), normal: V3::y(), binormal: V3::z(), curvature: 1.0 },
             V3::new(0.5, 0.5, 0.0),
         )
     }
@@ -555,46 +581,26 @@ mod tests {
         let (fr, anchor) = circle_frame();
         let center = V3::new(0.5, 1.5, 0.0);
         // Outside the circle the correction points inward (sign −1), inside outward (+1).
-        for (x, sign) in [
-            (V3::new(0.9, 0.3, 0.0), -1.0),
-            (V3::new(0.9, 0.9, 0.0), 1.0),
-        ] {
+        for (x, sign) in [(V3::new(0.9, 0.3, 0.0), -1.0), (V3::new(0.9, 0.9, 0.0), 1.0)] {
             let v = transversal_direction(&x, &fr, &anchor, &anchor, 0.05);
             let outward = (x - center).normalize();
             assert!(sign * v.dot(&outward) > 0.0, "toward the circle from {x}");
             let r = (x - center).norm();
-            assert!(
-                (v.norm() - (1.0 - r * r).abs() * r).abs() < 1e-12,
-                "(R² − r²) n_op"
-            );
+            assert!((v.norm() - (1.0 - r * r).abs() * r).abs() < 1e-12, "(R² − r²) n_op");
         }
         let on = V3::new(0.5 + 0.6, 1.5 + 0.8, 0.0);
-        assert!(
-            transversal_direction(&on, &fr, &anchor, &anchor, 0.05).norm() < 1e-12,
-            "zero on the path"
-        );
+        assert!(transversal_direction(&on, &fr, &anchor, &anchor, 0.05).norm() < 1e-12, "zero on the path");
         let above = V3::new(0.5, 0.5, 0.2);
         let v = transversal_direction(&above, &fr, &anchor, &anchor, 0.05);
-        assert!(
-            (v - V3::new(0.0, 0.0, -0.2)).norm() < 1e-12,
-            "binormal term −((x − x_o)·b) b"
-        );
+        assert!((v - V3::new(0.0, 0.0, -0.2)).norm() < 1e-12, "binormal term −((x − x_o)·b) b");
     }
 
     #[test]
     fn transversal_42_on_straight_pieces() {
-        let fr = NaturalFrame {
-            tangent: V3::x(),
-            normal: V3::y(),
-            binormal: V3::z(),
-            curvature: 0.0,
-        };
+        let fr = NaturalFrame { tangent: V3::x(), normal: V3::y(), binormal: V3::z(), curvature: 0.0 };
         let x_r = V3::new(1.0, 2.0, 0.0);
         let v = transversal_direction(&V3::new(1.3, 2.1, -0.05), &fr, &x_r, &x_r, 0.05);
-        assert!(
-            (v - V3::new(0.0, -0.1, 0.05)).norm() < 1e-12,
-            "tangential offset ignored"
-        );
+        assert!((v - V3::new(0.0, -0.1, 0.05)).norm() < 1e-12, "tangential offset ignored");
     }
 
     #[test]
@@ -609,17 +615,12 @@ mod tests {
         for q2 in [1e-3, 1e-6, 0.0] {
             let jac = robot.position_jacobian(&Vector2::new(0.0, q2));
             let u = damped_inverse_apply(&jac, &V3::new(1.0, 0.0, 0.0), 0.05, 0.05);
-            assert!(
-                u.iter().all(|x| x.is_finite()) && u.amax() < 100.0,
-                "bounded at q2 = {q2}: {u}"
-            );
+            assert!(u.iter().all(|x| x.is_finite()) && u.amax() < 100.0, "bounded at q2 = {q2}: {u}");
         }
         let robot3 = Anthropomorphic3::<f64>::paper();
         let q = V3::new(0.2, 0.4, -0.9);
         let jac = robot3.position_jacobian(&q);
         let v = jac * V3::new(0.1, 0.2, 0.3);
-        assert!(
-            (damped_inverse_apply(&jac, &v, 0.05, 0.05) - V3::new(0.1, 0.2, 0.3)).amax() < 1e-10
-        );
+        assert!((damped_inverse_apply(&jac, &v, 0.05, 0.05) - V3::new(0.1, 0.2, 0.3)).amax() < 1e-10);
     }
 }

@@ -50,21 +50,10 @@ impl<T: Real> NaturalFrame<T> {
         let normal = if curvature > straight_curvature {
             cross.cross(d1).try_normalize(T::zero())?
         } else {
-            fallback_binormal
-                .cross(&tangent)
-                .try_normalize(T::of(1e-6))?
+            fallback_binormal.cross(&tangent).try_normalize(T::of(1e-6))?
         };
-        let curvature = if curvature > straight_curvature {
-            curvature
-        } else {
-            T::zero()
-        };
-        Some(NaturalFrame {
-            tangent,
-            normal,
-            binormal: tangent.cross(&normal),
-            curvature,
-        })
+        let curvature = if curvature > straight_curvature { curvature } else { T::zero() };
+        Some(NaturalFrame { tangent, normal, binormal: tangent.cross(&normal), curvature })
     }
 }
 
@@ -82,10 +71,7 @@ mod tests {
         let fr = NaturalFrame::from_derivatives(&d1, &d2, 1e-9, &Vector3::z()).unwrap();
         assert!((fr.curvature - 1.0 / r).abs() < 1e-12);
         assert!((fr.center_of_curvature(&p).unwrap() - Vector3::new(0.5, 1.5, 0.0)).norm() < 1e-12);
-        assert!(
-            (fr.binormal - Vector3::z()).norm() < 1e-12,
-            "counter-clockwise: b = +z"
-        );
+        assert!((fr.binormal - Vector3::z()).norm() < 1e-12, "counter-clockwise: b = +z");
         assert_eq!(fr.radius(), Some(1.0));
     }
 
@@ -113,19 +99,11 @@ mod tests {
         assert_eq!(fr.center_of_curvature(&Vector3::zeros()), None);
         assert!((fr.binormal - Vector3::z()).norm() < 1e-12);
         assert!(fr.normal.dot(&fr.tangent).abs() < 1e-12);
-        assert!(NaturalFrame::from_derivatives(
-            &Vector3::zeros(),
-            &Vector3::x(),
-            1e-9,
-            &Vector3::z()
-        )
-        .is_none());
-        assert!(NaturalFrame::from_derivatives(
-            &Vector3::z(),
-            &Vector3::zeros(),
-            1e-9,
-            &Vector3::z()
-        )
-        .is_none());
+        assert!(
+            NaturalFrame::from_derivatives(&Vector3::zeros(), &Vector3::x(), 1e-9, &Vector3::z()).is_none()
+        );
+        assert!(
+            NaturalFrame::from_derivatives(&Vector3::z(), &Vector3::zeros(), 1e-9, &Vector3::z()).is_none()
+        );
     }
 }

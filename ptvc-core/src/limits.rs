@@ -26,10 +26,7 @@ pub enum TorqueLimits<T: Real, const N: usize> {
 impl<T: Real, const N: usize> TorqueLimits<T, N> {
     /// Symmetric constant limits ±`max` on every joint.
     pub fn symmetric(max: T) -> Self {
-        TorqueLimits::Constant {
-            lower: JointVector::repeat(-max),
-            upper: JointVector::repeat(max),
-        }
+        TorqueLimits::Constant { lower: JointVector::repeat(-max), upper: JointVector::repeat(max) }
     }
 
     /// The limits at joint velocity `qd`: `(lower, upper)`. Constant work, no panics.
@@ -37,8 +34,7 @@ impl<T: Real, const N: usize> TorqueLimits<T, N> {
         match self {
             TorqueLimits::Constant { lower, upper } => (*lower, *upper),
             TorqueLimits::BackEmf { stall, slope } => {
-                let upper =
-                    JointVector::from_fn(|i, _| (stall[i] - slope[i] * qd[i].abs()).max(T::zero()));
+                let upper = JointVector::from_fn(|i, _| (stall[i] - slope[i] * qd[i].abs()).max(T::zero()));
                 (-upper, upper)
             }
         }
@@ -48,14 +44,12 @@ impl<T: Real, const N: usize> TorqueLimits<T, N> {
     /// tracking margin, 0.9 for a planning reserve).
     pub fn scaled(&self, factor: T) -> Self {
         match *self {
-            TorqueLimits::Constant { lower, upper } => TorqueLimits::Constant {
-                lower: lower * factor,
-                upper: upper * factor,
-            },
-            TorqueLimits::BackEmf { stall, slope } => TorqueLimits::BackEmf {
-                stall: stall * factor,
-                slope: slope * factor,
-            },
+            TorqueLimits::Constant { lower, upper } => {
+                TorqueLimits::Constant { lower: lower * factor, upper: upper * factor }
+            }
+            TorqueLimits::BackEmf { stall, slope } => {
+                TorqueLimits::BackEmf { stall: stall * factor, slope: slope * factor }
+            }
         }
     }
 
@@ -64,9 +58,7 @@ impl<T: Real, const N: usize> TorqueLimits<T, N> {
         let (lo, hi) = self.at(&JointVector::zeros());
         let finite = |v: &JointVector<T, N>| v.iter().all(|x| x.finite());
         let slopes_ok = match self {
-            TorqueLimits::BackEmf { slope, .. } => {
-                finite(slope) && slope.iter().all(|s| *s >= T::zero())
-            }
+            TorqueLimits::BackEmf { slope, .. } => finite(slope) && slope.iter().all(|s| *s >= T::zero()),
             TorqueLimits::Constant { .. } => true,
         };
         finite(&lo) && finite(&hi) && lo.iter().zip(hi.iter()).all(|(l, h)| l <= h) && slopes_ok

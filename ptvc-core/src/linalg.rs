@@ -33,10 +33,7 @@ pub fn cholesky<T: Real, const N: usize>(a: &SMatrix<T, N, N>) -> Option<(SMatri
 }
 
 /// Solves L Lᵀ x = b by forward and back substitution. No panics.
-pub fn cholesky_solve<T: Real, const N: usize>(
-    l: &SMatrix<T, N, N>,
-    b: &SVector<T, N>,
-) -> SVector<T, N> {
+pub fn cholesky_solve<T: Real, const N: usize>(l: &SMatrix<T, N, N>, b: &SVector<T, N>) -> SVector<T, N> {
     let mut y = *b;
     for i in 0..N {
         let mut v = y[i];
@@ -56,9 +53,6 @@ pub fn cholesky_solve<T: Real, const N: usize>(
 }
 
 /// Solves A x = b for symmetric positive definite A; `None` if A is not.
-pub fn solve_spd<T: Real, const N: usize>(
-    a: &SMatrix<T, N, N>,
-    b: &SVector<T, N>,
-) -> Option<SVector<T, N>> {
+pub fn solve_spd<T: Real, const N: usize>(a: &SMatrix<T, N, N>, b: &SVector<T, N>) -> Option<SVector<T, N>> {
     cholesky(a).map(|(l, _)| cholesky_solve(&l, b))
 }

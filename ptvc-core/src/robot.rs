@@ -54,12 +54,8 @@ pub trait Robot<T: Real, const N: usize> {
 
     /// M(q) and C q̇ + D q̇ + G together. Models may override it to share trigonometry.
     fn dynamics(&self, q: &JointVector<T, N>, qd: &JointVector<T, N>) -> Dynamics<T, N> {
-        let bias =
-            self.coriolis_matrix(q, qd) * qd + self.friction_matrix(q) * qd + self.gravity(q);
-        Dynamics {
-            mass: self.mass_matrix(q),
-            bias,
-        }
+        let bias = self.coriolis_matrix(q, qd) * qd + self.friction_matrix(q) * qd + self.gravity(q);
+        Dynamics { mass: self.mass_matrix(q), bias }
     }
 
     /// Inverse dynamics (24): τ = M q̈ + C q̇ + D q̇ + G.
@@ -126,42 +122,23 @@ mod tests {
         assert!((m - m.transpose()).amax() < 1e-12, "M symmetric");
         assert!(m.cholesky().is_some(), "M positive definite at {q:?}");
         let n = mass_rate(r, &q, &qd) - r.coriolis_matrix(&q, &qd) * 2.0;
-        assert!(
-            (n + n.transpose()).amax() < 1e-6,
-            "Ṁ − 2C skew-symmetric: {n}"
-        );
+        assert!((n + n.transpose()).amax() < 1e-6, "Ṁ − 2C skew-symmetric: {n}");
         let h = 1e-6;
         let jac = r.position_jacobian(&q);
         for k in 0..N {
             let mut e = JointVector::<f64, N>::zeros();
             e[k] = h;
             let fd = (r.tool_position(&(q + e)) - r.tool_position(&(q - e))) / (2.0 * h);
-            assert!(
-                (fd - jac.column(k)).amax() < 1e-7,
-                "J column {k} equals finite difference of FK"
-            );
+            assert!((fd - jac.column(k)).amax() < 1e-7, "J column {k} equals finite difference of FK");
         }
         let d = r.dynamics(&q, &qd);
         let composed = r.coriolis_matrix(&q, &qd) * qd + r.gravity(&q);
-        assert!(
-            (d.bias - composed).amax() < 1e-10,
-            "dynamics() bias equals C q̇ + G"
-        );
+        assert!((d.bias - composed).amax() < 1e-10, "dynamics() bias equals C q̇ + G");
         assert!((d.mass - m).amax() < 1e-12);
     }
 
     fn odd_planar() -> Planar2<f64> {
-        Planar2 {
-            l1: 1.3,
-            l2: 0.7,
-            m1: 2.1,
-            m2: 0.6,
-            c1: 0.5,
-            c2: 0.4,
-            i1: 0.3,
-            i2: 0.05,
-            g: 9.81,
-        }
+        Planar2 { l1: 1.3, l2: 0.7, m1: 2.1, m2: 0.6, c1: 0.5, c2: 0.4, i1: 0.3, i2: 0.05, g: 9.81 }
     }
 
     fn odd_anthropomorphic() -> Anthropomorphic3<f64> {
@@ -233,10 +210,7 @@ mod tests {
         let b = Planar2 { m2: 1.1, ..a };
         assert_ne!(a.fingerprint(), b.fingerprint());
         assert_eq!(a.fingerprint(), Planar2::<f32>::paper().fingerprint());
-        assert_ne!(
-            Anthropomorphic3::<f64>::paper().fingerprint(),
-            a.fingerprint()
-        );
+        assert_ne!(Anthropomorphic3::<f64>::paper().fingerprint(), a.fingerprint());
         assert_eq!(
             Anthropomorphic3::<f64>::paper().fingerprint(),
             Anthropomorphic3::<f32>::paper().fingerprint()

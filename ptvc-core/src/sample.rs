@@ -51,8 +51,7 @@ pub fn hermite5<T: Real, const N: usize>(
     let c4 = d * c(-15.0) + v0 * c(8.0) + v1 * c(7.0) + w0 * c(1.5) - w1;
     let c5 = d * c(6.0) - v0 * c(3.0) - v1 * c(3.0) - w0 * c(0.5) + w1 * c(0.5);
     let f = r0.f + (v0 + (c2 + (c3 + (c4 + c5 * t) * t) * t) * t) * t;
-    let df =
-        (v0 + (c2 * c(2.0) + (c3 * c(3.0) + (c4 * c(4.0) + c5 * (c(5.0) * t)) * t) * t) * t) / h;
+    let df = (v0 + (c2 * c(2.0) + (c3 * c(3.0) + (c4 * c(4.0) + c5 * (c(5.0) * t)) * t) * t) * t) / h;
     let ddf = (c2 * c(2.0) + (c3 * c(6.0) + (c4 * c(12.0) + c5 * (c(20.0) * t)) * t) * t) / h2;
     (f, df, ddf)
 }
@@ -68,16 +67,7 @@ pub fn sample_interval<T: Real, const N: usize>(
     let (f, df, ddf) = hermite5(r0, r1, sigma);
     // b linear with slope 2a (34); never below zero from rounding.
     let b = (r0.b + T::of(2.0) * r0.a * (sigma - r0.s)).max(T::zero());
-    PathSample {
-        f,
-        df,
-        ddf,
-        s_dot: b.sqrt(),
-        s_ddot: r0.a,
-        frame: r0.frame,
-        anchor: r0.p,
-        interval,
-    }
+    PathSample { f, df, ddf, s_dot: b.sqrt(), s_ddot: r0.a, frame: r0.frame, anchor: r0.p, interval }
 }
 
 /// Remembers the interval of the last lookup so that tracking σ forward costs O(1) per tick.
@@ -137,12 +127,7 @@ impl Cursor {
         sigma: T,
     ) -> Option<PathSample<T, N>> {
         let k = self.locate(table, sigma);
-        Some(sample_interval(
-            &table.row(k)?,
-            &table.row(k + 1)?,
-            sigma,
-            k,
-        ))
+        Some(sample_interval(&table.row(k)?, &table.row(k + 1)?, sigma, k))
     }
 }
 
@@ -178,11 +163,7 @@ mod tests {
         let (r0, r1) = (row(0.3, 0.0, 0.0, 3.0), row(0.45, 0.0, 0.0, 3.0));
         for (r, s) in [(&r0, r0.s), (&r1, r1.s)] {
             let (f, df, ddf) = hermite5(&r0, &r1, s);
-            assert!(
-                (f - r.f).amax() < 1e-12
-                    && (df - r.df).amax() < 1e-10
-                    && (ddf - r.ddf).amax() < 1e-8
-            );
+            assert!((f - r.f).amax() < 1e-12 && (df - r.df).amax() < 1e-10 && (ddf - r.ddf).amax() < 1e-8);
         }
         let h = 1e-6;
         for i in 1..20 {
@@ -190,14 +171,8 @@ mod tests {
             let (f_plus, df_plus, _) = hermite5(&r0, &r1, s + h);
             let (f_minus, df_minus, _) = hermite5(&r0, &r1, s - h);
             let (f, df, ddf) = hermite5(&r0, &r1, s);
-            assert!(
-                ((f_plus - f_minus) / (2.0 * h) - df).amax() < 1e-7,
-                "d/dσ f = f′ at {s}"
-            );
-            assert!(
-                ((df_plus - df_minus) / (2.0 * h) - ddf).amax() < 1e-5,
-                "d/dσ f′ = f″ at {s}"
-            );
+            assert!(((f_plus - f_minus) / (2.0 * h) - df).amax() < 1e-7, "d/dσ f = f′ at {s}");
+            assert!(((df_plus - df_minus) / (2.0 * h) - ddf).amax() < 1e-5, "d/dσ f′ = f″ at {s}");
             // and within the quintic Hermite error bound max|f⁽⁶⁾|/6! · h⁶ (t(1−t))³ ≤ 3⁶/720 · h⁶/64.
             let bound = 729.0 / 720.0 * 0.15f64.powi(6) / 64.0;
             assert!((f - Vector2::new((3.0 * s).sin(), (2.0 * s).cos())).amax() <= bound);
@@ -215,9 +190,7 @@ mod tests {
     }
 
     fn table_bytes_for(n: usize) -> std::vec::Vec<u8> {
-        let rows: std::vec::Vec<Row<f64, 2>> = (0..n)
-            .map(|k| row(k as f64 * 0.01, 0.0, 0.0, 1.0))
-            .collect();
+        let rows: std::vec::Vec<Row<f64, 2>> = (0..n).map(|k| row(k as f64 * 0.01, 0.0, 0.0, 1.0)).collect();
         let mut out = std::vec![0u8; table_bytes(n, 2, 8)];
         write_table(&mut out, 0, &rows).unwrap();
         out

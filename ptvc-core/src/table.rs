@@ -233,19 +233,13 @@ impl fmt::Display for TableError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         use TableError::*;
         match *self {
-            TooShort { len } => write!(
-                f,
-                "table too short: {len} bytes, header needs {HEADER_BYTES}"
-            ),
+            TooShort { len } => write!(f, "table too short: {len} bytes, header needs {HEADER_BYTES}"),
             BadMagic => write!(f, "not a PTVC table (bad magic)"),
             UnsupportedVersion { found } => {
                 write!(f, "unsupported table version {found}, expected {VERSION}")
             }
             ScalarMismatch { expected, found } => {
-                write!(
-                    f,
-                    "table scalar is {found}-byte, this build reads {expected}-byte"
-                )
+                write!(f, "table scalar is {found}-byte, this build reads {expected}-byte")
             }
             JointCountMismatch { expected, found } => {
                 write!(f, "table has {found} joints, robot has {expected}")
@@ -258,10 +252,7 @@ impl fmt::Display for TableError {
                 write!(f, "table is {found} bytes, header implies {expected}")
             }
             CrcMismatch { stored, computed } => {
-                write!(
-                    f,
-                    "CRC mismatch: stored {stored:#010x}, computed {computed:#010x}"
-                )
+                write!(f, "CRC mismatch: stored {stored:#010x}, computed {computed:#010x}")
             }
             NonFinite { row, field } => write!(f, "row {row}: {field} is not finite"),
             StartNotZero => write!(f, "row 0: s must be 0"),
@@ -347,9 +338,7 @@ pub fn write_table<T: Real, const N: usize>(
 ) -> Result<usize, WriteError> {
     let needed = table_bytes(rows.len(), N, T::BYTES);
     let given = out.len();
-    let out = out
-        .get_mut(..needed)
-        .ok_or(WriteError::BufferTooSmall { needed, given })?;
+    let out = out.get_mut(..needed).ok_or(WriteError::BufferTooSmall { needed, given })?;
     let n_rows = u32::try_from(rows.len()).map_err(|_| WriteError::TooLarge)?;
     let joints = u8::try_from(N).map_err(|_| WriteError::TooLarge)?;
     let row_size = u32::try_from(row_bytes(N, T::BYTES)).map_err(|_| WriteError::TooLarge)?;
@@ -366,10 +355,7 @@ pub fn write_table<T: Real, const N: usize>(
     head[20..24].copy_from_slice(&[0; 4]);
     head[24..32].copy_from_slice(&path_length.to_le_bytes());
     let body = out.get_mut(HEADER_BYTES..).ok_or(too_small)?;
-    for (row, chunk) in rows
-        .iter()
-        .zip(body.chunks_exact_mut(row_bytes(N, T::BYTES)))
-    {
+    for (row, chunk) in rows.iter().zip(body.chunks_exact_mut(row_bytes(N, T::BYTES))) {
         let mut scalars = chunk.chunks_exact_mut(T::BYTES);
         let mut put = |x: T| {
             if let Some(c) = scalars.next() {
@@ -379,11 +365,7 @@ pub fn write_table<T: Real, const N: usize>(
         put(row.s);
         put(row.b);
         put(row.a);
-        row.f
-            .iter()
-            .chain(row.df.iter())
-            .chain(row.ddf.iter())
-            .for_each(|x| put(*x));
+        row.f.iter().chain(row.df.iter()).chain(row.ddf.iter()).for_each(|x| put(*x));
         let fr = &row.frame;
         row.p
             .iter()
@@ -425,17 +407,11 @@ impl<'a, T: Real, const N: usize> Table<'a, T, N> {
         }
         let scalar = *bytes.get(6).ok_or(short)?;
         if scalar != T::TABLE_CODE {
-            return Err(TableError::ScalarMismatch {
-                expected: T::TABLE_CODE,
-                found: scalar,
-            });
+            return Err(TableError::ScalarMismatch { expected: T::TABLE_CODE, found: scalar });
         }
         let joints = *bytes.get(7).ok_or(short)?;
         if usize::from(joints) != N {
-            return Err(TableError::JointCountMismatch {
-                expected: N as u8,
-                found: joints,
-            });
+            return Err(TableError::JointCountMismatch { expected: N as u8, found: joints });
         }
         let rows = le_u32(bytes, 8).ok_or(short)?;
         if rows < 2 {
@@ -444,20 +420,14 @@ impl<'a, T: Real, const N: usize> Table<'a, T, N> {
         let row_size = le_u32(bytes, 12).ok_or(short)?;
         let expected_row = row_bytes(N, T::BYTES) as u32;
         if row_size != expected_row {
-            return Err(TableError::RowSizeMismatch {
-                expected: expected_row,
-                found: row_size,
-            });
+            return Err(TableError::RowSizeMismatch { expected: expected_row, found: row_size });
         }
         let expected_len = (rows as usize)
             .checked_mul(expected_row as usize)
             .and_then(|b| b.checked_add(HEADER_BYTES))
             .unwrap_or(usize::MAX);
         if len != expected_len {
-            return Err(TableError::LengthMismatch {
-                expected: expected_len,
-                found: len,
-            });
+            return Err(TableError::LengthMismatch { expected: expected_len, found: len });
         }
         let stored = le_u32(bytes, 20).ok_or(short)?;
         let computed = table_crc(bytes);
@@ -514,9 +484,7 @@ impl<'a, T: Real, const N: usize> Table<'a, T, N> {
 
     fn decode(&self, k: usize) -> Option<Row<T, N>> {
         let size = row_bytes(N, T::BYTES);
-        let chunk = self
-            .body
-            .get(k.checked_mul(size)?..k.checked_mul(size)?.checked_add(size)?)?;
+        let chunk = self.body.get(k.checked_mul(size)?..k.checked_mul(size)?.checked_add(size)?)?;
         let at = |i: usize| T::read_le(chunk.get(i * T::BYTES..)?);
         let vec_n = |base: usize| -> Option<JointVector<T, N>> {
             let mut v = JointVector::<T, N>::zeros();
@@ -612,21 +580,15 @@ fn check_finite<T: Real, const N: usize>(row: &Row<T, N>, row_id: u32) -> Result
 }
 
 fn check_frame<T: Real>(fr: &NaturalFrame<T>, row: u32, tol: f64) -> Result<(), TableError> {
-    for (v, field) in [
-        (&fr.tangent, Field::Tangent),
-        (&fr.normal, Field::Normal),
-        (&fr.binormal, Field::Binormal),
-    ] {
+    for (v, field) in
+        [(&fr.tangent, Field::Tangent), (&fr.normal, Field::Normal), (&fr.binormal, Field::Binormal)]
+    {
         if (v.norm().to_f64() - 1.0).abs() > tol {
             return Err(TableError::FrameNotUnit { row, field });
         }
     }
     let handed = (fr.tangent.cross(&fr.normal) - fr.binormal).norm().to_f64();
-    let dots = [
-        fr.tangent.dot(&fr.normal),
-        fr.tangent.dot(&fr.binormal),
-        fr.normal.dot(&fr.binormal),
-    ];
+    let dots = [fr.tangent.dot(&fr.normal), fr.tangent.dot(&fr.binormal), fr.normal.dot(&fr.binormal)];
     if handed > 3.0 * tol || dots.iter().any(|d| d.to_f64().abs() > tol) {
         return Err(TableError::FrameNotOrthogonal { row });
     }
@@ -658,13 +620,7 @@ mod tests {
             p: Vector3::new(s, 1.0, 0.0),
             frame,
         };
-        [
-            row(0.0, 0.0, 1.0),
-            row(0.1, 0.2, 1.0),
-            row(0.2, 0.4, -1.0),
-            row(0.3, 0.2, -1.0),
-            row(0.4, 0.0, 0.0),
-        ]
+        [row(0.0, 0.0, 1.0), row(0.1, 0.2, 1.0), row(0.2, 0.4, -1.0), row(0.3, 0.2, -1.0), row(0.4, 0.0, 0.0)]
     }
 
     fn bytes_of<const R: usize>(rows: &[Row<f64, 2>; R]) -> std::vec::Vec<u8> {
@@ -714,10 +670,7 @@ mod tests {
         assert_eq!(t.row(3).unwrap(), r32[3]);
         assert_eq!(
             Table::<f64, 2>::from_bytes(&out).unwrap_err(),
-            TableError::ScalarMismatch {
-                expected: 8,
-                found: 4
-            }
+            TableError::ScalarMismatch { expected: 8, found: 4 }
         );
         assert_eq!(row_bytes(2, 4), 88);
         assert_eq!(row_bytes(3, 8), 200);
@@ -735,54 +688,21 @@ mod tests {
             Table::<f64, 2>::from_bytes(&b).unwrap_err()
         };
         assert_eq!(edited(0, b"PTVD", true), TableError::BadMagic);
-        assert_eq!(
-            edited(4, &2u16.to_le_bytes(), true),
-            TableError::UnsupportedVersion { found: 2 }
-        );
-        assert_eq!(
-            edited(6, &[4], true),
-            TableError::ScalarMismatch {
-                expected: 8,
-                found: 4
-            }
-        );
-        assert_eq!(
-            edited(7, &[3], true),
-            TableError::JointCountMismatch {
-                expected: 2,
-                found: 3
-            }
-        );
-        assert_eq!(
-            edited(8, &1u32.to_le_bytes(), true),
-            TableError::TooFewRows { rows: 1 }
-        );
+        assert_eq!(edited(4, &2u16.to_le_bytes(), true), TableError::UnsupportedVersion { found: 2 });
+        assert_eq!(edited(6, &[4], true), TableError::ScalarMismatch { expected: 8, found: 4 });
+        assert_eq!(edited(7, &[3], true), TableError::JointCountMismatch { expected: 2, found: 3 });
+        assert_eq!(edited(8, &1u32.to_le_bytes(), true), TableError::TooFewRows { rows: 1 });
         assert_eq!(
             edited(8, &4u32.to_le_bytes(), true),
-            TableError::LengthMismatch {
-                expected: table_bytes(4, 2, 8),
-                found: good.len()
-            }
+            TableError::LengthMismatch { expected: table_bytes(4, 2, 8), found: good.len() }
         );
         assert_eq!(
             edited(12, &100u32.to_le_bytes(), true),
-            TableError::RowSizeMismatch {
-                expected: 176,
-                found: 100
-            }
+            TableError::RowSizeMismatch { expected: 176, found: 100 }
         );
-        assert!(matches!(
-            edited(20, &[0, 0, 0, 0], false),
-            TableError::CrcMismatch { .. }
-        ));
-        assert_eq!(
-            edited(24, &0.5f64.to_le_bytes(), true),
-            TableError::PathLengthMismatch
-        );
-        assert_eq!(
-            Table::<f64, 2>::from_bytes(&good[..31]).unwrap_err(),
-            TableError::TooShort { len: 31 }
-        );
+        assert!(matches!(edited(20, &[0, 0, 0, 0], false), TableError::CrcMismatch { .. }));
+        assert_eq!(edited(24, &0.5f64.to_le_bytes(), true), TableError::PathLengthMismatch);
+        assert_eq!(Table::<f64, 2>::from_bytes(&good[..31]).unwrap_err(), TableError::TooShort { len: 31 });
         let mut longer = good.clone();
         longer.push(0);
         assert!(matches!(
@@ -801,10 +721,7 @@ mod tests {
         let check = |edit: &dyn Fn(&mut [Row<f64, 2>; 5]), expected: TableError| {
             let mut r = rows();
             edit(&mut r);
-            assert_eq!(
-                Table::<f64, 2>::from_bytes(&bytes_of(&r)).unwrap_err(),
-                expected
-            );
+            assert_eq!(Table::<f64, 2>::from_bytes(&bytes_of(&r)).unwrap_err(), expected);
         };
         let nan = f64::NAN;
         let nf = |field| TableError::NonFinite { row: 2, field };
@@ -836,36 +753,18 @@ mod tests {
             },
             TableError::NotAtRest { row: 4 },
         );
-        check(
-            &|r| r[1].a = 1.5,
-            TableError::InconsistentAcceleration { row: 1 },
-        );
+        check(&|r| r[1].a = 1.5, TableError::InconsistentAcceleration { row: 1 });
         check(
             &|r| r[3].frame.tangent = Vector3::new(1.1, 0.0, 0.0),
-            TableError::FrameNotUnit {
-                row: 3,
-                field: Field::Tangent,
-            },
+            TableError::FrameNotUnit { row: 3, field: Field::Tangent },
         );
         check(
             &|r| r[3].frame.normal = Vector3::new(0.0, 0.9, 0.0),
-            TableError::FrameNotUnit {
-                row: 3,
-                field: Field::Normal,
-            },
+            TableError::FrameNotUnit { row: 3, field: Field::Normal },
         );
-        check(
-            &|r| r[3].frame.binormal = -Vector3::z(),
-            TableError::FrameNotOrthogonal { row: 3 },
-        );
-        check(
-            &|r| r[3].frame.normal = Vector3::x(),
-            TableError::FrameNotOrthogonal { row: 3 },
-        );
-        check(
-            &|r| r[3].frame.curvature = -0.1,
-            TableError::NegativeCurvature { row: 3 },
-        );
+        check(&|r| r[3].frame.binormal = -Vector3::z(), TableError::FrameNotOrthogonal { row: 3 });
+        check(&|r| r[3].frame.normal = Vector3::x(), TableError::FrameNotOrthogonal { row: 3 });
+        check(&|r| r[3].frame.curvature = -0.1, TableError::NegativeCurvature { row: 3 });
     }
 
     #[test]
@@ -888,10 +787,7 @@ mod tests {
         let mut small = [0u8; 100];
         assert_eq!(
             write_table(&mut small, 0, &rows()),
-            Err(WriteError::BufferTooSmall {
-                needed: table_bytes(5, 2, 8),
-                given: 100
-            })
+            Err(WriteError::BufferTooSmall { needed: table_bytes(5, 2, 8), given: 100 })
         );
     }
 }

@@ -7,9 +7,8 @@
 //! σ and σ̇ over the tick.
 
 use crate::control::{
-    acceleration_bounds, desired_acceleration, feasible_feedback_scale, least_violation,
-    parametrise, saturate, scaling_rate, transversal_velocity, AccelerationBounds,
-    TransversalGains,
+    acceleration_bounds, desired_acceleration, feasible_feedback_scale, least_violation, parametrise,
+    saturate, scaling_rate, transversal_velocity, AccelerationBounds, TransversalGains,
 };
 use crate::limits::TorqueLimits;
 use crate::robot::{JointVector, Robot};
@@ -216,13 +215,10 @@ pub enum ConfigError {
 impl fmt::Display for ConfigError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match *self {
-            ConfigError::RobotMismatch { robot, table } => write!(
-                f,
-                "table was planned for robot {table:#010x}, this robot is {robot:#010x}"
-            ),
-            ConfigError::InvalidParameter => {
-                f.write_str("a gain or limit is negative or not finite")
+            ConfigError::RobotMismatch { robot, table } => {
+                write!(f, "table was planned for robot {table:#010x}, this robot is {robot:#010x}")
             }
+            ConfigError::InvalidParameter => f.write_str("a gain or limit is negative or not finite"),
         }
     }
 }
@@ -248,11 +244,7 @@ pub struct Tracker<'a, T: Real, R: Robot<T, N>, const N: usize> {
 impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
     /// Builds a tracker at σ = 0 at rest, refusing a table planned for another robot or
     /// unusable gains.
-    pub fn new(
-        robot: R,
-        table: Table<'a, T, N>,
-        config: TrackerConfig<T, N>,
-    ) -> Result<Self, ConfigError> {
+    pub fn new(robot: R, table: Table<'a, T, N>, config: TrackerConfig<T, N>) -> Result<Self, ConfigError> {
         const { assert!(N > 0) };
         if robot.fingerprint() != table.fingerprint() {
             return Err(ConfigError::RobotMismatch {
@@ -272,6 +264,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
                 tg.kappa_low,
                 tg.dls_threshold,
                 tg.dls_damping,
+                tg.max_correction_rate,
                 config.end_tolerance,
             ]
             .into_iter()
@@ -292,10 +285,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
             gamma: T::one(),
             cursor: Cursor::new(),
             finished: false,
-            last_good: Measurement {
-                q: start,
-                qd: JointVector::zeros(),
-            },
+            last_good: Measurement { q: start, qd: JointVector::zeros() },
             empty_bound_ticks: 0,
             feedback_scaled_ticks: 0,
             _scalar: PhantomData,
@@ -382,21 +372,12 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
             Mode::TrajectoryTracking => (path.s_ddot, false),
             Mode::Ptvc | Mode::Pvc => {
                 // (49) with the nominal s̈ of Section 5.6.2.
-                let u_r = desired_acceleration(
-                    self.gamma,
-                    path.s_dot,
-                    path.s_ddot,
-                    self.sigma_dot,
-                    cfg.xi_fb,
-                );
+                let u_r =
+                    desired_acceleration(self.gamma, path.s_dot, path.s_ddot, self.sigma_dot, cfg.xi_fb);
                 // Above the scaled nominal the path must slow down at least as ψ asks (the
                 // trap guard); below it, a forced acceleration only catches up and is allowed.
                 let too_fast = self.sigma_dot > self.gamma * path.s_dot;
-                let cap = if cfg.trap_guard && too_fast {
-                    u_r
-                } else {
-                    unbounded
-                };
+                let cap = if cfg.trap_guard && too_fast { u_r } else { unbounded };
                 bounds_empty = bounds.is_empty();
                 let trapped = !bounds_empty && bounds.lower > cap;
                 if bounds_empty {
@@ -433,9 +414,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
 
         // γ (48), then σ̇, σ over the tick (σ̈ held, σ̇ ≥ 0).
         let gamma_rate = scaling_rate(self.gamma, path.s_dot, self.sigma_dot, saturated, cfg.xi_sc);
-        self.gamma = (self.gamma + gamma_rate * dt)
-            .max(cfg.gamma_min)
-            .min(T::one());
+        self.gamma = (self.gamma + gamma_rate * dt).max(cfg.gamma_min).min(T::one());
         let diagnostics = Diagnostics {
             sigma: self.sigma,
             sigma_dot: self.sigma_dot,
@@ -451,19 +430,11 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
             feedback_scaled_ticks: self.feedback_scaled_ticks,
         };
         let status = self.advance(sigma_ddot, dt);
-        Ok(Command {
-            torque,
-            status,
-            diagnostics,
-        })
+        Ok(Command { torque, status, diagnostics })
     }
 
     /// q̇_r,⊥ of (41)/(42) at the measured state for the path sample (zero unless PTVC).
-    fn transversal_term(
-        &self,
-        m: &Measurement<T, N>,
-        path: &PathSample<T, N>,
-    ) -> JointVector<T, N> {
+    fn transversal_term(&self, m: &Measurement<T, N>, path: &PathSample<T, N>) -> JointVector<T, N> {
         let gains = &self.config.transversal;
         if self.config.mode != Mode::Ptvc {
             return JointVector::zeros();
@@ -518,15 +489,10 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         let model = self.robot.dynamics(&m.q, &m.qd);
         let zero = JointVector::zeros();
         let cfg = &self.config;
-        let tau = crate::control::computed_torque(
-            &model, &m.q, &m.qd, &q_end, &qd_r, &zero, &cfg.kp, &cfg.kv,
-        );
+        let tau =
+            crate::control::computed_torque(&model, &m.q, &m.qd, &q_end, &qd_r, &zero, &cfg.kp, &cfg.kv);
         let (torque, torque_clipped) = clip(&tau, lower, upper);
-        Command {
-            torque,
-            status: Status::Holding,
-            diagnostics: self.idle_diagnostics(torque_clipped),
-        }
+        Command { torque, status: Status::Holding, diagnostics: self.idle_diagnostics(torque_clipped) }
     }
 
     fn idle_diagnostics(&self, torque_clipped: bool) -> Diagnostics<T, N> {
@@ -560,18 +526,10 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         let tau = gravity - self.config.kv.component_mul(&good.qd);
         let (lower, upper) = self.config.limits.at(&good.qd);
         let (torque, torque_clipped) = clip(&tau, &lower, &upper);
-        let status = if self.finished {
-            Status::Holding
-        } else {
-            Status::Tracking
-        };
+        let status = if self.finished { Status::Holding } else { Status::Tracking };
         TickError {
             fault,
-            safe: Command {
-                torque,
-                status,
-                diagnostics: self.idle_diagnostics(torque_clipped),
-            },
+            safe: Command { torque, status, diagnostics: self.idle_diagnostics(torque_clipped) },
         }
     }
 }
@@ -651,22 +609,13 @@ mod tests {
             TrackerConfig::paper(mode, T::of(10.0), TorqueLimits::symmetric(T::of(40.0))),
         )
         .unwrap();
-        let mut m = Measurement {
-            q: Vector2::new(T::of(0.3), T::of(1.2)),
-            qd: Vector2::zeros(),
-        };
+        let mut m = Measurement { q: Vector2::new(T::of(0.3), T::of(1.2)), qd: Vector2::zeros() };
         let dt = T::of(1e-3);
         for k in 0..10_000 {
             let cmd = tracker.tick(&m, dt).unwrap();
-            assert!(cmd
-                .torque
-                .iter()
-                .all(|t| t.finite() && t.abs() <= T::of(40.0)));
+            assert!(cmd.torque.iter().all(|t| t.finite() && t.abs() <= T::of(40.0)));
             let d = cmd.diagnostics;
-            assert!(
-                d.transversal.amax() < T::of(1e-3),
-                "on the path there is no transversal correction"
-            );
+            assert!(d.transversal.amax() < T::of(1e-3), "on the path there is no transversal correction");
             m.q = Vector2::new(T::of(0.3) + tracker.sigma(), T::of(1.2));
             m.qd = Vector2::new(tracker.sigma_dot(), T::zero());
             if cmd.status == Status::Finished {
@@ -687,10 +636,7 @@ mod tests {
             assert!((1200..1400).contains(&ticks), "{mode:?}: {ticks} ticks");
             let (done, ticks32) = run_perfect_plant::<f32>(mode);
             assert!(done, "{mode:?} f32 finished");
-            assert!(
-                (ticks32 as i64 - ticks as i64).abs() < 5,
-                "f32 {ticks32} vs f64 {ticks}"
-            );
+            assert!((ticks32 as i64 - ticks as i64).abs() < 5, "f32 {ticks32} vs f64 {ticks}");
         }
     }
 
@@ -701,25 +647,13 @@ mod tests {
         let table = Table::<f64, 2>::from_bytes(&bytes).unwrap();
         let heavier = Planar2 { m2: 1.1, ..robot };
         let cfg = TrackerConfig::paper(Mode::Ptvc, 10.0, TorqueLimits::symmetric(40.0));
-        assert!(matches!(
-            Tracker::new(heavier, table, cfg),
-            Err(ConfigError::RobotMismatch { .. })
-        ));
+        assert!(matches!(Tracker::new(heavier, table, cfg), Err(ConfigError::RobotMismatch { .. })));
         let mut bad = cfg;
         bad.xi_fb = f64::NAN;
-        assert!(matches!(
-            Tracker::new(robot, table, bad),
-            Err(ConfigError::InvalidParameter)
-        ));
+        assert!(matches!(Tracker::new(robot, table, bad), Err(ConfigError::InvalidParameter)));
         let mut bad = cfg;
-        bad.limits = TorqueLimits::Constant {
-            lower: Vector2::repeat(1.0),
-            upper: Vector2::repeat(-1.0),
-        };
-        assert!(matches!(
-            Tracker::new(robot, table, bad),
-            Err(ConfigError::InvalidParameter)
-        ));
+        bad.limits = TorqueLimits::Constant { lower: Vector2::repeat(1.0), upper: Vector2::repeat(-1.0) };
+        assert!(matches!(Tracker::new(robot, table, bad), Err(ConfigError::InvalidParameter)));
     }
 
     #[test]
@@ -729,28 +663,19 @@ mod tests {
         let table = Table::<f64, 2>::from_bytes(&bytes).unwrap();
         let cfg = TrackerConfig::paper(Mode::Ptvc, 10.0, TorqueLimits::symmetric(40.0));
         let mut tracker = Tracker::new(robot, table, cfg).unwrap();
-        let good = Measurement {
-            q: Vector2::new(0.3, 1.2),
-            qd: Vector2::zeros(),
-        };
+        let good = Measurement { q: Vector2::new(0.3, 1.2), qd: Vector2::zeros() };
         for _ in 0..100 {
             tracker.tick(&good, 1e-3).unwrap();
         }
         let sigma = tracker.sigma();
         for (m, dt, fault) in [
             (
-                Measurement {
-                    q: Vector2::new(f64::NAN, 1.2),
-                    qd: Vector2::zeros(),
-                },
+                Measurement { q: Vector2::new(f64::NAN, 1.2), qd: Vector2::zeros() },
                 1e-3,
                 TickFault::NonFiniteMeasurement,
             ),
             (
-                Measurement {
-                    q: good.q,
-                    qd: Vector2::new(0.0, f64::INFINITY),
-                },
+                Measurement { q: good.q, qd: Vector2::new(0.0, f64::INFINITY) },
                 1e-3,
                 TickFault::NonFiniteMeasurement,
             ),
@@ -759,15 +684,8 @@ mod tests {
         ] {
             let e = tracker.tick(&m, dt).unwrap_err();
             assert_eq!(e.fault, fault);
-            assert!(e
-                .safe
-                .torque
-                .iter()
-                .all(|t| t.is_finite() && t.abs() <= 40.0));
-            assert!(
-                (e.safe.torque - robot.gravity(&good.q)).amax() < 1e-9,
-                "gravity compensation at rest"
-            );
+            assert!(e.safe.torque.iter().all(|t| t.is_finite() && t.abs() <= 40.0));
+            assert!((e.safe.torque - robot.gravity(&good.q)).amax() < 1e-9, "gravity compensation at rest");
             assert_eq!(tracker.sigma(), sigma, "σ held");
             assert_eq!(tracker.sigma_dot(), 0.0);
         }

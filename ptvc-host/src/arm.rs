@@ -57,11 +57,7 @@ impl Arm<2> for Planar2<f64> {
         two_link(p.x, p.y, self.l1, self.l2, config.elbow).map(|(a, b)| Vector2::new(a, b))
     }
     fn with_masses(&self, m: &[f64]) -> Self {
-        Planar2 {
-            m1: m[0],
-            m2: m[1],
-            ..*self
-        }
+        Planar2 { m1: m[0], m2: m[1], ..*self }
     }
     fn masses(&self) -> Vec<f64> {
         vec![self.m1, self.m2]
@@ -98,11 +94,7 @@ impl Arm<3> for Anthropomorphic3<f64> {
         two_link(rho, p.z, self.a2, self.a3, config.elbow).map(|(q2, q3)| Vector3::new(q1, q2, q3))
     }
     fn with_masses(&self, m: &[f64]) -> Self {
-        Anthropomorphic3 {
-            m2: m[1],
-            m3: m[2],
-            ..*self
-        }
+        Anthropomorphic3 { m2: m[1], m3: m[2], ..*self }
     }
     fn masses(&self) -> Vec<f64> {
         vec![0.0, self.m2, self.m3]
@@ -139,9 +131,7 @@ fn inertia3(l: &LinkSpec) -> [f64; 3] {
 /// Builds the anthropomorphic model from a scenario's robot section.
 pub fn anthropomorphic3(spec: &RobotSpec) -> Result<Anthropomorphic3<f64>, Error> {
     if spec.kind != RobotKind::Anthropomorphic3 || spec.links.len() != 3 {
-        return Err(Error::Input(
-            "robot is not an anthropomorphic3 with 3 links".into(),
-        ));
+        return Err(Error::Input("robot is not an anthropomorphic3 with 3 links".into()));
     }
     let (l1, l2, l3) = (&spec.links[0], &spec.links[1], &spec.links[2]);
     Ok(Anthropomorphic3 {
@@ -159,17 +149,10 @@ pub fn anthropomorphic3(spec: &RobotSpec) -> Result<Anthropomorphic3<f64>, Error
 }
 
 /// Smallest singular value of J(q) (m): how far the arm is from a singularity.
-pub fn jacobian_conditioning<R: Robot<f64, N>, const N: usize>(
-    robot: &R,
-    q: &SVector<f64, N>,
-) -> f64 {
+pub fn jacobian_conditioning<R: Robot<f64, N>, const N: usize>(robot: &R, q: &SVector<f64, N>) -> f64 {
     let j: SMatrix<f64, 3, N> = robot.position_jacobian(q);
     let jd = nalgebra::DMatrix::from_column_slice(3, N, j.as_slice());
-    jd.singular_values()
-        .iter()
-        .copied()
-        .take(N.min(3))
-        .fold(f64::INFINITY, f64::min)
+    jd.singular_values().iter().copied().take(N.min(3)).fold(f64::INFINITY, f64::min)
 }
 
 /// Differential inverse kinematics along a path: f′ = J⁺ p′ and f″ = J⁺(p″ − J̇ f′), with
@@ -190,8 +173,7 @@ pub fn joint_derivatives<R: Robot<f64, N>, const N: usize>(
     };
     let df = pinv(d1);
     let h = 1e-6;
-    let jdot = (robot.position_jacobian(&(q + df * h)) - robot.position_jacobian(&(q - df * h)))
-        / (2.0 * h);
+    let jdot = (robot.position_jacobian(&(q + df * h)) - robot.position_jacobian(&(q - df * h))) / (2.0 * h);
     let ddf = pinv(&(d2 - jdot * df));
     Some((df, ddf))
 }

@@ -58,12 +58,7 @@ enum Command {
         /// Scenario file (TOML).
         scenario: PathBuf,
         /// Joint positions, comma separated (rad).
-        #[arg(
-            long,
-            value_delimiter = ',',
-            allow_hyphen_values = true,
-            required = true
-        )]
+        #[arg(long, value_delimiter = ',', allow_hyphen_values = true, required = true)]
         q: Vec<f64>,
         /// Joint velocities (rad/s).
         #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
@@ -167,51 +162,46 @@ pub fn main() -> i32 {
     }
 }
 
+/// Names the scenario file in an error raised after the file was read.
+fn in_file<T>(path: &Path, r: Result<T>) -> Result<T> {
+    let file = path.display().to_string();
+    r.map_err(|e| match e {
+        Error::Input(m) if m.starts_with(&file) => Error::Input(m),
+        Error::Input(m) => Error::Input(format!("{file}: {m}")),
+        Error::Plan(m) => Error::Plan(format!("{file}: {m}")),
+        Error::Planner(p) => Error::Plan(format!("{file}: {p}")),
+        other => other,
+    })
+}
+
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
-        Command::Plan {
-            scenario,
-            output,
-            grid,
-            scalar,
-            json,
-        } => plan_cmd(&scenario, output.as_deref(), grid, scalar.into(), json),
+        Command::Plan { scenario, output, grid, scalar, json } => {
+            in_file(&scenario, plan_cmd(&scenario, output.as_deref(), grid, scalar.into(), json))
+        }
         Command::Inspect { table, json, csv } => inspect_cmd(&table, json, csv.as_deref()),
-        Command::Dynamics {
-            scenario,
-            q,
-            qd,
-            qdd,
-            true_model,
-            json,
-        } => dynamics_cmd(&scenario, &q, qd, qdd, true_model, json),
-        Command::Simulate {
-            scenario,
-            controller,
-            table,
-            scalar,
-            json,
-            log,
-        } => simulate_cmd(
+        Command::Dynamics { scenario, q, qd, qdd, true_model, json } => {
+            in_file(&scenario, dynamics_cmd(&scenario, &q, qd, qdd, true_model, json))
+        }
+        Command::Simulate { scenario, controller, table, scalar, json, log } => in_file(
             &scenario,
-            controller,
-            table.as_deref(),
-            scalar.map(Into::into),
-            json,
-            log.as_deref(),
+            simulate_cmd(
+                &scenario,
+                controller,
+                table.as_deref(),
+                scalar.map(Into::into),
+                json,
+                log.as_deref(),
+            ),
         ),
-        Command::Compare {
-            scenario,
-            out,
-            json,
-        } => {
+        Command::Compare { scenario, out, json } => {
             let sc = Scenario::load(&scenario)?;
-            let report = crate::plots::compare(&sc, &out, None)?;
+            let report = in_file(&scenario, crate::plots::compare(&sc, &out, None))?;
+
             if json {
                 println!(
                     "{}",
-                    serde_json::to_string_pretty(&report.summaries)
-                        .map_err(|e| Error::Io(e.to_string()))?
+                    serde_json::to_string_pretty(&report.summaries).map_err(|e| Error::Io(e.to_string()))?
                 );
             } else {
                 print!("{}", report.markdown);
@@ -300,10 +290,7 @@ fn plan_cmd(
 fn inspect_cmd(path: &Path, json: bool, csv: Option<&Path>) -> Result<()> {
     let bytes = std::fs::read(path).map_err(|e| Error::Io(format!("{}: {e}", path.display())))?;
     let fail = |e: ptvc_core::table::TableError| Error::Table(format!("{}: {e}", path.display()));
-    let (scalar, joints) = (
-        bytes.get(6).copied().unwrap_or(0),
-        bytes.get(7).copied().unwrap_or(0),
-    );
+    let (scalar, joints) = (bytes.get(6).copied().unwrap_or(0), bytes.get(7).copied().unwrap_or(0));
     let summary = match (scalar, joints) {
         (4, 2) => inspect_as::<f32, 2>(&bytes, csv).map_err(|e| e.map_table(fail))?,
         (8, 2) => inspect_as::<f64, 2>(&bytes, csv).map_err(|e| e.map_table(fail))?,
@@ -311,9 +298,8 @@ fn inspect_cmd(path: &Path, json: bool, csv: Option<&Path>) -> Result<()> {
         (8, 3) => inspect_as::<f64, 3>(&bytes, csv).map_err(|e| e.map_table(fail))?,
         _ => {
             // Let the validator say precisely what is wrong.
-            let e = Table::<f32, 2>::from_bytes(&bytes)
-                .err()
-                .unwrap_or(ptvc_core::table::TableError::BadMagic);
+            let e =
+                Table::<f32, 2>::from_bytes(&bytes).err().unwrap_or(ptvc_core::table::TableError::BadMagic);
             return Err(fail(e));
         }
     };
@@ -369,12 +355,7 @@ fn inspect_as<T: Real, const N: usize>(
         text += ",px,py,pz,tx,ty,tz,nx,ny,nz,bx,by,bz,kappa\n";
         for r in &rows {
             let mut vals: Vec<f64> = vec![r.s.to_f64(), r.b.to_f64(), r.a.to_f64()];
-            vals.extend(
-                r.f.iter()
-                    .chain(r.df.iter())
-                    .chain(r.ddf.iter())
-                    .map(|x| x.to_f64()),
-            );
+            vals.extend(r.f.iter().chain(r.df.iter()).chain(r.ddf.iter()).map(|x| x.to_f64()));
             let fr = &r.frame;
             vals.extend(
                 r.p.iter()
@@ -384,11 +365,7 @@ fn inspect_as<T: Real, const N: usize>(
                     .map(|x| x.to_f64()),
             );
             vals.push(fr.curvature.to_f64());
-            text += &vals
-                .iter()
-                .map(|v| format!("{v}"))
-                .collect::<Vec<_>>()
-                .join(",");
+            text += &vals.iter().map(|v| format!("{v}")).collect::<Vec<_>>().join(",");
             text.push('\n');
         }
         write_file(path, text.as_bytes()).map_err(InspectError::Other)?;
@@ -427,9 +404,7 @@ fn dynamics_cmd(
             )));
         }
         if v.iter().any(|x| !x.is_finite()) {
-            return Err(Error::Input(format!(
-                "{name} has a value that is not finite"
-            )));
+            return Err(Error::Input(format!("{name} has a value that is not finite")));
         }
     }
     let value = with_arm!(sc, arm => {
@@ -439,14 +414,7 @@ fn dynamics_cmd(
     if json {
         println!("{value:#}");
     } else {
-        for key in [
-            "tau",
-            "mass_matrix",
-            "coriolis_times_qd",
-            "gravity",
-            "position",
-            "jacobian_position",
-        ] {
+        for key in ["tau", "mass_matrix", "coriolis_times_qd", "gravity", "position", "jacobian_position"] {
             println!("{key:>18}: {}", value[key]);
         }
     }
@@ -509,18 +477,15 @@ fn simulate_cmd(
     }
     let s = &run.summary;
     if json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(s).map_err(|e| Error::Io(e.to_string()))?
-        );
+        println!("{}", serde_json::to_string_pretty(s).map_err(|e| Error::Io(e.to_string()))?);
     } else {
         println!(
-            "{} {}: finished {}, traversal {:.3} s + {:.3} s to rest (T = {:.3} s, t*_true = {:.3} s), path error max {:.2} mm rms {:.2} mm, torque violations {}, empty-bound ticks {}, saturated {:.1}%",
+            "{} {}: finished {}, traversal {:.3} s (σ at s_f after {:.3} s; T = {:.3} s, t*_true = {:.3} s), path error max {:.2} mm rms {:.2} mm, torque violations {}, empty-bound ticks {}, saturated {:.1}%",
             s.scenario,
             controller.label(),
             s.finished,
             s.traversal_time_s,
-            s.settle_time_s,
+            s.path_time_s,
             s.planned_time_s,
             s.true_optimal_time_s,
             s.max_path_error_m * 1e3,

@@ -111,10 +111,11 @@ pub struct RunSummary {
     pub scalar: String,
     /// σ reached s_f and the robot came to rest.
     pub finished: bool,
-    /// Time until σ reached s_f (s).
+    /// Time until σ reached s_f and every joint was at rest within the scenario's tolerance
+    /// (s): the path traversed by the robot, not only by its reference.
     pub traversal_time_s: f64,
-    /// Further time until every joint was at rest within the scenario's tolerance (s).
-    pub settle_time_s: f64,
+    /// Time until σ reached s_f (s); the robot may still be catching up.
+    pub path_time_s: f64,
     /// Planned optimal time T with the nominal model (s).
     pub planned_time_s: f64,
     /// Optimal time with the true model, t*_true (s).
@@ -173,31 +174,16 @@ pub fn true_robot<A: Arm<N>, const N: usize>(scenario: &Scenario, model: &A) -> 
 pub fn prepare<A: Arm<N>, const N: usize>(scenario: &Scenario, model: A) -> Result<Prepared<A, N>> {
     let truth = true_robot(scenario, &model);
     let planned = plan(scenario, model, None)?;
-    let true_optimal_time = plan(scenario, truth, None)
-        .map(|p| p.plan.time)
-        .unwrap_or(f64::NAN);
+    let true_optimal_time = plan(scenario, truth, None).map(|p| p.plan.time).unwrap_or(f64::NAN);
     let path = CartesianPath::from_spec(&scenario.path)?;
-    Ok(Prepared {
-        scenario: scenario.clone(),
-        model,
-        truth,
-        planned,
-        true_optimal_time,
-        path,
-    })
+    Ok(Prepared { scenario: scenario.clone(), model, truth, planned, true_optimal_time, path })
 }
 
 fn limit_law<T: Real, const N: usize>(law: &LimitLaw, factor: f64) -> TorqueLimits<T, N> {
     let v = |x: &[f64]| SVector::<T, N>::from_fn(|i, _| T::of(x[i] * factor));
     match law {
-        LimitLaw::Constant { max } => TorqueLimits::Constant {
-            lower: -v(max),
-            upper: v(max),
-        },
-        LimitLaw::BackEmf { stall, slope } => TorqueLimits::BackEmf {
-            stall: v(stall),
-            slope: v(slope),
-        },
+        LimitLaw::Constant { max } => TorqueLimits::Constant { lower: -v(max), upper: v(max) },
+        LimitLaw::BackEmf { stall, slope } => TorqueLimits::BackEmf { stall: v(stall), slope: v(slope) },
     }
 }
 
@@ -207,11 +193,7 @@ pub fn tracker_config<T: Real, const N: usize>(
     controller: Controller,
 ) -> TrackerConfig<T, N> {
     let c = &scenario.controller;
-    let margin = if controller == Controller::Tt {
-        scenario.limits.trajectory_tracking_margin
-    } else {
-        1.0
-    };
+    let margin = if controller == Controller::Tt { scenario.limits.trajectory_tracking_margin } else { 1.0 };
     let mut cfg = TrackerConfig::paper(
         controller.mode(),
         T::of(c.k_perp),
@@ -274,8 +256,7 @@ fn run_with<T: Real, R: Robot<T, N>, A: Arm<N>, const N: usize>(
         Some(b) => b.clone(),
         None => prep.planned.table::<T>(model.fingerprint())?,
     };
-    let table = Table::<T, N>::from_bytes(&bytes)
-        .map_err(|e| Error::Table(format!("table refused: {e}")))?;
+    let table = Table::<T, N>::from_bytes(&bytes).map_err(|e| Error::Table(format!("table refused: {e}")))?;
     let planned_time = table_time(&table);
     let start = table
         .row(0)
@@ -284,24 +265,14 @@ fn run_with<T: Real, R: Robot<T, N>, A: Arm<N>, const N: usize>(
     let cfg = tracker_config::<T, N>(sc, controller);
     let mut tracker = Tracker::new(model, table, cfg).map_err(|e| Error::Table(e.to_string()))?;
 
-    let margin = if controller == Controller::Tt {
-        sc.limits.trajectory_tracking_margin
-    } else {
-        1.0
-    };
+    let margin = if controller == Controller::Tt { sc.limits.trajectory_tracking_margin } else { 1.0 };
     let true_limits = limit_law::<f64, N>(&sc.limits.actuator, margin);
-    let plant = Rc::new(RefCell::new(Plant::new(
-        prep.truth,
-        true_limits,
-        start,
-        sc.simulation.substeps,
-    )));
+    let plant = Rc::new(RefCell::new(Plant::new(prep.truth, true_limits, start, sc.simulation.substeps)));
     let period_ns = (1e9 / sc.simulation.control_rate_hz).round() as u32;
     let quantised = sc.simulation.quantised_io;
     let actuators: Box<dyn JointActuators<T, N>> = if quantised {
         let (_, hi) = true_limits.at(&SVector::zeros());
-        let channels: [SimPwm<A, N>; N] =
-            std::array::from_fn(|i| SimPwm::new(plant.clone(), i, hi[i]));
+        let channels: [SimPwm<A, N>; N] = std::array::from_fn(|i| SimPwm::new(plant.clone(), i, hi[i]));
         Box::new(PwmTorque::new(channels, std::array::from_fn(|i| hi[i])))
     } else {
         Box::new(IdealTorque::new(plant.clone()))
@@ -328,8 +299,7 @@ fn run_with<T: Real, R: Robot<T, N>, A: Arm<N>, const N: usize>(
         let (lo, hi) = true_limits.at(&p.qd);
         let slack = 1e-5;
         let violated = (0..N).any(|i| {
-            tau[i] > hi[i] + slack * hi[i].abs().max(1.0)
-                || tau[i] < lo[i] - slack * lo[i].abs().max(1.0)
+            tau[i] > hi[i] + slack * hi[i].abs().max(1.0) || tau[i] < lo[i] - slack * lo[i].abs().max(1.0)
         });
         violations += u64::from(violated);
         saturated += u64::from((0..N).any(|i| tau[i].abs() >= 0.95 * hi[i].abs().max(lo[i].abs())));
@@ -372,11 +342,8 @@ fn run_with<T: Real, R: Robot<T, N>, A: Arm<N>, const N: usize>(
         controller,
         scalar: scalar.to_string(),
         finished: finished_at.is_some(),
-        traversal_time_s: path_done_at.unwrap_or(f64::NAN),
-        settle_time_s: match (finished_at, path_done_at) {
-            (Some(rest), Some(done)) => (rest - done).max(0.0),
-            _ => f64::NAN,
-        },
+        traversal_time_s: finished_at.unwrap_or(f64::NAN),
+        path_time_s: path_done_at.unwrap_or(f64::NAN),
         planned_time_s: planned_time,
         true_optimal_time_s: prep.true_optimal_time,
         max_path_error_m: max_err,
@@ -401,14 +368,8 @@ impl<T: Real, const N: usize> JointActuators<T, N> for BoxedActuators<T, N> {
 
 /// The planned time of a table: Σ 2Δs/(√b_k + √b_k+1).
 pub fn table_time<T: Real, const N: usize>(table: &Table<'_, T, N>) -> f64 {
-    let s: Vec<f64> = (0..table.rows())
-        .filter_map(|k| table.s(k))
-        .map(|x| x.to_f64())
-        .collect();
-    let b: Vec<f64> = (0..table.rows())
-        .filter_map(|k| table.row(k))
-        .map(|r| r.b.to_f64())
-        .collect();
+    let s: Vec<f64> = (0..table.rows()).filter_map(|k| table.s(k)).map(|x| x.to_f64()).collect();
+    let b: Vec<f64> = (0..table.rows()).filter_map(|k| table.row(k)).map(|r| r.b.to_f64()).collect();
     travel_time(&s, &b)
 }
 
@@ -418,11 +379,7 @@ pub fn nominal_time_law(planned_s: &[f64], b: &[f64]) -> Vec<(f64, f64, f64)> {
     let mut out = vec![(0.0, planned_s[0], b[0].max(0.0).sqrt())];
     for k in 0..planned_s.len() - 1 {
         let v = b[k].max(0.0).sqrt() + b[k + 1].max(0.0).sqrt();
-        t += if v > 0.0 {
-            2.0 * (planned_s[k + 1] - planned_s[k]) / v
-        } else {
-            0.0
-        };
+        t += if v > 0.0 { 2.0 * (planned_s[k + 1] - planned_s[k]) / v } else { 0.0 };
         out.push((t, planned_s[k + 1], b[k + 1].max(0.0).sqrt()));
     }
     out

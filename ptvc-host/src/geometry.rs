@@ -67,12 +67,7 @@ impl Segment {
     /// The point at arc length `s` from the segment's start.
     pub fn at(&self, s: f64) -> PathPoint {
         match *self {
-            Segment::Line {
-                start,
-                direction,
-                normal,
-                ..
-            } => PathPoint {
+            Segment::Line { start, direction, normal, .. } => PathPoint {
                 p: start + direction * s,
                 d1: direction,
                 d2: Vector3::zeros(),
@@ -83,14 +78,7 @@ impl Segment {
                     curvature: 0.0,
                 },
             },
-            Segment::Arc {
-                center,
-                u,
-                w,
-                axis,
-                radius,
-                ..
-            } => {
+            Segment::Arc { center, u, w, axis, radius, .. } => {
                 let (sn, cs) = (s / radius).sin_cos();
                 let radial = u * cs + w * sn;
                 let tangent = w * cs - u * sn;
@@ -98,12 +86,7 @@ impl Segment {
                     p: center + radial * radius,
                     d1: tangent,
                     d2: -radial / radius,
-                    frame: NaturalFrame {
-                        tangent,
-                        normal: -radial,
-                        binormal: axis,
-                        curvature: 1.0 / radius,
-                    },
+                    frame: NaturalFrame { tangent, normal: -radial, binormal: axis, curvature: 1.0 / radius },
                 }
             }
         }
@@ -125,10 +108,7 @@ fn vec3(a: [f64; 3]) -> Vector3<f64> {
 /// A unit normal ⟂ `t` for straight pieces: in the plane z = const when possible (so that
 /// planar paths get b = z), else along x.
 fn line_normal(t: &Vector3<f64>) -> Vector3<f64> {
-    Vector3::z()
-        .cross(t)
-        .try_normalize(1e-9)
-        .unwrap_or_else(|| t.cross(&Vector3::x()).normalize().cross(t))
+    Vector3::z().cross(t).try_normalize(1e-9).unwrap_or_else(|| t.cross(&Vector3::x()).normalize().cross(t))
 }
 
 impl CartesianPath {
@@ -163,11 +143,7 @@ impl CartesianPath {
                         (Some(to), None) => {
                             let d = vec3(to) - p;
                             let l = d.norm();
-                            (
-                                d.try_normalize(1e-12)
-                                    .ok_or_else(|| at("zero-length line".into()))?,
-                                l,
-                            )
+                            (d.try_normalize(1e-12).ok_or_else(|| at("zero-length line".into()))?, l)
                         }
                         (None, Some(l)) => (
                             tangent.ok_or_else(|| {
@@ -175,60 +151,38 @@ impl CartesianPath {
                             })?,
                             l,
                         ),
-                        _ => {
-                            return Err(at("a line needs exactly one of `to` and `length`".into()))
-                        }
+                        _ => return Err(at("a line needs exactly one of `to` and `length`".into())),
                     };
                     if !(length > 0.0 && length.is_finite()) {
                         return Err(at("zero-length or non-finite line".into()));
                     }
-                    Segment::Line {
-                        start: p,
-                        direction,
-                        length,
-                        normal: line_normal(&direction),
-                    }
+                    Segment::Line { start: p, direction, length, normal: line_normal(&direction) }
                 }
-                SegmentSpec::Arc {
-                    center,
-                    radius,
-                    axis,
-                    sweep_deg,
-                    ..
-                } => {
-                    let axis = vec3(axis)
-                        .try_normalize(1e-12)
-                        .ok_or_else(|| at("arc axis is zero".into()))?;
+                SegmentSpec::Arc { center, radius, axis, sweep_deg, .. } => {
+                    let axis =
+                        vec3(axis).try_normalize(1e-12).ok_or_else(|| at("arc axis is zero".into()))?;
                     if !(sweep_deg > 0.0 && sweep_deg.is_finite()) {
                         return Err(at("sweep_deg must be > 0".into()));
                     }
                     let center = match (center, radius) {
                         (Some(c), None) => vec3(c),
                         (None, Some(r)) => {
-                            let t = tangent.ok_or_else(|| {
-                                at("a tangential arc needs a tangent to continue".into())
-                            })?;
+                            let t = tangent
+                                .ok_or_else(|| at("a tangential arc needs a tangent to continue".into()))?;
                             if !(r > 0.0 && r.is_finite()) {
                                 return Err(at("radius must be > 0".into()));
                             }
                             if t.dot(&axis).abs() > 1e-9 {
-                                return Err(at(
-                                    "arc axis is not perpendicular to the tangent".into()
-                                ));
+                                return Err(at("arc axis is not perpendicular to the tangent".into()));
                             }
                             p + axis.cross(&t) * r
                         }
-                        _ => {
-                            return Err(at(
-                                "an arc needs exactly one of `center` and `radius`".into()
-                            ))
-                        }
+                        _ => return Err(at("an arc needs exactly one of `center` and `radius`".into())),
                     };
                     let offset = p - center;
                     if offset.dot(&axis).abs() > 1e-9 {
                         return Err(at(
-                            "the start point is not in the arc's plane (⟂ axis through center)"
-                                .into(),
+                            "the start point is not in the arc's plane (⟂ axis through center)".into()
                         ));
                     }
                     let radius = offset.norm();
@@ -236,14 +190,7 @@ impl CartesianPath {
                         return Err(at("degenerate arc: the start point is its center".into()));
                     }
                     let u = offset / radius;
-                    Segment::Arc {
-                        center,
-                        u,
-                        w: axis.cross(&u),
-                        axis,
-                        radius,
-                        sweep: sweep_deg.to_radians(),
-                    }
+                    Segment::Arc { center, u, w: axis.cross(&u), axis, radius, sweep: sweep_deg.to_radians() }
                 }
             };
             let start_tangent = s.at(0.0).d1;
@@ -307,41 +254,22 @@ impl CartesianPath {
 
     /// Distance from `x` to the nearest point of the curve (exact per segment).
     pub fn distance(&self, x: &Vector3<f64>) -> f64 {
-        self.segments
-            .iter()
-            .map(|seg| segment_distance(seg, x))
-            .fold(f64::INFINITY, f64::min)
+        self.segments.iter().map(|seg| segment_distance(seg, x)).fold(f64::INFINITY, f64::min)
     }
 }
 
 fn segment_distance(seg: &Segment, x: &Vector3<f64>) -> f64 {
     match *seg {
-        Segment::Line {
-            start,
-            direction,
-            length,
-            ..
-        } => {
+        Segment::Line { start, direction, length, .. } => {
             let t = (x - start).dot(&direction).clamp(0.0, length);
             (x - (start + direction * t)).norm()
         }
-        Segment::Arc {
-            center,
-            u,
-            w,
-            axis,
-            radius,
-            sweep,
-        } => {
+        Segment::Arc { center, u, w, axis, radius, sweep } => {
             let d = x - center;
             let height = d.dot(&axis);
             let inplane = d - axis * height;
             let phi = inplane.dot(&w).atan2(inplane.dot(&u));
-            let phi = if phi < 0.0 {
-                phi + std::f64::consts::TAU
-            } else {
-                phi
-            };
+            let phi = if phi < 0.0 { phi + std::f64::consts::TAU } else { phi };
             if phi <= sweep {
                 let radial = inplane.norm() - radius;
                 (radial * radial + height * height).sqrt()

@@ -46,15 +46,9 @@ impl<A: Arm<N>, const N: usize> JointPath<A, N> {
     /// Samples the path at s; angles unwrapped to lie within π of `near`.
     pub fn sample(&self, s: f64, near: Option<&SVector<f64, N>>) -> Result<JointSample<N>, Error> {
         let point = self.path.at(s);
-        let mut q = self
-            .arm
-            .inverse_kinematics(&point.p, &self.ik)
-            .ok_or_else(|| {
-                Error::Plan(format!(
-                    "path point {:?} at s = {s:.4} m is out of reach",
-                    point.p.as_slice()
-                ))
-            })?;
+        let mut q = self.arm.inverse_kinematics(&point.p, &self.ik).ok_or_else(|| {
+            Error::Plan(format!("path point {:?} at s = {s:.4} m is out of reach", point.p.as_slice()))
+        })?;
         if let Some(n) = near {
             unwrap_near(&mut q, n);
         }
@@ -65,13 +59,7 @@ impl<A: Arm<N>, const N: usize> JointPath<A, N> {
         }
         let (df, ddf) = joint_derivatives(&self.arm, &q, &point.d1, &point.d2)
             .ok_or_else(|| Error::Plan(format!("the Jacobian is singular at s = {s:.4} m")))?;
-        Ok(JointSample {
-            s,
-            q,
-            df,
-            ddf,
-            point,
-        })
+        Ok(JointSample { s, q, df, ddf, point })
     }
 
     /// Samples every s of a grid in order, unwrapping angles continuously.
@@ -99,9 +87,7 @@ impl<A: Arm<N>, const N: usize> JointPath<A, N> {
 /// A grid of `intervals` intervals over [0, length], uniform except that the point nearest to
 /// each junction is moved onto it (so no interval straddles a change of segment).
 pub fn grid_with_junctions(length: f64, intervals: usize, junctions: &[f64]) -> Vec<f64> {
-    let mut grid: Vec<f64> = (0..=intervals)
-        .map(|k| length * k as f64 / intervals as f64)
-        .collect();
+    let mut grid: Vec<f64> = (0..=intervals).map(|k| length * k as f64 / intervals as f64).collect();
     for &j in junctions {
         let k = ((j / length) * intervals as f64).round() as usize;
         let k = k.clamp(1, intervals - 1);

@@ -33,17 +33,11 @@ pub struct Planned<A, const N: usize> {
     pub refinements: usize,
 }
 
-fn grid_point<A: Arm<N>, const N: usize>(arm: &A, p: &JointSample<N>) -> GridPoint<N> {
+/// The path quantities of (30)–(31) at one sample: m = M f′, c = M f″ + C(f, f′) f′, g = G.
+pub fn grid_point<A: Arm<N>, const N: usize>(arm: &A, p: &JointSample<N>) -> GridPoint<N> {
     let m = arm.mass_matrix(&p.q);
     let c = m * p.ddf + arm.coriolis_matrix(&p.q, &p.df) * p.df;
-    GridPoint {
-        s: p.s,
-        m: m * p.df,
-        c,
-        g: arm.gravity(&p.q),
-        df: p.df,
-        ddf: p.ddf,
-    }
+    GridPoint { s: p.s, m: m * p.df, c, g: arm.gravity(&p.q), df: p.df, ddf: p.ddf }
 }
 
 fn vector<const N: usize>(v: &[f64]) -> SVector<f64, N> {
@@ -57,11 +51,7 @@ pub fn plan<A: Arm<N>, const N: usize>(
     arm: A,
     grid: Option<usize>,
 ) -> Result<Planned<A, N>> {
-    let path = JointPath {
-        arm,
-        path: CartesianPath::from_spec(&scenario.path)?,
-        ik: scenario.ik,
-    };
+    let path = JointPath { arm, path: CartesianPath::from_spec(&scenario.path)?, ik: scenario.ik };
     let intervals = grid.unwrap_or(scenario.planner.grid);
     if intervals < 2 {
         return Err(Error::Input("the grid needs at least 2 intervals".into()));
@@ -71,11 +61,7 @@ pub fn plan<A: Arm<N>, const N: usize>(
         lower: -upper,
         upper,
         velocity: scenario.planner.joint_velocity_limit.as_deref().map(vector),
-        acceleration: scenario
-            .planner
-            .joint_acceleration_limit
-            .as_deref()
-            .map(vector),
+        acceleration: scenario.planner.joint_acceleration_limit.as_deref().map(vector),
     };
     let mut grid = grid_with_junctions(path.path.length(), intervals, path.path.junctions());
     let mut refinements = 0;
@@ -85,21 +71,11 @@ pub fn plan<A: Arm<N>, const N: usize>(
         let plan = planner::solve(&points, &limits)?;
         let (ratio, worst) = plan.dense_torque_ratio(DENSE_POINTS, &limits, |s, k| {
             let near = samples[k].q;
-            let p = path
-                .sample(s, Some(&near))
-                .map(|p| grid_point(&arm, &p))
-                .unwrap_or(points[k]);
+            let p = path.sample(s, Some(&near)).map(|p| grid_point(&arm, &p)).unwrap_or(points[k]);
             (p.m, p.c, p.g)
         });
         if ratio <= DENSE_RATIO_LIMIT || refinements >= 4 {
-            return Ok(Planned {
-                path,
-                samples,
-                plan,
-                limits,
-                dense_torque_ratio: ratio,
-                refinements,
-            });
+            return Ok(Planned { path, samples, plan, limits, dense_torque_ratio: ratio, refinements });
         }
         // Refine around the worst interval and solve again.
         let lo = worst.saturating_sub(2);
@@ -126,11 +102,7 @@ impl<A: Arm<N>, const N: usize> Planned<A, N> {
                 Row {
                     s: t(p.s),
                     b: t(self.plan.b[k]),
-                    a: if k < last {
-                        t(self.plan.a[k])
-                    } else {
-                        T::zero()
-                    },
+                    a: if k < last { t(self.plan.a[k]) } else { T::zero() },
                     f: vn(&p.q),
                     df: vn(&p.df),
                     ddf: vn(&p.ddf),

@@ -14,9 +14,7 @@
 //! overshoots its limit only by O(Δs²); [`Plan::dense_torque_ratio`] measures it.
 
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{
-    DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
-};
+use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
 use nalgebra::SVector;
 use std::time::Instant;
 
@@ -112,27 +110,15 @@ pub fn program_size(intervals: usize, joints: usize) -> (usize, usize) {
 }
 
 /// Solves (32)–(34) on the grid of `points`.
-pub fn solve<const N: usize>(
-    points: &[GridPoint<N>],
-    limits: &PlanLimits<N>,
-) -> Result<Plan, PlanError> {
+pub fn solve<const N: usize>(points: &[GridPoint<N>], limits: &PlanLimits<N>) -> Result<Plan, PlanError> {
     let started = Instant::now();
     let k_int = points.len() - 1;
     // Static feasibility at the ends: the path starts and ends at rest.
     for p in [&points[0], &points[k_int]] {
         for i in 0..N {
             if p.g[i] > limits.upper[i] || p.g[i] < limits.lower[i] {
-                let limit = if p.g[i] > 0.0 {
-                    limits.upper[i]
-                } else {
-                    limits.lower[i]
-                };
-                return Err(PlanError::GravityExceedsLimits {
-                    joint: i + 1,
-                    s: p.s,
-                    torque: p.g[i],
-                    limit,
-                });
+                let limit = if p.g[i] > 0.0 { limits.upper[i] } else { limits.lower[i] };
+                return Err(PlanError::GravityExceedsLimits { joint: i + 1, s: p.s, torque: p.g[i], limit });
             }
         }
     }
@@ -167,11 +153,7 @@ pub fn solve<const N: usize>(
                 for sign in [1.0, -1.0] {
                     push(row, bi(k), sign * coef_k);
                     push(row, bi(k + 1), sign * coef_k1);
-                    rhs.push(if sign > 0.0 {
-                        limits.upper[i] - p.g[i]
-                    } else {
-                        p.g[i] - limits.lower[i]
-                    });
+                    rhs.push(if sign > 0.0 { limits.upper[i] - p.g[i] } else { p.g[i] - limits.lower[i] });
                     row += 1;
                 }
                 if let Some(amax) = &limits.acceleration {
@@ -192,9 +174,7 @@ pub fn solve<const N: usize>(
         for (k, p) in points.iter().enumerate() {
             if let Some(b) = bi(k) {
                 let f = p.df.amax();
-                let bound = (0..N)
-                    .map(|i| (vmax[i] / p.df[i].abs()).powi(2))
-                    .fold(f64::INFINITY, f64::min);
+                let bound = (0..N).map(|i| (vmax[i] / p.df[i].abs()).powi(2)).fold(f64::INFINITY, f64::min);
                 if f > 0.0 && bound.is_finite() {
                     push(row, Some(b), 1.0);
                     rhs.push(bound);
@@ -249,25 +229,16 @@ pub fn solve<const N: usize>(
         SolverStatus::Solved | SolverStatus::AlmostSolved => {}
         SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
             let (joint, s, torque) = tightest_static_point(points, limits);
-            return Err(PlanError::Infeasible {
-                status: status_text,
-                joint,
-                s,
-                torque,
-            });
+            return Err(PlanError::Infeasible { status: status_text, joint, s, torque });
         }
         _ => return Err(PlanError::Solver(status_text)),
     }
     let x = &solver.solution.x;
-    let mut b: Vec<f64> = (0..=k_int)
-        .map(|k| bi(k).map_or(0.0, |i| x[i].max(0.0)))
-        .collect();
+    let mut b: Vec<f64> = (0..=k_int).map(|k| bi(k).map_or(0.0, |i| x[i].max(0.0))).collect();
     b[0] = 0.0;
     b[k_int] = 0.0;
     let s: Vec<f64> = points.iter().map(|p| p.s).collect();
-    let a: Vec<f64> = (0..k_int)
-        .map(|k| (b[k + 1] - b[k]) / (2.0 * (s[k + 1] - s[k])))
-        .collect();
+    let a: Vec<f64> = (0..k_int).map(|k| (b[k + 1] - b[k]) / (2.0 * (s[k + 1] - s[k]))).collect();
     let time = travel_time(&s, &b);
     Ok(Plan {
         s,
@@ -303,11 +274,7 @@ fn tightest_static_point<const N: usize>(
     let mut best = (1, points[0].s, 0.0, f64::NEG_INFINITY);
     for p in points {
         for i in 0..N {
-            let limit = if p.g[i] >= 0.0 {
-                limits.upper[i]
-            } else {
-                -limits.lower[i]
-            };
+            let limit = if p.g[i] >= 0.0 { limits.upper[i] } else { -limits.lower[i] };
             let ratio = p.g[i].abs() / limit.max(1e-12);
             if ratio > best.3 {
                 best = (i + 1, p.s, p.g[i], ratio);
@@ -320,14 +287,8 @@ fn tightest_static_point<const N: usize>(
 impl Plan {
     /// Nominal ṡ at s (b linear per interval).
     pub fn s_dot(&self, s: f64) -> f64 {
-        let k = self
-            .s
-            .partition_point(|&x| x <= s)
-            .saturating_sub(1)
-            .min(self.a.len() - 1);
-        (self.b[k] + 2.0 * self.a[k] * (s - self.s[k]))
-            .max(0.0)
-            .sqrt()
+        let k = self.s.partition_point(|&x| x <= s).saturating_sub(1).min(self.a.len() - 1);
+        (self.b[k] + 2.0 * self.a[k] * (s - self.s[k])).max(0.0).sqrt()
     }
 
     /// The worst |τ_i| / limit_i over `per_interval` points in every interval, with τ from the
@@ -347,11 +308,7 @@ impl Plan {
                 let (m, c, g) = eval(s, k);
                 let tau = m * self.a[k] + c * b + g;
                 for i in 0..N {
-                    let r = if tau[i] >= 0.0 {
-                        tau[i] / limits.upper[i]
-                    } else {
-                        tau[i] / limits.lower[i]
-                    };
+                    let r = if tau[i] >= 0.0 { tau[i] / limits.upper[i] } else { tau[i] / limits.lower[i] };
                     if r > worst.0 {
                         worst = (r, k);
                     }

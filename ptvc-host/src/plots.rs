@@ -39,11 +39,7 @@ pub fn write_log_csv(path: &Path, log: &[LogRow]) -> Result<()> {
         v.extend(r.q.iter().chain(&r.qd).chain(&r.tau).chain(&r.tau_limit));
         v.extend(r.x);
         v.push(r.path_error);
-        text += &v
-            .iter()
-            .map(|x| format!("{x}"))
-            .collect::<Vec<_>>()
-            .join(",");
+        text += &v.iter().map(|x| format!("{x}")).collect::<Vec<_>>().join(",");
         text += if r.bounds_empty { ",1\n" } else { ",0\n" };
     }
     std::fs::write(path, text).map_err(|e| Error::Io(format!("{}: {e}", path.display())))
@@ -53,10 +49,8 @@ pub fn write_log_csv(path: &Path, log: &[LogRow]) -> Result<()> {
 fn fonts_available() -> bool {
     static FONT: OnceLock<bool> = OnceLock::new();
     *FONT.get_or_init(|| {
-        let mut candidates: Vec<PathBuf> = std::env::var_os("PTVC_FONT")
-            .map(PathBuf::from)
-            .into_iter()
-            .collect();
+        let mut candidates: Vec<PathBuf> =
+            std::env::var_os("PTVC_FONT").map(PathBuf::from).into_iter().collect();
         for dir in [
             "/usr/share/fonts",
             "/usr/local/share/fonts",
@@ -68,10 +62,7 @@ fn fonts_available() -> bool {
         }
         // Prefer a plain sans face.
         candidates.sort_by_key(|p| {
-            let name = p
-                .file_name()
-                .map(|n| n.to_string_lossy().to_lowercase())
-                .unwrap_or_default();
+            let name = p.file_name().map(|n| n.to_string_lossy().to_lowercase()).unwrap_or_default();
             let plain = name.contains("sans")
                 && !name.contains("bold")
                 && !name.contains("oblique")
@@ -146,17 +137,10 @@ fn color_of(c: Controller) -> RGBColor {
 }
 
 fn bounds(panel: &Panel) -> (f64, f64, f64, f64) {
-    let pts = panel
-        .series
-        .iter()
-        .flat_map(|s| s.points.iter())
-        .filter(|p| p.0.is_finite() && p.1.is_finite());
-    let (mut x0, mut x1, mut y0, mut y1) = (
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-    );
+    let pts =
+        panel.series.iter().flat_map(|s| s.points.iter()).filter(|p| p.0.is_finite() && p.1.is_finite());
+    let (mut x0, mut x1, mut y0, mut y1) =
+        (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
     for &(x, y) in pts {
         x0 = x0.min(x);
         x1 = x1.max(x);
@@ -189,22 +173,15 @@ fn draw_panel<DB: DrawingBackend>(
     let mut builder = ChartBuilder::on(area);
     builder.margin(12);
     if text {
-        builder
-            .caption(&panel.title, ("sans-serif", 18))
-            .x_label_area_size(36)
-            .y_label_area_size(56);
+        builder.caption(&panel.title, ("sans-serif", 18)).x_label_area_size(36).y_label_area_size(56);
     } else {
         builder.x_label_area_size(0).y_label_area_size(0);
     }
-    let mut chart = builder
-        .build_cartesian_2d(x0..x1, y0..y1)
-        .map_err(|e| e.to_string())?;
+    let mut chart = builder.build_cartesian_2d(x0..x1, y0..y1).map_err(|e| e.to_string())?;
     let mut mesh = chart.configure_mesh();
     mesh.light_line_style(RGBColor(235, 235, 235));
     if text {
-        mesh.x_desc(&panel.x_label)
-            .y_desc(&panel.y_label)
-            .label_style(("sans-serif", 13));
+        mesh.x_desc(&panel.x_label).y_desc(&panel.y_label).label_style(("sans-serif", 13));
     } else {
         mesh.disable_x_axis().disable_y_axis();
     }
@@ -213,22 +190,13 @@ fn draw_panel<DB: DrawingBackend>(
         // One-pixel solid lines only: plotters draws stray segments for steep thick or
         // dashed lines (one-tick torque jumps are steep).
         let style = ShapeStyle::from(&s.color).stroke_width(1);
-        let pts: Vec<(f64, f64)> = s
-            .points
-            .iter()
-            .copied()
-            .filter(|p| p.0.is_finite() && p.1.is_finite())
-            .collect();
+        let pts: Vec<(f64, f64)> =
+            s.points.iter().copied().filter(|p| p.0.is_finite() && p.1.is_finite()).collect();
         let color = s.color;
-        let drawn = chart
-            .draw_series(LineSeries::new(pts, style))
-            .map_err(|e| e.to_string())?;
+        let drawn = chart.draw_series(LineSeries::new(pts, style)).map_err(|e| e.to_string())?;
         if !s.label.is_empty() {
             drawn.label(s.label.clone()).legend(move |(x, y)| {
-                PathElement::new(
-                    vec![(x, y), (x + 18, y)],
-                    ShapeStyle::from(&color).stroke_width(2),
-                )
+                PathElement::new(vec![(x, y), (x + 18, y)], ShapeStyle::from(&color).stroke_width(2))
             });
         }
     }
@@ -258,18 +226,12 @@ fn draw_all<DB: DrawingBackend>(
 }
 
 /// Writes stacked panels as `stem.png` and `stem.svg`.
-pub fn write_figure(
-    stem: &Path,
-    panels: &[Panel],
-    width: u32,
-    height_per_panel: u32,
-) -> Result<()> {
+pub fn write_figure(stem: &Path, panels: &[Panel], width: u32, height_per_panel: u32) -> Result<()> {
     let size = (width, height_per_panel * panels.len() as u32);
     let png = stem.with_extension("png");
     let svg = stem.with_extension("svg");
     let fail = |p: &Path, e: String| Error::Io(format!("{}: {e}", p.display()));
-    draw_all(BitMapBackend::new(&png, size).into_drawing_area(), panels)
-        .map_err(|e| fail(&png, e))?;
+    draw_all(BitMapBackend::new(&png, size).into_drawing_area(), panels).map_err(|e| fail(&png, e))?;
     draw_all(SVGBackend::new(&svg, size).into_drawing_area(), panels).map_err(|e| fail(&svg, e))?;
     Ok(())
 }
@@ -285,7 +247,7 @@ pub struct CompareReport {
 /// The Markdown table of a set of runs.
 pub fn markdown_table(summaries: &[RunSummary]) -> String {
     let mut md = String::from(
-        "| scenario | controller | max dev (mm) | RMS dev (mm) | traversal (s) | to rest (s) | T (s) | t*_true (s) | violations | empty-bound ticks | saturated |\n\
+        "| scenario | controller | max dev (mm) | RMS dev (mm) | traversal (s) | σ at s_f (s) | T (s) | t*_true (s) | violations | empty-bound ticks | saturated |\n\
          |---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
     );
     for s in summaries {
@@ -296,7 +258,7 @@ pub fn markdown_table(summaries: &[RunSummary]) -> String {
             s.max_path_error_m * 1e3,
             s.rms_path_error_m * 1e3,
             s.traversal_time_s,
-            s.settle_time_s,
+            s.path_time_s,
             s.planned_time_s,
             s.true_optimal_time_s,
             s.torque_violations,
@@ -342,10 +304,7 @@ pub fn compare(
         &dir.join("summary.json"),
         &serde_json::to_string_pretty(&summaries).map_err(|e| Error::Io(e.to_string()))?,
     )?;
-    Ok(CompareReport {
-        summaries,
-        markdown,
-    })
+    Ok(CompareReport { summaries, markdown })
 }
 
 fn tool_series(run: &Run, a: usize, b: usize) -> Vec<(f64, f64)> {
@@ -353,11 +312,7 @@ fn tool_series(run: &Run, a: usize, b: usize) -> Vec<(f64, f64)> {
 }
 
 /// The paper's three figures for a scenario, plus the path deviation over time.
-fn figures<A: Arm<N>, const N: usize>(
-    prep: &Prepared<A, N>,
-    runs: &[Run],
-    dir: &Path,
-) -> Result<()> {
+fn figures<A: Arm<N>, const N: usize>(prep: &Prepared<A, N>, runs: &[Run], dir: &Path) -> Result<()> {
     let sc = &prep.scenario;
     // The desired Cartesian path, sampled densely.
     let length = prep.path.length();
@@ -368,11 +323,7 @@ fn figures<A: Arm<N>, const N: usize>(
         })
         .collect();
     let planar = sc.robot.kind == RobotKind::Planar2;
-    let projections: &[(usize, usize)] = if planar {
-        &[(0, 1)]
-    } else {
-        &[(0, 1), (0, 2), (1, 2)]
-    };
+    let projections: &[(usize, usize)] = if planar { &[(0, 1)] } else { &[(0, 1), (0, 2), (1, 2)] };
     let mut panels = Vec::new();
     for &(a, b) in projections {
         let mut series = vec![Series {
@@ -390,33 +341,20 @@ fn figures<A: Arm<N>, const N: usize>(
             });
         }
         panels.push(Panel {
-            title: format!(
-                "{}: tool position, desired vs actual (x{} vs x{})",
-                sc.name,
-                a + 1,
-                b + 1
-            ),
+            title: format!("{}: tool position, desired vs actual (x{} vs x{})", sc.name, a + 1, b + 1),
             x_label: format!("x{} (m)", a + 1),
             y_label: format!("x{} (m)", b + 1),
             series,
             equal_axes: true,
         });
     }
-    write_figure(
-        &dir.join("path"),
-        &panels,
-        760,
-        if planar { 700 } else { 520 },
-    )?;
+    write_figure(&dir.join("path"), &panels, 760, if planar { 700 } else { 520 })?;
 
     // Torques with the true limits, per joint (Figures 6, 9, 12).
     let mut panels = Vec::new();
     for i in 0..N {
         let mut series = Vec::new();
-        for run in runs
-            .iter()
-            .filter(|r| r.summary.controller != Controller::Tt)
-        {
+        for run in runs.iter().filter(|r| r.summary.controller != Controller::Tt) {
             let c = run.summary.controller;
             series.push(Series {
                 label: format!("τ{} {}", i + 1, c.label()),
@@ -425,10 +363,7 @@ fn figures<A: Arm<N>, const N: usize>(
                 dashed: false,
             });
         }
-        if let Some(run) = runs
-            .iter()
-            .find(|r| r.summary.controller == Controller::Ptvc)
-        {
+        if let Some(run) = runs.iter().find(|r| r.summary.controller == Controller::Ptvc) {
             let lim: Vec<(f64, f64)> = run.log.iter().map(|r| (r.t, r.tau_limit[i])).collect();
             series.push(Series {
                 label: "true limit (PTVC run)".into(),
@@ -444,11 +379,7 @@ fn figures<A: Arm<N>, const N: usize>(
             });
         }
         let plan = sc.limits.plan[i] * sc.limits.plan_reserve;
-        let t_end = runs
-            .iter()
-            .filter_map(|r| r.log.last())
-            .map(|r| r.t)
-            .fold(0.0, f64::max);
+        let t_end = runs.iter().filter_map(|r| r.log.last()).map(|r| r.t).fold(0.0, f64::max);
         series.push(Series {
             label: "planned limit".into(),
             color: RGBColor(120, 120, 120),
@@ -479,10 +410,7 @@ fn figures<A: Arm<N>, const N: usize>(
         points: law.iter().map(|&(t, _, v)| (t, v)).collect(),
         dashed: true,
     }];
-    for run in runs
-        .iter()
-        .filter(|r| r.summary.controller != Controller::Tt)
-    {
+    for run in runs.iter().filter(|r| r.summary.controller != Controller::Tt) {
         let c = run.summary.controller;
         series.push(Series {
             label: format!("σ̇ {}", c.label()),
@@ -504,10 +432,7 @@ fn figures<A: Arm<N>, const N: usize>(
         points: law.iter().map(|&(_, s, v)| (s, v)).collect(),
         dashed: true,
     }];
-    for run in runs
-        .iter()
-        .filter(|r| r.summary.controller != Controller::Tt)
-    {
+    for run in runs.iter().filter(|r| r.summary.controller != Controller::Tt) {
         let c = run.summary.controller;
         series.push(Series {
             label: format!("σ̇ {}", c.label()),
@@ -547,26 +472,16 @@ fn figures<A: Arm<N>, const N: usize>(
 
 /// The paper's scenarios, built into the binary.
 pub const BUILT_IN_SCENARIOS: [(&str, &str); 3] = [
-    (
-        "s1-circle.toml",
-        include_str!("../../scenarios/s1-circle.toml"),
-    ),
-    (
-        "s2-arcs-line.toml",
-        include_str!("../../scenarios/s2-arcs-line.toml"),
-    ),
-    (
-        "s3-3d-arcs.toml",
-        include_str!("../../scenarios/s3-3d-arcs.toml"),
-    ),
+    ("s1-circle.toml", include_str!("../../scenarios/s1-circle.toml")),
+    ("s2-arcs-line.toml", include_str!("../../scenarios/s2-arcs-line.toml")),
+    ("s3-3d-arcs.toml", include_str!("../../scenarios/s3-3d-arcs.toml")),
 ];
 
 /// The demo: every built-in scenario, all controllers, summary and plots in `out`.
 pub fn demo(out: &Path, json: bool) -> Result<()> {
     let started = std::time::Instant::now();
     std::fs::create_dir_all(out).map_err(|e| Error::Io(format!("{}: {e}", out.display())))?;
-    let bar =
-        indicatif::ProgressBar::new((BUILT_IN_SCENARIOS.len() * Controller::ALL.len()) as u64);
+    let bar = indicatif::ProgressBar::new((BUILT_IN_SCENARIOS.len() * Controller::ALL.len()) as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template(
             "{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} runs  {msg}",
@@ -588,10 +503,7 @@ pub fn demo(out: &Path, json: bool) -> Result<()> {
         &serde_json::to_string_pretty(&all).map_err(|e| Error::Io(e.to_string()))?,
     )?;
     if json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&all).map_err(|e| Error::Io(e.to_string()))?
-        );
+        println!("{}", serde_json::to_string_pretty(&all).map_err(|e| Error::Io(e.to_string()))?);
     } else {
         print!("{markdown}");
         println!(

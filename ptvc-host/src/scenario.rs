@@ -217,11 +217,7 @@ fn default_grid() -> usize {
 
 impl Default for PlannerSpec {
     fn default() -> Self {
-        PlannerSpec {
-            grid: default_grid(),
-            joint_velocity_limit: None,
-            joint_acceleration_limit: None,
-        }
+        PlannerSpec { grid: default_grid(), joint_velocity_limit: None, joint_acceleration_limit: None }
     }
 }
 
@@ -377,6 +373,32 @@ impl Default for SimulationSpec {
     }
 }
 
+/// The 1-based line of a TOML error: the start of its span, or for an unknown key the line
+/// where that key is written in the table the span points at.
+fn error_line(text: &str, start: usize, msg: &str) -> usize {
+    let start = start.min(text.len());
+    let line_of = |at: usize| text.get(..at).map_or(0, |t| t.matches('\n').count()) + 1;
+    let unknown = msg.strip_prefix("unknown field `").and_then(|m| m.split('`').next());
+    if let Some(key) = unknown {
+        let mut offset = start;
+        let mut headers = 0;
+        for l in text.get(start..).unwrap_or("").split_inclusive('\n') {
+            let t = l.trim_start();
+            if t.starts_with('[') {
+                headers += 1;
+                if headers > 1 {
+                    break; // past the table the span points at
+                }
+            }
+            if t.strip_prefix(key).is_some_and(|r| r.trim_start().starts_with('=')) {
+                return line_of(offset);
+            }
+            offset += l.len();
+        }
+    }
+    line_of(start)
+}
+
 impl Scenario {
     /// Reads and checks a scenario file. Errors name the file (and line, for TOML errors).
     pub fn load(path: &Path) -> Result<Self, crate::Error> {
@@ -388,17 +410,14 @@ impl Scenario {
     /// Parses scenario text; `origin` names it in errors.
     pub fn parse(text: &str, origin: &str) -> Result<Self, crate::Error> {
         let s: Scenario = toml::from_str(text).map_err(|e| {
-            let line = e
-                .span()
-                .map(|sp| text[..sp.start.min(text.len())].lines().count().max(1));
             let msg = e.message().to_string();
+            let line = e.span().map(|sp| error_line(text, sp.start, &msg));
             match line {
                 Some(l) => crate::Error::Input(format!("{origin}:{l}: {msg}")),
                 None => crate::Error::Input(format!("{origin}: {msg}")),
             }
         })?;
-        s.check()
-            .map_err(|m| crate::Error::Input(format!("{origin}: {m}")))?;
+        s.check().map_err(|m| crate::Error::Input(format!("{origin}: {m}")))?;
         Ok(s)
     }
 
@@ -415,10 +434,7 @@ impl Scenario {
         };
         let len = |name: &str, v: &[f64], want: usize| -> Result<(), String> {
             if v.len() != want {
-                return Err(format!(
-                    "{name} needs {want} values (one per joint), has {}",
-                    v.len()
-                ));
+                return Err(format!("{name} needs {want} values (one per joint), has {}", v.len()));
             }
             finite(name, v)
         };
@@ -434,15 +450,9 @@ impl Scenario {
             finite(&format!("robot.links[{i}]"), &[l.length, l.mass, l.com])?;
             finite(&format!("robot.links[{i}].inertia"), &l.inertia)?;
             if l.mass < 0.0 || l.length < 0.0 || l.inertia.iter().any(|x| *x < 0.0) {
-                return Err(format!(
-                    "robot.links[{i}]: mass, length and inertia must be ≥ 0"
-                ));
+                return Err(format!("robot.links[{i}]: mass, length and inertia must be ≥ 0"));
             }
-            let want = if self.robot.kind == RobotKind::Planar2 {
-                1
-            } else {
-                3
-            };
+            let want = if self.robot.kind == RobotKind::Planar2 { 1 } else { 3 };
             if l.inertia.len() != want {
                 return Err(format!(
                     "robot.links[{i}].inertia needs {want} value(s), has {}",
@@ -464,13 +474,7 @@ impl Scenario {
                 len("limits.actuator.slope", slope, n)?;
             }
         }
-        finite(
-            "limits",
-            &[
-                self.limits.trajectory_tracking_margin,
-                self.limits.plan_reserve,
-            ],
-        )?;
+        finite("limits", &[self.limits.trajectory_tracking_margin, self.limits.plan_reserve])?;
         if !(self.limits.plan_reserve > 0.0 && self.limits.plan_reserve <= 1.0) {
             return Err("limits.plan_reserve must be in (0, 1]".into());
         }
@@ -490,21 +494,10 @@ impl Scenario {
         let c = &self.controller;
         finite(
             "controller",
-            &[
-                c.omega0,
-                c.xi_sc,
-                c.xi_fb,
-                c.k_perp,
-                c.kappa_low,
-                c.dls_threshold,
-                c.dls_damping,
-            ],
+            &[c.omega0, c.xi_sc, c.xi_fb, c.k_perp, c.kappa_low, c.dls_threshold, c.dls_damping],
         )?;
         let sim = &self.simulation;
-        finite(
-            "simulation",
-            &[sim.control_rate_hz, sim.max_time_s, sim.rest_tolerance],
-        )?;
+        finite("simulation", &[sim.control_rate_hz, sim.max_time_s, sim.rest_tolerance])?;
         if sim.control_rate_hz <= 0.0 || sim.substeps == 0 || sim.max_time_s <= 0.0 {
             return Err("simulation: control_rate_hz, substeps and max_time_s must be > 0".into());
         }

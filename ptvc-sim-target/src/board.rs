@@ -61,13 +61,7 @@ impl<S, A, D: DelayNs> Board<S, A, D> {
                 Err(e) => (e.safe, Some(e.fault)),
             };
             self.actuators.apply(&command.torque);
-            let record = TickRecord {
-                tick,
-                measurement,
-                command,
-                fault,
-                tick_ns,
-            };
+            let record = TickRecord { tick, measurement, command, fault, tick_ns };
             let go_on = observe(&record);
             self.delay.delay_ns(self.period_ns);
             if !go_on {

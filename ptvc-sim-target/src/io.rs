@@ -54,10 +54,7 @@ impl<T: Real, R: Robot<f64, N>, const N: usize> JointSensors<T, N> for Encoders<
     fn read(&mut self) -> Measurement<T, N> {
         let p = self.plant.borrow();
         let conv = |x: f64| T::of(if self.quantised { quantise(x) } else { x });
-        Measurement {
-            q: SVector::from_fn(|i, _| conv(p.q[i])),
-            qd: SVector::from_fn(|i, _| conv(p.qd[i])),
-        }
+        Measurement { q: SVector::from_fn(|i, _| conv(p.q[i])), qd: SVector::from_fn(|i, _| conv(p.qd[i])) }
     }
 }
 
@@ -73,12 +70,7 @@ pub struct SimPwm<R, const N: usize> {
 impl<R, const N: usize> SimPwm<R, N> {
     /// Channel for `joint`, whose full duty means `full_scale` N m.
     pub fn new(plant: SharedPlant<R, N>, joint: usize, full_scale: f64) -> Self {
-        SimPwm {
-            plant,
-            joint,
-            full_scale,
-            duty: u16::MAX / 2,
-        }
+        SimPwm { plant, joint, full_scale, duty: u16::MAX / 2 }
     }
     /// The duty cycle last set.
     pub fn duty(&self) -> u16 {
@@ -114,10 +106,7 @@ pub struct PwmTorque<P, const N: usize> {
 impl<P: SetDutyCycle, const N: usize> PwmTorque<P, N> {
     /// Actuators on `channels`, joint i's full duty meaning `full_scale[i]` N m.
     pub fn new(channels: [P; N], full_scale: [f64; N]) -> Self {
-        PwmTorque {
-            channels,
-            full_scale,
-        }
+        PwmTorque { channels, full_scale }
     }
     /// The channels.
     pub fn channels(&self) -> &[P; N] {

@@ -28,12 +28,7 @@ pub struct Plant<R, const N: usize> {
 
 impl<R: Robot<f64, N>, const N: usize> Plant<R, N> {
     /// A plant at rest at `q`.
-    pub fn new(
-        robot: R,
-        limits: TorqueLimits<f64, N>,
-        q: SVector<f64, N>,
-        substeps: usize,
-    ) -> Self {
+    pub fn new(robot: R, limits: TorqueLimits<f64, N>, q: SVector<f64, N>, substeps: usize) -> Self {
         Plant {
             robot,
             limits,

@@ -12,15 +12,9 @@ fn load(name: &str) -> Value {
     let golden = format!("{}/golden/{name}.json", env!("CARGO_MANIFEST_DIR"));
     let text = std::fs::read_to_string(&golden).unwrap_or_else(|e| panic!("{golden}: {e}"));
     // When the project's shared folder sits beside the checkout, the copy here must match it.
-    let shared = format!(
-        "{}/../../shared/reference/{name}.json",
-        env!("CARGO_MANIFEST_DIR")
-    );
+    let shared = format!("{}/../../shared/reference/{name}.json", env!("CARGO_MANIFEST_DIR"));
     if let Ok(original) = std::fs::read_to_string(&shared) {
-        assert_eq!(
-            original, text,
-            "tests/golden/{name}.json differs from shared/reference"
-        );
+        assert_eq!(original, text, "tests/golden/{name}.json differs from shared/reference");
     }
     serde_json::from_str(&text).unwrap()
 }
@@ -41,35 +35,20 @@ fn matrix(v: &Value) -> DMatrix<f64> {
 fn compare<R: Robot<f64, N>, const N: usize>(robot: &R, file: &Value) -> f64 {
     let mut worst = 0.0f64;
     let vectors = file["vectors"].as_array().unwrap();
-    assert!(
-        vectors.len() >= 20,
-        "expected the full set of golden vectors"
-    );
+    assert!(vectors.len() >= 20, "expected the full set of golden vectors");
     for (k, v) in vectors.iter().enumerate() {
         let q = SVector::<f64, N>::from_iterator(vector(&v["q"]).iter().copied());
         let qd = SVector::<f64, N>::from_iterator(vector(&v["qd"]).iter().copied());
         let qdd = SVector::<f64, N>::from_iterator(vector(&v["qdd"]).iter().copied());
         let ours: [(&str, DMatrix<f64>); 6] = [
-            (
-                "tau",
-                DMatrix::from_column_slice(N, 1, robot.inverse_dynamics(&q, &qd, &qdd).as_slice()),
-            ),
-            (
-                "mass_matrix",
-                DMatrix::from_column_slice(N, N, robot.mass_matrix(&q).as_slice()),
-            ),
+            ("tau", DMatrix::from_column_slice(N, 1, robot.inverse_dynamics(&q, &qd, &qdd).as_slice())),
+            ("mass_matrix", DMatrix::from_column_slice(N, N, robot.mass_matrix(&q).as_slice())),
             (
                 "coriolis_times_qd",
                 DMatrix::from_column_slice(N, 1, (robot.coriolis_matrix(&q, &qd) * qd).as_slice()),
             ),
-            (
-                "gravity",
-                DMatrix::from_column_slice(N, 1, robot.gravity(&q).as_slice()),
-            ),
-            (
-                "position",
-                DMatrix::from_column_slice(3, 1, robot.tool_position(&q).as_slice()),
-            ),
+            ("gravity", DMatrix::from_column_slice(N, 1, robot.gravity(&q).as_slice())),
+            ("position", DMatrix::from_column_slice(3, 1, robot.tool_position(&q).as_slice())),
             ("jacobian_position", {
                 let j: SMatrix<f64, 3, N> = robot.position_jacobian(&q);
                 DMatrix::from_column_slice(3, N, j.as_slice())
@@ -82,10 +61,7 @@ fn compare<R: Robot<f64, N>, const N: usize>(robot: &R, file: &Value) -> f64 {
                 matrix(&v[key])
             };
             let diff = (&value - &expected).amax();
-            assert!(
-                diff <= TOLERANCE,
-                "vector {k}, {key}: ours {value} expected {expected} (diff {diff:e})"
-            );
+            assert!(diff <= TOLERANCE, "vector {k}, {key}: ours {value} expected {expected} (diff {diff:e})");
             worst = worst.max(diff);
         }
     }
@@ -119,10 +95,7 @@ fn anthropomorphic3_matches_golden_vectors() {
     let m = vector(&p["m"]);
     let inertia = |i: usize| {
         let row = vector(&p["I"][i]);
-        assert!(
-            row.rows(3, 3).iter().all(|x| *x == 0.0),
-            "model takes diagonal inertia"
-        );
+        assert!(row.rows(3, 3).iter().all(|x| *x == 0.0), "model takes diagonal inertia");
         [row[0], row[1], row[2]]
     };
     let robot = Anthropomorphic3 {

@@ -101,8 +101,7 @@ impl<T: Real> Robot<T, 3> for Anthropomorphic3<T> {
         let sin_2q2 = two * s2 * c2;
         let sin_2q23 = two * s23 * c23;
         // ∂M/∂q2 and ∂M/∂q3 (M does not depend on q1).
-        let dm11_dq2 = sin_2q2 * (i2xx - i2yy - self.m2 * self.c2 * self.c2)
-            + sin_2q23 * (i3xx - i3yy)
+        let dm11_dq2 = sin_2q2 * (i2xx - i2yy - self.m2 * self.c2 * self.c2) + sin_2q23 * (i3xx - i3yy)
             - two * self.m3 * rho3 * z3;
         let dm11_dq3 = sin_2q23 * (i3xx - i3yy) - two * self.m3 * rho3 * self.c3 * s23;
         let dm23_dq3 = -self.m3 * self.a2 * self.c3 * s3;
@@ -119,11 +118,7 @@ impl<T: Real> Robot<T, 3> for Anthropomorphic3<T> {
         let c2 = q[1].cos();
         let c23 = (q[1] + q[2]).cos();
         let g3 = self.g * self.m3 * self.c3 * c23;
-        Vector3::new(
-            T::zero(),
-            self.g * (self.m2 * self.c2 + self.m3 * self.a2) * c2 + g3,
-            g3,
-        )
+        Vector3::new(T::zero(), self.g * (self.m2 * self.c2 + self.m3 * self.a2) * c2 + g3, g3)
     }
 
     fn tool_position(&self, q: &JointVector<T, 3>) -> Vector3<T> {
@@ -159,10 +154,7 @@ impl<T: Real> Robot<T, 3> for Anthropomorphic3<T> {
         let [h, i, j] = self.inertia3;
         fingerprint_of(
             b"anthropomorphic3",
-            &[
-                self.a2, self.a3, self.m2, self.m3, self.c2, self.c3, a, b, c, d, e, f, h, i, j,
-                self.g,
-            ],
+            &[self.a2, self.a3, self.m2, self.m3, self.c2, self.c3, a, b, c, d, e, f, h, i, j, self.g],
         )
     }
 }

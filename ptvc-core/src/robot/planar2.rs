@@ -39,17 +39,7 @@ impl<T: Real> Planar2<T> {
     pub fn paper() -> Self {
         let one = T::one();
         let two = T::of(2.0);
-        Planar2 {
-            l1: two,
-            l2: two,
-            m1: one,
-            m2: one,
-            c1: one,
-            c2: one,
-            i1: one,
-            i2: one,
-            g: T::of(9.81),
-        }
+        Planar2 { l1: two, l2: two, m1: one, m2: one, c1: one, c2: one, i1: one, i2: one, g: T::of(9.81) }
     }
 
     fn terms(&self, q: &Vector2<T>) -> (T, T, T, T) {
@@ -81,20 +71,13 @@ impl<T: Real> Robot<T, 2> for Planar2<T> {
     fn gravity(&self, q: &JointVector<T, 2>) -> JointVector<T, 2> {
         // (65)–(66).
         let g12 = self.m2 * self.c2 * self.g * (q[0] + q[1]).cos();
-        Vector2::new(
-            (self.m1 * self.c1 + self.m2 * self.l1) * self.g * q[0].cos() + g12,
-            g12,
-        )
+        Vector2::new((self.m1 * self.c1 + self.m2 * self.l1) * self.g * q[0].cos() + g12, g12)
     }
 
     fn tool_position(&self, q: &JointVector<T, 2>) -> Vector3<T> {
         let (s1, c1) = q[0].sin_cos();
         let (s12, c12) = (q[0] + q[1]).sin_cos();
-        Vector3::new(
-            self.l1 * c1 + self.l2 * c12,
-            self.l1 * s1 + self.l2 * s12,
-            T::zero(),
-        )
+        Vector3::new(self.l1 * c1 + self.l2 * c12, self.l1 * s1 + self.l2 * s12, T::zero())
     }
 
     fn position_jacobian(&self, q: &JointVector<T, 2>) -> PositionJacobian<T, 2> {
@@ -114,9 +97,7 @@ impl<T: Real> Robot<T, 2> for Planar2<T> {
     fn fingerprint(&self) -> u32 {
         fingerprint_of(
             b"planar2",
-            &[
-                self.l1, self.l2, self.m1, self.m2, self.c1, self.c2, self.i1, self.i2, self.g,
-            ],
+            &[self.l1, self.l2, self.m1, self.m2, self.c1, self.c2, self.i1, self.i2, self.g],
         )
     }
 
@@ -134,14 +115,9 @@ impl<T: Real> Robot<T, 2> for Planar2<T> {
         let c = -m2c2 * self.l1 * sin2;
         let g12 = m2c2 * self.g * cos12;
         let bias = Vector2::new(
-            c * (two * qd[0] + qd[1]) * qd[1]
-                + (self.m1 * self.c1 + self.m2 * self.l1) * self.g * cos1
-                + g12,
+            c * (two * qd[0] + qd[1]) * qd[1] + (self.m1 * self.c1 + self.m2 * self.l1) * self.g * cos1 + g12,
             -c * qd[0] * qd[0] + g12,
         );
-        Dynamics {
-            mass: Matrix2::new(m11, m12, m12, m22),
-            bias,
-        }
+        Dynamics { mass: Matrix2::new(m11, m12, m12, m22), bias }
     }
 }

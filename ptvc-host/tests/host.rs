@@ -1,0 +1,174 @@
+//! Path geometry, inverse kinematics, scenario files and the table writer.
+
+use nalgebra::{Vector2, Vector3};
+use ptvc_core::robot::{Anthropomorphic3, Planar2, Robot};
+use ptvc_core::table::Table;
+use ptvc_host::arm::{joint_derivatives, planar2, Arm};
+use ptvc_host::geometry::CartesianPath;
+use ptvc_host::pipeline;
+use ptvc_host::scenario::{Elbow, IkConfig, PathSpec, Scenario, SegmentSpec, Shoulder};
+
+fn scenario(name: &str) -> Scenario {
+    Scenario::load(std::path::Path::new(&format!("{}/../scenarios/{name}.toml", env!("CARGO_MANIFEST_DIR"))))
+        .unwrap()
+}
+
+fn arc(center: Option<[f64; 3]>, radius: Option<f64>, axis: [f64; 3], sweep: f64) -> SegmentSpec {
+    SegmentSpec::Arc { from: None, center, radius, axis, sweep_deg: sweep }
+}
+
+#[test]
+fn arcs_and_lines_have_analytic_natural_coordinates() {
+    let spec = PathSpec {
+        start: [0.5, 0.5, 0.0],
+        start_tangent: Some([1.0, 0.0, 0.0]),
+        segments: vec![
+            arc(Some([0.5, 1.5, 0.0]), None, [0.0, 0.0, 1.0], 90.0),
+            SegmentSpec::Line { from: None, to: None, length: Some(2.0) },
+        ],
+    };
+    let path = CartesianPath::from_spec(&spec).unwrap();
+    assert!((path.length() - (std::f64::consts::FRAC_PI_2 + 2.0)).abs() < 1e-12);
+    assert_eq!(path.junctions().len(), 1);
+    let p = path.at(0.3);
+    assert!(((p.p - Vector3::new(0.5, 1.5, 0.0)).norm() - 1.0).abs() < 1e-12, "on the circle");
+    let center = p.frame.center_of_curvature(&p.p).unwrap();
+    assert!((center - Vector3::new(0.5, 1.5, 0.0)).norm() < 1e-12, "x_o = p + n/κ is the center");
+    assert!((p.frame.binormal - Vector3::z()).norm() < 1e-12);
+    // p′ = π, p″ = κ n, by finite differences.
+    let h = 1e-5;
+    let d1 = (path.at(0.3 + h).p - path.at(0.3 - h).p) / (2.0 * h);
+    let d2 = (path.at(0.3 + h).p - 2.0 * p.p + path.at(0.3 - h).p) / (h * h);
+    assert!((d1 - p.d1).norm() < 1e-8 && (d2 - p.d2).norm() < 1e-4);
+    let line = path.at(2.5);
+    assert_eq!(line.frame.curvature, 0.0);
+    assert!((line.frame.binormal - Vector3::z()).norm() < 1e-12, "planar line: b = z");
+    assert!(path.distance(&Vector3::new(0.5, 0.4, 0.0)) - 0.1 < 1e-12);
+    assert!((path.distance(&Vector3::new(0.5, 1.5, 0.3)) - (1.0f64 + 0.09).sqrt()).abs() < 1e-12);
+}
+
+#[test]
+fn corners_and_gaps_are_refused_with_the_junction() {
+    let corner = PathSpec {
+        start: [0.0, 0.0, 0.0],
+        start_tangent: None,
+        segments: vec![
+            SegmentSpec::Line { from: None, to: Some([1.0, 0.0, 0.0]), length: None },
+            SegmentSpec::Line { from: None, to: Some([1.0, 1.0, 0.0]), length: None },
+        ],
+    };
+    let e = CartesianPath::from_spec(&corner).unwrap_err().to_string();
+    assert!(e.contains("junction 1") && e.contains("90.000°"), "{e}");
+    let gap = PathSpec {
+        start: [0.0, 0.0, 0.0],
+        start_tangent: None,
+        segments: vec![
+            SegmentSpec::Line { from: None, to: Some([1.0, 0.0, 0.0]), length: None },
+            SegmentSpec::Line { from: Some([1.0, 0.1, 0.0]), to: Some([2.0, 0.1, 0.0]), length: None },
+        ],
+    };
+    let e = CartesianPath::from_spec(&gap).unwrap_err().to_string();
+    assert!(e.contains("segments[1]") && e.contains("position gap of 1.000e-1 m"), "{e}");
+    let degenerate = PathSpec {
+        start: [0.0; 3],
+        start_tangent: None,
+        segments: vec![SegmentSpec::Line { from: None, to: Some([0.0; 3]), length: None }],
+    };
+    assert!(CartesianPath::from_spec(&degenerate).unwrap_err().to_string().contains("zero-length"));
+}
+
+#[test]
+fn inverse_kinematics_inverts_forward_kinematics_on_every_branch() {
+    let planar = Planar2::<f64>::paper();
+    for elbow in [Elbow::Positive, Elbow::Negative] {
+        let ik = IkConfig { elbow, shoulder: Shoulder::Front };
+        for p in [Vector3::new(0.5, 0.5, 0.0), Vector3::new(-1.2, 2.9, 0.0), Vector3::new(3.0, -1.0, 0.0)] {
+            let q = planar.inverse_kinematics(&p, &ik).unwrap();
+            assert!((planar.tool_position(&q) - p).norm() < 1e-12);
+            assert_eq!(q[1] >= 0.0, elbow == Elbow::Positive);
+        }
+        assert!(planar.inverse_kinematics(&Vector3::new(4.1, 0.0, 0.0), &ik).is_none(), "out of reach");
+    }
+    let spatial = Anthropomorphic3::<f64>::paper();
+    for shoulder in [Shoulder::Front, Shoulder::Back] {
+        for elbow in [Elbow::Positive, Elbow::Negative] {
+            let ik = IkConfig { elbow, shoulder };
+            let p = Vector3::new(1.0, 0.4, 1.5);
+            let q = spatial.inverse_kinematics(&p, &ik).unwrap();
+            assert!((spatial.tool_position(&q) - p).norm() < 1e-12, "{shoulder:?} {elbow:?}");
+        }
+    }
+    assert!(
+        spatial.inverse_kinematics(&Vector3::new(0.0, 0.0, 1.0), &IkConfig::default()).is_none(),
+        "shoulder axis"
+    );
+    // f′ = J⁺p′ and f″ = J⁺(p″ − J̇f′) reproduce p′ and p″ through the chain rule.
+    let q = Vector2::new(0.4, 1.3);
+    let (d1, d2) = (Vector3::new(0.6, 0.8, 0.0), Vector3::new(-0.8, 0.6, 0.0) * 2.0);
+    let (df, ddf) = joint_derivatives(&planar, &q, &d1, &d2).unwrap();
+    let h = 1e-5;
+    let p = |t: f64| planar.tool_position(&(q + df * t + ddf * (t * t / 2.0)));
+    assert!(((p(h) - p(-h)) / (2.0 * h) - d1).norm() < 1e-8);
+    assert!(((p(h) - 2.0 * p(0.0) + p(-h)) / (h * h) - d2).norm() < 1e-3);
+}
+
+#[test]
+fn the_core_accepts_the_tables_the_host_writes() {
+    let sc = scenario("s1-circle");
+    let arm = planar2(&sc.robot).unwrap();
+    let planned = pipeline::plan(&sc, arm, Some(200)).unwrap();
+    let bytes = planned.table::<f32>(arm.fingerprint()).unwrap();
+    let table = Table::<f32, 2>::from_bytes(&bytes).unwrap();
+    assert_eq!(table.rows(), planned.samples.len());
+    for (k, sample) in planned.samples.iter().enumerate() {
+        let row = table.row(k).unwrap();
+        assert!((row.f.cast::<f64>() - sample.q).amax() < 1e-6);
+        assert!((f64::from(row.b) - planned.plan.b[k]).abs() < 1e-5 * (1.0 + planned.plan.b[k]));
+    }
+    let bytes = planned.table::<f64>(arm.fingerprint()).unwrap();
+    let table = Table::<f64, 2>::from_bytes(&bytes).unwrap();
+    assert_eq!(table.fingerprint(), arm.fingerprint());
+    assert!((table.path_length() - 2.0 * std::f64::consts::PI).abs() < 1e-12);
+}
+
+#[test]
+fn scenario_errors_name_the_file_and_line() {
+    let text = std::fs::read_to_string(format!("{}/../scenarios/s1-circle.toml", env!("CARGO_MANIFEST_DIR")))
+        .unwrap();
+    let unknown = text.replace("[planner]\n", "[planner]\ngird = 10\n");
+    let e = Scenario::parse(&unknown, "x.toml").unwrap_err().to_string();
+    assert!(e.starts_with("x.toml:") && e.contains("unknown field `gird`"), "{e}");
+    let line: usize = e.split(':').nth(1).unwrap().parse().unwrap();
+    assert_eq!(unknown.lines().nth(line - 1).unwrap(), "gird = 10");
+    let nan = text.replace("plan = [40.0, 40.0]", "plan = [40.0, nan]");
+    assert!(Scenario::parse(&nan, "x.toml")
+        .unwrap_err()
+        .to_string()
+        .contains("limits.plan[1] is not a finite number"));
+    let short = text.replace("plan = [40.0, 40.0]", "plan = [40.0]");
+    assert!(Scenario::parse(&short, "x.toml")
+        .unwrap_err()
+        .to_string()
+        .contains("limits.plan needs 2 values"));
+}
+
+#[test]
+fn infeasible_and_unreachable_paths_say_where() {
+    let text = std::fs::read_to_string(format!("{}/../scenarios/s1-circle.toml", env!("CARGO_MANIFEST_DIR")))
+        .unwrap();
+    let weak = Scenario::parse(&text.replace("plan = [40.0, 40.0]", "plan = [10.0, 10.0]"), "weak").unwrap();
+    let e = pipeline::plan(&weak, planar2(&weak.robot).unwrap(), Some(100)).unwrap_err().to_string();
+    assert!(
+        e.contains("needs") && e.contains("N m on joint 1 at s = 0.000 m to hold the path at rest"),
+        "{e}"
+    );
+    let far = Scenario::parse(
+        &text
+            .replace("center = [0.5, 1.5, 0.0]", "center = [0.5, 4.5, 0.0]")
+            .replace("start = [0.5, 0.5, 0.0]", "start = [0.5, 3.5, 0.0]"),
+        "far",
+    )
+    .unwrap();
+    let e = pipeline::plan(&far, planar2(&far.robot).unwrap(), Some(100)).unwrap_err().to_string();
+    assert!(e.contains("at s = ") && e.contains("is out of reach"), "{e}");
+}
