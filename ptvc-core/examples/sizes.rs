@@ -8,8 +8,16 @@ use ptvc_core::Tracker;
 fn main() {
     println!("| robot | N | scalar | table row (bytes) | tracker state (bytes) |");
     println!("|---|---:|---|---:|---:|");
-    println!("| planar2 | 2 | f32 | {} | {} |", row_bytes(2, 4), size_of::<Tracker<'static, f32, Planar2<f32>, 2>>());
-    println!("| planar2 | 2 | f64 | {} | {} |", row_bytes(2, 8), size_of::<Tracker<'static, f64, Planar2<f64>, 2>>());
+    println!(
+        "| planar2 | 2 | f32 | {} | {} |",
+        row_bytes(2, 4),
+        size_of::<Tracker<'static, f32, Planar2<f32>, 2>>()
+    );
+    println!(
+        "| planar2 | 2 | f64 | {} | {} |",
+        row_bytes(2, 8),
+        size_of::<Tracker<'static, f64, Planar2<f64>, 2>>()
+    );
     println!(
         "| anthropomorphic3 | 3 | f32 | {} | {} |",
         row_bytes(3, 4),

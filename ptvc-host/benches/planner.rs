@@ -22,13 +22,21 @@ fn planner(c: &mut Criterion) {
     group.sample_size(20);
     for n in [100usize, 500, 1000, 2000] {
         let grid = grid_with_junctions(jp.path.length(), n, jp.path.junctions());
-        let points: Vec<GridPoint<2>> = jp.sample_grid(&grid).unwrap().iter().map(|p| grid_point(&arm, p)).collect();
+        let points: Vec<GridPoint<2>> =
+            jp.sample_grid(&grid).unwrap().iter().map(|p| grid_point(&arm, p)).collect();
         let plan = solve(&points, &limits).unwrap();
-        println!("N = {n}: T = {:.6} s, {} iterations, {} variables, {} constraint rows", plan.time, plan.iterations, plan.variables, plan.constraints);
-        group.bench_with_input(BenchmarkId::from_parameter(n), &points, |b, pts| b.iter(|| solve(black_box(pts), &limits).unwrap()));
+        println!(
+            "N = {n}: T = {:.6} s, {} iterations, {} variables, {} constraint rows",
+            plan.time, plan.iterations, plan.variables, plan.constraints
+        );
+        group.bench_with_input(BenchmarkId::from_parameter(n), &points, |b, pts| {
+            b.iter(|| solve(black_box(pts), &limits).unwrap())
+        });
     }
     group.finish();
-    c.bench_function("s1-circle ptvc plan pipeline N=1000", |b| b.iter(|| pipeline::plan(&sc, arm, Some(1000)).unwrap()));
+    c.bench_function("s1-circle ptvc plan pipeline N=1000", |b| {
+        b.iter(|| pipeline::plan(&sc, arm, Some(1000)).unwrap())
+    });
 }
 
 criterion_group!(benches, planner);

@@ -59,7 +59,11 @@ fn main() {
     match bytes.get(7) {
         Some(2) => {
             let model = Planar2::<f32>::paper();
-            let truth = Planar2 { m1: model.m1 * args.mass_scale as f32, m2: model.m2 * args.mass_scale as f32, ..model };
+            let truth = Planar2 {
+                m1: model.m1 * args.mass_scale as f32,
+                m2: model.m2 * args.mass_scale as f32,
+                ..model
+            };
             run(&args, &bytes, model, widen_planar(&truth));
         }
         Some(3) => {
@@ -79,7 +83,17 @@ fn fail(msg: &str) -> ! {
 
 fn widen_planar(r: &Planar2<f32>) -> Planar2<f64> {
     let w = |x: f32| f64::from(x);
-    Planar2 { l1: w(r.l1), l2: w(r.l2), m1: w(r.m1), m2: w(r.m2), c1: w(r.c1), c2: w(r.c2), i1: w(r.i1), i2: w(r.i2), g: w(r.g) }
+    Planar2 {
+        l1: w(r.l1),
+        l2: w(r.l2),
+        m1: w(r.m1),
+        m2: w(r.m2),
+        c1: w(r.c1),
+        c2: w(r.c2),
+        i1: w(r.i1),
+        i2: w(r.i2),
+        g: w(r.g),
+    }
 }
 
 fn widen_spatial(r: &Anthropomorphic3<f32>) -> Anthropomorphic3<f64> {
@@ -99,8 +113,14 @@ fn widen_spatial(r: &Anthropomorphic3<f32>) -> Anthropomorphic3<f64> {
     }
 }
 
-fn run<R: Robot<f32, N>, P: Robot<f64, N> + Clone, const N: usize>(args: &Args, bytes: &[u8], model: R, truth: P) {
-    let table = Table::<f32, N>::from_bytes(bytes).unwrap_or_else(|e| fail(&format!("{}: {e}", args.table.display())));
+fn run<R: Robot<f32, N>, P: Robot<f64, N> + Clone, const N: usize>(
+    args: &Args,
+    bytes: &[u8],
+    model: R,
+    truth: P,
+) {
+    let table = Table::<f32, N>::from_bytes(bytes)
+        .unwrap_or_else(|e| fail(&format!("{}: {e}", args.table.display())));
     let mode = match args.controller {
         Controller::Ptvc => Mode::Ptvc,
         Controller::Pvc => Mode::Pvc,
@@ -108,9 +128,14 @@ fn run<R: Robot<f32, N>, P: Robot<f64, N> + Clone, const N: usize>(args: &Args, 
     };
     let limit = args.limit as f32;
     let config = TrackerConfig::paper(mode, args.k_perp as f32, TorqueLimits::symmetric(limit));
-    let mut tracker = Tracker::new(model, table, config).unwrap_or_else(|e| fail(&format!("{}: {e}", args.table.display())));
-    let start = table.row(0).map(|r| SVector::<f64, N>::from_fn(|i, _| r.f[i].to_f64())).unwrap_or_else(SVector::zeros);
-    let plant = Rc::new(RefCell::new(Plant::new(truth.clone(), TorqueLimits::symmetric(args.limit), start, 10)));
+    let mut tracker = Tracker::new(model, table, config)
+        .unwrap_or_else(|e| fail(&format!("{}: {e}", args.table.display())));
+    let start = table
+        .row(0)
+        .map(|r| SVector::<f64, N>::from_fn(|i, _| r.f[i].to_f64()))
+        .unwrap_or_else(SVector::zeros);
+    let plant =
+        Rc::new(RefCell::new(Plant::new(truth.clone(), TorqueLimits::symmetric(args.limit), start, 10)));
     let channels: [SimPwm<P, N>; N] = std::array::from_fn(|i| SimPwm::new(plant.clone(), i, args.limit));
     let mut board = Board {
         sensors: Encoders::new(plant.clone(), true),
@@ -149,7 +174,11 @@ fn run<R: Robot<f32, N>, P: Robot<f64, N> + Clone, const N: usize>(args: &Args, 
     );
 }
 
-fn segment_distance(x: &nalgebra::Vector3<f64>, a: &nalgebra::Vector3<f64>, b: &nalgebra::Vector3<f64>) -> f64 {
+fn segment_distance(
+    x: &nalgebra::Vector3<f64>,
+    a: &nalgebra::Vector3<f64>,
+    b: &nalgebra::Vector3<f64>,
+) -> f64 {
     let ab = b - a;
     let t = ((x - a).dot(&ab) / ab.norm_squared().max(1e-18)).clamp(0.0, 1.0);
     (x - (a + ab * t)).norm()

@@ -15,13 +15,19 @@ use std::rc::Rc;
 type Shared = Rc<RefCell<Plant<Planar2<f64>, 2>>>;
 
 fn plant() -> Shared {
-    Rc::new(RefCell::new(Plant::new(Planar2::paper(), TorqueLimits::symmetric(40.0), Vector2::new(0.3, 1.2), 10)))
+    Rc::new(RefCell::new(Plant::new(
+        Planar2::paper(),
+        TorqueLimits::symmetric(40.0),
+        Vector2::new(0.3, 1.2),
+        10,
+    )))
 }
 
 #[test]
 fn pwm_maps_torque_to_duty_and_back() {
     let p = plant();
-    let mut act = PwmTorque::new([SimPwm::new(p.clone(), 0, 40.0), SimPwm::new(p.clone(), 1, 40.0)], [40.0; 2]);
+    let mut act =
+        PwmTorque::new([SimPwm::new(p.clone(), 0, 40.0), SimPwm::new(p.clone(), 1, 40.0)], [40.0; 2]);
     JointActuators::<f32, 2>::apply(&mut act, &Vector2::new(0.0, 40.0));
     assert_eq!(act.channels()[1].duty(), u16::MAX);
     assert!((i32::from(act.channels()[0].duty()) - 32768).abs() <= 1);
@@ -79,7 +85,12 @@ fn straight_table(robot: &Planar2<f32>) -> Vec<u8> {
         df: Vector2::new(1.0, 0.0),
         ddf: Vector2::zeros(),
         p: robot.tool_position(&Vector2::new(0.3 + s, 1.2)),
-        frame: NaturalFrame { tangent: Vector3::x(), normal: Vector3::y(), binormal: Vector3::z(), curvature: 0.0 },
+        frame: NaturalFrame {
+            tangent: Vector3::x(),
+            normal: Vector3::y(),
+            binormal: Vector3::z(),
+            curvature: 0.0,
+        },
     };
     let rows = [row(0.0, 0.0, 0.5), row(0.2, 0.2, -0.5), row(0.4, 0.0, 0.0)];
     let mut bytes = vec![0u8; table_bytes(3, 2, 4)];
@@ -92,11 +103,15 @@ fn fly(quantised: bool) -> (u64, f64) {
     let bytes = straight_table(&robot);
     let table = Table::<f32, 2>::from_bytes(&bytes).unwrap();
     let mut tracker =
-        Tracker::new(robot, table, TrackerConfig::paper(Mode::Ptvc, 10.0, TorqueLimits::symmetric(40.0))).unwrap();
+        Tracker::new(robot, table, TrackerConfig::paper(Mode::Ptvc, 10.0, TorqueLimits::symmetric(40.0)))
+            .unwrap();
     let p = plant();
     let sensors = Encoders::new(p.clone(), quantised);
     let actuators: Box<dyn JointActuators<f32, 2>> = if quantised {
-        Box::new(PwmTorque::new([SimPwm::new(p.clone(), 0, 40.0), SimPwm::new(p.clone(), 1, 40.0)], [40.0; 2]))
+        Box::new(PwmTorque::new(
+            [SimPwm::new(p.clone(), 0, 40.0), SimPwm::new(p.clone(), 1, 40.0)],
+            [40.0; 2],
+        ))
     } else {
         Box::new(IdealTorque::new(p.clone()))
     };
@@ -106,7 +121,8 @@ fn fly(quantised: bool) -> (u64, f64) {
             self.0.apply(t)
         }
     }
-    let mut board = Board { sensors, actuators: Dyn(actuators), delay: SimDelay::new(p.clone()), period_ns: 1_000_000 };
+    let mut board =
+        Board { sensors, actuators: Dyn(actuators), delay: SimDelay::new(p.clone()), period_ns: 1_000_000 };
     let mut worst = 0.0f64;
     let ticks = board.run(&mut tracker, 10_000, |rec| {
         let q = p.borrow().q;
