@@ -32,10 +32,34 @@ pub struct PathSample<T: Real, const N: usize> {
     pub interval: usize,
 }
 
+/// Value, first and second derivative of a function at one knot.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Knot<T: Real, const N: usize> {
+    /// Knot position s.
+    pub s: T,
+    /// f(s).
+    pub f: JointVector<T, N>,
+    /// f′(s).
+    pub df: JointVector<T, N>,
+    /// f″(s).
+    pub ddf: JointVector<T, N>,
+}
+
 /// Quintic Hermite interpolation of f on [r0.s, r1.s] at σ: returns f, f′, f″. Fixed work.
 pub fn hermite5<T: Real, const N: usize>(
     r0: &Row<T, N>,
     r1: &Row<T, N>,
+    sigma: T,
+) -> (JointVector<T, N>, JointVector<T, N>, JointVector<T, N>) {
+    let knot = |r: &Row<T, N>| Knot { s: r.s, f: r.f, df: r.df, ddf: r.ddf };
+    hermite5_knots(&knot(r0), &knot(r1), sigma)
+}
+
+/// The quintic Hermite interpolant through two knots (f, f′, f″ at both ends), at σ: its
+/// value, first and second derivative. It reproduces polynomials up to degree 5 exactly.
+pub fn hermite5_knots<T: Real, const N: usize>(
+    r0: &Knot<T, N>,
+    r1: &Knot<T, N>,
     sigma: T,
 ) -> (JointVector<T, N>, JointVector<T, N>, JointVector<T, N>) {
     let h = r1.s - r0.s;
@@ -45,6 +69,7 @@ pub fn hermite5<T: Real, const N: usize>(
     let d = r1.f - r0.f;
     let (v0, v1) = (r0.df * h, r1.df * h);
     let (w0, w1) = (r0.ddf * h2, r1.ddf * h2);
+
     // Monomial coefficients of p(t) = Σ c_i t^i on t ∈ [0, 1].
     let c2 = w0 * c(0.5);
     let c3 = d * c(10.0) - v0 * c(6.0) - v1 * c(4.0) - w0 * c(1.5) + w1 * c(0.5);

@@ -4,7 +4,6 @@
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use ptvc_host::arm::planar2;
-use ptvc_host::geometry::CartesianPath;
 use ptvc_host::joint_path::{grid_with_junctions, JointPath};
 use ptvc_host::pipeline::{self, grid_point};
 use ptvc_host::planner::{solve, GridPoint, PlanLimits};
@@ -15,13 +14,13 @@ fn planner(c: &mut Criterion) {
     let path = format!("{}/../scenarios/s1-circle.toml", env!("CARGO_MANIFEST_DIR"));
     let sc = Scenario::load(std::path::Path::new(&path)).unwrap();
     let arm = planar2(&sc.robot).unwrap();
-    let jp = JointPath { arm, path: CartesianPath::from_spec(&sc.path).unwrap(), ik: sc.ik };
+    let jp = JointPath::from_scenario(&sc, arm).unwrap();
     let upper = nalgebra::Vector2::from_column_slice(&sc.limits.plan);
     let limits = PlanLimits { lower: -upper, upper, velocity: None, acceleration: None };
     let mut group = c.benchmark_group("s1-circle SOCP solve");
     group.sample_size(20);
     for n in [100usize, 500, 1000, 2000] {
-        let grid = grid_with_junctions(jp.path.length(), n, jp.path.junctions());
+        let grid = grid_with_junctions(jp.length(), n, jp.junctions());
         let points: Vec<GridPoint<2>> =
             jp.sample_grid(&grid).unwrap().iter().map(|p| grid_point(&arm, p)).collect();
         let plan = solve(&points, &limits).unwrap();

@@ -3,7 +3,7 @@
 //! against the exact Cartesian curve.
 
 use crate::arm::Arm;
-use crate::geometry::CartesianPath;
+use crate::joint_path::Curve;
 use crate::pipeline::{plan, Planned};
 use crate::planner::travel_time;
 use crate::scenario::{EmptyBounds, LimitLaw, ScalarKind, Scenario};
@@ -158,8 +158,8 @@ pub struct Prepared<A, const N: usize> {
     pub planned: Planned<A, N>,
     /// t*_true.
     pub true_optimal_time: f64,
-    /// The exact path.
-    pub path: CartesianPath,
+    /// The desired Cartesian curve, for measuring deviations.
+    pub curve: Curve,
 }
 
 /// The true robot of a scenario (its masses replaced).
@@ -175,8 +175,8 @@ pub fn prepare<A: Arm<N>, const N: usize>(scenario: &Scenario, model: A) -> Resu
     let truth = true_robot(scenario, &model);
     let planned = plan(scenario, model, None)?;
     let true_optimal_time = plan(scenario, truth, None).map(|p| p.plan.time).unwrap_or(f64::NAN);
-    let path = CartesianPath::from_spec(&scenario.path)?;
-    Ok(Prepared { scenario: scenario.clone(), model, truth, planned, true_optimal_time, path })
+    let curve = planned.path.curve(4000)?;
+    Ok(Prepared { scenario: scenario.clone(), model, truth, planned, true_optimal_time, curve })
 }
 
 fn limit_law<T: Real, const N: usize>(law: &LimitLaw, factor: f64) -> TorqueLimits<T, N> {
@@ -320,7 +320,7 @@ fn run_with<T: Real, R: Robot<T, N>, A: Arm<N>, const N: usize>(
             tau,
             tau_limit: hi.iter().copied().collect(),
             x: [x.x, x.y, x.z],
-            path_error: prep.path.distance(&x),
+            path_error: prep.curve.distance(&x),
             bounds_empty: d.bounds_empty,
         });
         if rec.command.status == Status::Finished {

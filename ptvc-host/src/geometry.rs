@@ -114,7 +114,12 @@ fn line_normal(t: &Vector3<f64>) -> Vector3<f64> {
 impl CartesianPath {
     /// Builds the path of a scenario, refusing gaps and corners with the junction and angle.
     pub fn from_spec(spec: &PathSpec) -> Result<Self, Error> {
-        let mut p = vec3(spec.start);
+        let start = spec.start.ok_or_else(|| Error::Input("a Cartesian path needs path.start".into()))?;
+        if spec.segments.is_empty() {
+            return Err(Error::Input("path.segments is empty".into()));
+        }
+        let mut p = vec3(start);
+
         let mut tangent: Option<Vector3<f64>> = match spec.start_tangent {
             Some(t) => Some(
                 vec3(t)

@@ -1,10 +1,16 @@
-//! The joint path f(s) = IK(p(s)) with f′, f″ from differential kinematics (paper Section 4.2).
+//! The joint path f(s) and its derivatives (paper Section 4.2), from either source:
+//! a Cartesian path through the inverse kinematics (f′ = J⁺p′, f″ = J⁺(p″ − J̇f′)), or a path
+//! given in joint space — waypoints (natural cubic spline) or a CSV of s, q, q′, q″ — whose
+//! Cartesian curve is FK(f(s)) with p′ = J f′ and p″ = J f″ + J̇ f′.
 
 use crate::arm::{jacobian_conditioning, joint_derivatives, Arm};
 use crate::geometry::{CartesianPath, PathPoint};
-use crate::scenario::IkConfig;
+use crate::scenario::{IkConfig, Scenario};
 use crate::Error;
-use nalgebra::SVector;
+use nalgebra::{SVector, Vector3};
+use ptvc_core::frame::NaturalFrame;
+use ptvc_core::sample::{hermite5_knots, Knot};
+use std::path::Path;
 
 /// Smallest singular value of J accepted on a path (m).
 pub const SINGULAR_TOLERANCE: f64 = 1e-3;
@@ -12,7 +18,7 @@ pub const SINGULAR_TOLERANCE: f64 = 1e-3;
 /// f, f′, f″ and the Cartesian point at one s.
 #[derive(Clone, Copy, Debug)]
 pub struct JointSample<const N: usize> {
-    /// s (m).
+    /// s.
     pub s: f64,
     /// f(s).
     pub q: SVector<f64, N>,
@@ -20,19 +26,147 @@ pub struct JointSample<const N: usize> {
     pub df: SVector<f64, N>,
     /// f″(s).
     pub ddf: SVector<f64, N>,
-    /// The Cartesian point and frame.
+    /// The Cartesian point, its s-derivatives and frame.
     pub point: PathPoint,
 }
 
-/// A Cartesian path seen through a robot's inverse kinematics.
+/// A joint-space curve: knots with f, f′, f″, quintic Hermite pieces between them.
+#[derive(Clone, Debug)]
+pub struct JointCurve<const N: usize> {
+    knots: Vec<Knot<f64, N>>,
+}
+
+impl<const N: usize> JointCurve<N> {
+    /// From knots with strictly increasing s and finite values.
+    pub fn new(knots: Vec<Knot<f64, N>>) -> Result<Self, Error> {
+        if knots.len() < 2 {
+            return Err(Error::Input("a joint path needs at least 2 points".into()));
+        }
+        if knots[0].s != 0.0 {
+            return Err(Error::Input(format!("a joint path starts at s = 0, not {}", knots[0].s)));
+        }
+        for (i, k) in knots.iter().enumerate() {
+            let finite = k.f.iter().chain(k.df.iter()).chain(k.ddf.iter()).all(|x| x.is_finite());
+            if !finite || !k.s.is_finite() {
+                return Err(Error::Input(format!("joint path point {i} (s = {}) is not finite", k.s)));
+            }
+            if i > 0 && !(k.s > knots[i - 1].s) {
+                return Err(Error::Input(format!("joint path point {i}: s = {} does not increase", k.s)));
+            }
+        }
+        Ok(JointCurve { knots })
+    }
+
+    /// Natural cubic spline (C², zero curvature at the ends) through waypoints, with s the
+    /// cumulative joint-space chord length (rad).
+    pub fn through_waypoints(points: &[SVector<f64, N>]) -> Result<Self, Error> {
+        let n = points.len();
+        let mut s = vec![0.0; n];
+        for i in 1..n {
+            let chord = (points[i] - points[i - 1]).norm();
+            if chord < 1e-12 {
+                return Err(Error::Input(format!("joint waypoints {} and {i} coincide", i - 1)));
+            }
+            s[i] = s[i - 1] + chord;
+        }
+        // Second derivatives m_i from the tridiagonal system (Thomas algorithm), m_0 = m_n = 0.
+        let h: Vec<f64> = (0..n - 1).map(|i| s[i + 1] - s[i]).collect();
+        let mut m = vec![SVector::<f64, N>::zeros(); n];
+        if n > 2 {
+            let mut diag = vec![0.0; n];
+            let mut rhs = vec![SVector::<f64, N>::zeros(); n];
+            for i in 1..n - 1 {
+                diag[i] = 2.0 * (h[i - 1] + h[i]);
+                rhs[i] = ((points[i + 1] - points[i]) / h[i] - (points[i] - points[i - 1]) / h[i - 1]) * 6.0;
+            }
+            for i in 2..n - 1 {
+                let w = h[i - 1] / diag[i - 1];
+                diag[i] -= w * h[i - 1];
+                rhs[i] = rhs[i] - rhs[i - 1] * w;
+            }
+            for i in (1..n - 1).rev() {
+                m[i] = (rhs[i] - m[i + 1] * h[i]) / diag[i];
+            }
+        }
+        let knots = (0..n)
+            .map(|i| {
+                let df = if i < n - 1 {
+                    (points[i + 1] - points[i]) / h[i] - (m[i] * 2.0 + m[i + 1]) * (h[i] / 6.0)
+                } else {
+                    (points[i] - points[i - 1]) / h[i - 1] + (m[i - 1] + m[i] * 2.0) * (h[i - 1] / 6.0)
+                };
+                Knot { s: s[i], f: points[i], df, ddf: m[i] }
+            })
+            .collect();
+        JointCurve::new(knots)
+    }
+
+    /// Reads a CSV of s, q1…qN, q1′…qN′, q1″…qN″ (a header line and `#` comments allowed).
+    pub fn from_csv(path: &Path) -> Result<Self, Error> {
+        let text =
+            std::fs::read_to_string(path).map_err(|e| Error::Input(format!("{}: {e}", path.display())))?;
+        let mut knots = Vec::new();
+        for (line_no, line) in text.lines().enumerate() {
+            let line = line.trim();
+            if line.is_empty() || line.starts_with('#') {
+                continue;
+            }
+            let at = |m: String| Error::Input(format!("{}:{}: {m}", path.display(), line_no + 1));
+            let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+            let values: Result<Vec<f64>, _> = fields.iter().map(|f| f.parse::<f64>()).collect();
+            let Ok(values) = values else {
+                if knots.is_empty() && line_no == 0 {
+                    continue; // header
+                }
+                return Err(at(format!("not a number in `{line}`")));
+            };
+            if values.len() != 1 + 3 * N {
+                return Err(at(format!(
+                    "needs {} columns (s, q, q′, q″ for {N} joints), has {}",
+                    1 + 3 * N,
+                    values.len()
+                )));
+            }
+            let v = |k: usize| SVector::<f64, N>::from_fn(|i, _| values[1 + k * N + i]);
+            knots.push(Knot { s: values[0], f: v(0), df: v(1), ddf: v(2) });
+        }
+        JointCurve::new(knots).map_err(|e| Error::Input(format!("{}: {e}", path.display())))
+    }
+
+    /// Parameter length s_f.
+    pub fn length(&self) -> f64 {
+        self.knots.last().map_or(0.0, |k| k.s)
+    }
+
+    /// f, f′, f″ at s (clamped to [0, s_f]).
+    pub fn at(&self, s: f64) -> (SVector<f64, N>, SVector<f64, N>, SVector<f64, N>) {
+        let s = s.clamp(0.0, self.length());
+        let k = self.knots.partition_point(|x| x.s <= s).saturating_sub(1).min(self.knots.len() - 2);
+        hermite5_knots(&self.knots[k], &self.knots[k + 1], s)
+    }
+}
+
+/// Where the joint path comes from.
+#[derive(Clone, Debug)]
+pub enum PathSource<const N: usize> {
+    /// A Cartesian path through the inverse kinematics.
+    Cartesian {
+        /// The path.
+        path: CartesianPath,
+        /// IK branch.
+        ik: IkConfig,
+    },
+    /// A path in joint space.
+    Joint(JointCurve<N>),
+}
+
+/// A path for a robot, sampled as f(s), f′, f″ with its Cartesian point and frame.
 #[derive(Clone, Debug)]
 pub struct JointPath<A, const N: usize> {
     /// The robot.
     pub arm: A,
-    /// The Cartesian path.
-    pub path: CartesianPath,
-    /// IK branch.
-    pub ik: IkConfig,
+    /// The path.
+    pub source: PathSource<N>,
 }
 
 fn unwrap_near<const N: usize>(q: &mut SVector<f64, N>, near: &SVector<f64, N>) {
@@ -43,23 +177,85 @@ fn unwrap_near<const N: usize>(q: &mut SVector<f64, N>, near: &SVector<f64, N>) 
 }
 
 impl<A: Arm<N>, const N: usize> JointPath<A, N> {
-    /// Samples the path at s; angles unwrapped to lie within π of `near`.
+    /// The path of a scenario for `arm`.
+    pub fn from_scenario(scenario: &Scenario, arm: A) -> Result<Self, Error> {
+        let p = &scenario.path;
+        let source = if let Some(w) = &p.joint_waypoints {
+            let points: Vec<SVector<f64, N>> = w.iter().map(|q| SVector::from_fn(|i, _| q[i])).collect();
+            PathSource::Joint(JointCurve::through_waypoints(&points)?)
+        } else if let Some(csv) = &p.joint_csv {
+            let file = scenario.base_dir.as_deref().map_or(csv.clone(), |d| d.join(csv));
+            PathSource::Joint(JointCurve::from_csv(&file)?)
+        } else {
+            PathSource::Cartesian { path: CartesianPath::from_spec(p)?, ik: scenario.ik }
+        };
+        Ok(JointPath { arm, source })
+    }
+
+    /// Path length s_f (m for Cartesian paths, the spline parameter for joint paths).
+    pub fn length(&self) -> f64 {
+        match &self.source {
+            PathSource::Cartesian { path, .. } => path.length(),
+            PathSource::Joint(c) => c.length(),
+        }
+    }
+
+    /// s of the junctions between Cartesian segments (none for joint paths).
+    pub fn junctions(&self) -> &[f64] {
+        match &self.source {
+            PathSource::Cartesian { path, .. } => path.junctions(),
+            PathSource::Joint(_) => &[],
+        }
+    }
+
+    /// Samples the path at s; IK angles unwrapped to lie within π of `near`.
     pub fn sample(&self, s: f64, near: Option<&SVector<f64, N>>) -> Result<JointSample<N>, Error> {
-        let point = self.path.at(s);
-        let mut q = self.arm.inverse_kinematics(&point.p, &self.ik).ok_or_else(|| {
-            Error::Plan(format!("path point {:?} at s = {s:.4} m is out of reach", point.p.as_slice()))
-        })?;
-        if let Some(n) = near {
-            unwrap_near(&mut q, n);
+        let singular =
+            || Error::Plan(format!("the path passes through a kinematic singularity at s = {s:.4}"));
+        match &self.source {
+            PathSource::Cartesian { path, ik } => {
+                let point = path.at(s);
+                let mut q = self.arm.inverse_kinematics(&point.p, ik).ok_or_else(|| {
+                    Error::Plan(format!(
+                        "path point {:?} at s = {s:.4} m is out of reach",
+                        point.p.as_slice()
+                    ))
+                })?;
+                if let Some(n) = near {
+                    unwrap_near(&mut q, n);
+                }
+                if jacobian_conditioning(&self.arm, &q) < SINGULAR_TOLERANCE {
+                    return Err(singular());
+                }
+                let (df, ddf) =
+                    joint_derivatives(&self.arm, &q, &point.d1, &point.d2).ok_or_else(singular)?;
+                Ok(JointSample { s, q, df, ddf, point })
+            }
+            PathSource::Joint(curve) => {
+                let (q, df, ddf) = curve.at(s);
+                if jacobian_conditioning(&self.arm, &q) < SINGULAR_TOLERANCE {
+                    return Err(singular());
+                }
+                let jac = self.arm.position_jacobian(&q);
+                let h = 1e-6;
+                let jdot = (self.arm.position_jacobian(&(q + df * h))
+                    - self.arm.position_jacobian(&(q - df * h)))
+                    / (2.0 * h);
+                let (d1, d2) = (jac * df, jac * ddf + jdot * df);
+                let frame = NaturalFrame::from_derivatives(&d1, &d2, 1e-9, &Vector3::z())
+                    .or_else(|| NaturalFrame::from_derivatives(&d1, &d2, 1e-9, &Vector3::x()))
+                    .ok_or_else(|| {
+                        Error::Plan(format!("the tool does not move along the path at s = {s:.4}"))
+                    })?;
+                Ok(JointSample {
+                    s,
+                    q,
+                    df,
+                    ddf,
+                    point: PathPoint { p: self.arm.tool_position(&q), d1, d2, frame },
+                })
+            }
         }
-        if jacobian_conditioning(&self.arm, &q) < SINGULAR_TOLERANCE {
-            return Err(Error::Plan(format!(
-                "the path passes through a kinematic singularity at s = {s:.4} m"
-            )));
-        }
-        let (df, ddf) = joint_derivatives(&self.arm, &q, &point.d1, &point.d2)
-            .ok_or_else(|| Error::Plan(format!("the Jacobian is singular at s = {s:.4} m")))?;
-        Ok(JointSample { s, q, df, ddf, point })
     }
 
     /// Samples every s of a grid in order, unwrapping angles continuously.
@@ -81,6 +277,54 @@ impl<A: Arm<N>, const N: usize> JointPath<A, N> {
             out.push(sample);
         }
         Ok(out)
+    }
+
+    /// The Cartesian curve for measuring deviations: exact for Cartesian paths, a polyline of
+    /// `points` samples of FK(f(s)) for joint paths.
+    pub fn curve(&self, points: usize) -> Result<Curve, Error> {
+        match &self.source {
+            PathSource::Cartesian { path, .. } => Ok(Curve::Exact(path.clone())),
+            PathSource::Joint(c) => {
+                let pts = (0..=points)
+                    .map(|k| self.arm.tool_position(&c.at(c.length() * k as f64 / points as f64).0))
+                    .collect();
+                Ok(Curve::Polyline(pts))
+            }
+        }
+    }
+}
+
+/// The desired Cartesian curve of a run.
+#[derive(Clone, Debug)]
+pub enum Curve {
+    /// Lines and arcs, evaluated exactly.
+    Exact(CartesianPath),
+    /// A dense polyline of FK(f(s)).
+    Polyline(Vec<Vector3<f64>>),
+}
+
+impl Curve {
+    /// Distance from `x` to the curve.
+    pub fn distance(&self, x: &Vector3<f64>) -> f64 {
+        match self {
+            Curve::Exact(p) => p.distance(x),
+            Curve::Polyline(pts) => pts
+                .windows(2)
+                .map(|w| {
+                    let ab = w[1] - w[0];
+                    let t = ((x - w[0]).dot(&ab) / ab.norm_squared().max(1e-18)).clamp(0.0, 1.0);
+                    (x - (w[0] + ab * t)).norm()
+                })
+                .fold(f64::INFINITY, f64::min),
+        }
+    }
+
+    /// `n + 1` points along the curve, for plots.
+    pub fn points(&self, n: usize) -> Vec<Vector3<f64>> {
+        match self {
+            Curve::Exact(p) => (0..=n).map(|k| p.at(p.length() * k as f64 / n as f64).p).collect(),
+            Curve::Polyline(pts) => pts.clone(),
+        }
     }
 }
 

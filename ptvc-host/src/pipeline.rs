@@ -1,7 +1,6 @@
 //! Scenario → planned speed profile → table bytes.
 
 use crate::arm::Arm;
-use crate::geometry::CartesianPath;
 use crate::joint_path::{grid_with_junctions, JointPath, JointSample};
 use crate::planner::{self, GridPoint, Plan, PlanLimits};
 use crate::scenario::Scenario;
@@ -51,7 +50,7 @@ pub fn plan<A: Arm<N>, const N: usize>(
     arm: A,
     grid: Option<usize>,
 ) -> Result<Planned<A, N>> {
-    let path = JointPath { arm, path: CartesianPath::from_spec(&scenario.path)?, ik: scenario.ik };
+    let path = JointPath::from_scenario(scenario, arm)?;
     let intervals = grid.unwrap_or(scenario.planner.grid);
     if intervals < 2 {
         return Err(Error::Input("the grid needs at least 2 intervals".into()));
@@ -63,7 +62,7 @@ pub fn plan<A: Arm<N>, const N: usize>(
         velocity: scenario.planner.joint_velocity_limit.as_deref().map(vector),
         acceleration: scenario.planner.joint_acceleration_limit.as_deref().map(vector),
     };
-    let mut grid = grid_with_junctions(path.path.length(), intervals, path.path.junctions());
+    let mut grid = grid_with_junctions(path.length(), intervals, path.junctions());
     let mut refinements = 0;
     loop {
         let samples = path.sample_grid(&grid)?;

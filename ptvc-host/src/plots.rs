@@ -315,13 +315,8 @@ fn tool_series(run: &Run, a: usize, b: usize) -> Vec<(f64, f64)> {
 fn figures<A: Arm<N>, const N: usize>(prep: &Prepared<A, N>, runs: &[Run], dir: &Path) -> Result<()> {
     let sc = &prep.scenario;
     // The desired Cartesian path, sampled densely.
-    let length = prep.path.length();
-    let desired: Vec<[f64; 3]> = (0..=2000)
-        .map(|k| {
-            let p = prep.path.at(length * k as f64 / 2000.0).p;
-            [p.x, p.y, p.z]
-        })
-        .collect();
+    let desired: Vec<[f64; 3]> = prep.curve.points(2000).iter().map(|p| [p.x, p.y, p.z]).collect();
+
     let planar = sc.robot.kind == RobotKind::Planar2;
     let projections: &[(usize, usize)] = if planar { &[(0, 1)] } else { &[(0, 1), (0, 2), (1, 2)] };
     let mut panels = Vec::new();

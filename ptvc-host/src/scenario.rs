@@ -2,7 +2,7 @@
 //! the true robot, torque limits, the path, the planner grid and the controller gains.
 
 use serde::{Deserialize, Serialize};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// One experiment.
 #[derive(Clone, Debug, Deserialize, Serialize)]
@@ -34,6 +34,9 @@ pub struct Scenario {
     /// Simulation settings.
     #[serde(default)]
     pub simulation: SimulationSpec,
+    /// Folder of the scenario file, for files it names (`path.joint_csv`).
+    #[serde(skip)]
+    pub base_dir: Option<PathBuf>,
 }
 
 /// Which arm.
@@ -156,17 +159,25 @@ pub struct IkConfig {
     pub shoulder: Shoulder,
 }
 
-/// The Cartesian path: a start point and tangent-continuous segments.
-#[derive(Clone, Debug, Deserialize, Serialize)]
+/// The path: either Cartesian (a start point and tangent-continuous segments, through the
+/// inverse kinematics) or in joint space (waypoints, or a CSV of s, q, q′, q″).
+#[derive(Clone, Debug, Default, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct PathSpec {
-    /// Start point (m).
-    pub start: [f64; 3],
+    /// Start point of a Cartesian path (m).
+    pub start: Option<[f64; 3]>,
     /// Initial direction of travel; needed when the first segment continues "along the
     /// tangent" (a line given by `length`, an arc given by `radius`).
     pub start_tangent: Option<[f64; 3]>,
-    /// Segments, each starting where the previous one ends.
+    /// Cartesian segments, each starting where the previous one ends.
+    #[serde(default)]
     pub segments: Vec<SegmentSpec>,
+    /// Joint-space waypoints (rad), interpolated by a natural cubic spline (C²) whose
+    /// parameter s is the cumulative joint-space chord length.
+    pub joint_waypoints: Option<Vec<Vec<f64>>>,
+    /// A CSV file (relative to the scenario file) with columns s, q1…qN, q1′…qN′, q1″…qN″,
+    /// as exported by toppra-like planners; interpolated by quintic Hermite pieces.
+    pub joint_csv: Option<PathBuf>,
 }
 
 /// One segment. Either explicit (`to` for a line; `center`, `axis` for an arc) or continuing
@@ -404,7 +415,9 @@ impl Scenario {
     pub fn load(path: &Path) -> Result<Self, crate::Error> {
         let text = std::fs::read_to_string(path)
             .map_err(|e| crate::Error::Input(format!("{}: {e}", path.display())))?;
-        Self::parse(&text, &path.display().to_string())
+        let mut s = Self::parse(&text, &path.display().to_string())?;
+        s.base_dir = path.parent().map(Path::to_path_buf);
+        Ok(s)
     }
 
     /// Parses scenario text; `origin` names it in errors.
@@ -478,10 +491,25 @@ impl Scenario {
         if !(self.limits.plan_reserve > 0.0 && self.limits.plan_reserve <= 1.0) {
             return Err("limits.plan_reserve must be in (0, 1]".into());
         }
-        finite("path.start", &self.path.start)?;
-        if self.path.segments.is_empty() {
-            return Err("path.segments is empty".into());
+        let p = &self.path;
+        let kinds = usize::from(!p.segments.is_empty())
+            + usize::from(p.joint_waypoints.is_some())
+            + usize::from(p.joint_csv.is_some());
+        if kinds != 1 {
+            return Err("path needs exactly one of `segments`, `joint_waypoints` and `joint_csv`".into());
         }
+        if !p.segments.is_empty() {
+            finite("path.start", &p.start.ok_or("a Cartesian path needs path.start")?)?;
+        }
+        if let Some(w) = &p.joint_waypoints {
+            if w.len() < 2 {
+                return Err("path.joint_waypoints needs at least 2 waypoints".into());
+            }
+            for (i, q) in w.iter().enumerate() {
+                len(&format!("path.joint_waypoints[{i}]"), q, n)?;
+            }
+        }
+
         if self.planner.grid < 2 {
             return Err("planner.grid must be at least 2".into());
         }

@@ -20,12 +20,13 @@ fn arc(center: Option<[f64; 3]>, radius: Option<f64>, axis: [f64; 3], sweep: f64
 #[test]
 fn arcs_and_lines_have_analytic_natural_coordinates() {
     let spec = PathSpec {
-        start: [0.5, 0.5, 0.0],
+        start: Some([0.5, 0.5, 0.0]),
         start_tangent: Some([1.0, 0.0, 0.0]),
         segments: vec![
             arc(Some([0.5, 1.5, 0.0]), None, [0.0, 0.0, 1.0], 90.0),
             SegmentSpec::Line { from: None, to: None, length: Some(2.0) },
         ],
+        ..Default::default()
     };
     let path = CartesianPath::from_spec(&spec).unwrap();
     assert!((path.length() - (std::f64::consts::FRAC_PI_2 + 2.0)).abs() < 1e-12);
@@ -50,29 +51,32 @@ fn arcs_and_lines_have_analytic_natural_coordinates() {
 #[test]
 fn corners_and_gaps_are_refused_with_the_junction() {
     let corner = PathSpec {
-        start: [0.0, 0.0, 0.0],
+        start: Some([0.0, 0.0, 0.0]),
         start_tangent: None,
         segments: vec![
             SegmentSpec::Line { from: None, to: Some([1.0, 0.0, 0.0]), length: None },
             SegmentSpec::Line { from: None, to: Some([1.0, 1.0, 0.0]), length: None },
         ],
+        ..Default::default()
     };
     let e = CartesianPath::from_spec(&corner).unwrap_err().to_string();
     assert!(e.contains("junction 1") && e.contains("90.000°"), "{e}");
     let gap = PathSpec {
-        start: [0.0, 0.0, 0.0],
+        start: Some([0.0, 0.0, 0.0]),
         start_tangent: None,
         segments: vec![
             SegmentSpec::Line { from: None, to: Some([1.0, 0.0, 0.0]), length: None },
             SegmentSpec::Line { from: Some([1.0, 0.1, 0.0]), to: Some([2.0, 0.1, 0.0]), length: None },
         ],
+        ..Default::default()
     };
     let e = CartesianPath::from_spec(&gap).unwrap_err().to_string();
     assert!(e.contains("segments[1]") && e.contains("position gap of 1.000e-1 m"), "{e}");
     let degenerate = PathSpec {
-        start: [0.0; 3],
+        start: Some([0.0; 3]),
         start_tangent: None,
         segments: vec![SegmentSpec::Line { from: None, to: Some([0.0; 3]), length: None }],
+        ..Default::default()
     };
     assert!(CartesianPath::from_spec(&degenerate).unwrap_err().to_string().contains("zero-length"));
 }
@@ -171,4 +175,63 @@ fn infeasible_and_unreachable_paths_say_where() {
     .unwrap();
     let e = pipeline::plan(&far, planar2(&far.robot).unwrap(), Some(100)).unwrap_err().to_string();
     assert!(e.contains("at s = ") && e.contains("is out of reach"), "{e}");
+}
+
+#[test]
+fn joint_waypoints_make_a_c2_spline_through_them() {
+    use ptvc_host::joint_path::JointCurve;
+    let w: Vec<nalgebra::Vector2<f64>> =
+        [[0.2, 1.6], [0.6, 1.2], [1.1, 1.0], [1.5, 1.3]].iter().map(|q| Vector2::new(q[0], q[1])).collect();
+    let c = JointCurve::through_waypoints(&w).unwrap();
+    let mut s = 0.0;
+    for (i, q) in w.iter().enumerate() {
+        if i > 0 {
+            s += (w[i] - w[i - 1]).norm();
+        }
+        assert!((c.at(s).0 - q).amax() < 1e-12, "through waypoint {i}");
+        // C²: f″ is continuous across the knot.
+        let (h, eps) = (1e-6, 1e-9);
+        if i > 0 && i < w.len() - 1 {
+            assert!((c.at(s - h).2 - c.at(s + h).2).amax() < 1e-4, "f″ continuous at knot {i}");
+            assert!(((c.at(s + eps).0 - c.at(s - eps).0) / (2.0 * eps) - c.at(s).1).amax() < 1e-5);
+        }
+    }
+    assert!(c.at(0.0).2.amax() < 1e-12 && c.at(c.length()).2.amax() < 1e-12, "natural ends");
+    let dup = [Vector2::new(0.1, 0.2), Vector2::new(0.1, 0.2)];
+    assert!(JointCurve::through_waypoints(&dup).unwrap_err().to_string().contains("coincide"));
+}
+
+#[test]
+fn a_joint_csv_of_s1_plans_like_s1() {
+    // Hand s1's own joint path over as a CSV of s, q, q′, q″ (a toppra-style export).
+    let sc = scenario("s1-circle");
+    let arm = planar2(&sc.robot).unwrap();
+    let planned = pipeline::plan(&sc, arm, Some(400)).unwrap();
+    let dir = std::env::temp_dir().join(format!("ptvc-csv-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut csv = String::from("s,q1,q2,dq1,dq2,ddq1,ddq2\n");
+    for p in &planned.samples {
+        csv += &format!("{},{},{},{},{},{},{}\n", p.s, p.q[0], p.q[1], p.df[0], p.df[1], p.ddf[0], p.ddf[1]);
+    }
+    std::fs::write(dir.join("s1-joints.csv"), csv).unwrap();
+    let text = std::fs::read_to_string(format!("{}/../scenarios/s1-circle.toml", env!("CARGO_MANIFEST_DIR")))
+        .unwrap();
+    let start = text.find("[path]").unwrap();
+    let end = text.find("[planner]").unwrap();
+    let joint = format!("{}[path]\njoint_csv = \"s1-joints.csv\"\n\n{}", &text[..start], &text[end..]);
+    std::fs::write(dir.join("s1-joints.toml"), joint).unwrap();
+    let js = Scenario::load(&dir.join("s1-joints.toml")).unwrap();
+    let from_csv = pipeline::plan(&js, arm, Some(400)).unwrap();
+    let gap = (from_csv.plan.time - planned.plan.time).abs() / planned.plan.time;
+    assert!(gap < 1e-3, "CSV path T {} vs Cartesian T {}", from_csv.plan.time, planned.plan.time);
+    // Its frames come from p′ = J f′, p″ = J f″ + J̇ f′: the center of curvature is the circle's.
+    let p = from_csv.path.sample(1.0, None).unwrap().point;
+    let center = p.frame.center_of_curvature(&p.p).unwrap();
+    assert!((center - Vector3::new(0.5, 1.5, 0.0)).norm() < 1e-4, "{center}");
+    // A malformed CSV is refused with its line.
+    std::fs::write(dir.join("s1-joints.csv"), "s,q1,q2\n0,1,2\n").unwrap();
+    let e = pipeline::plan(&Scenario::load(&dir.join("s1-joints.toml")).unwrap(), arm, Some(10))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("s1-joints.csv:2: needs 7 columns"), "{e}");
 }

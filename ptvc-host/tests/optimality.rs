@@ -3,7 +3,6 @@
 
 use nalgebra::SVector;
 use ptvc_host::arm::{anthropomorphic3, planar2, Arm};
-use ptvc_host::geometry::CartesianPath;
 use ptvc_host::joint_path::JointPath;
 use ptvc_host::pipeline::{self, grid_point};
 use ptvc_host::planner::{solve, GridPoint, PlanLimits};
@@ -106,9 +105,9 @@ fn phase_plane_time<const N: usize>(points: &[GridPoint<N>], limits: &PlanLimits
 
 fn compare<A: Arm<N>, const N: usize>(sc: &Scenario, arm: A) {
     let planned = pipeline::plan(sc, arm, Some(1000)).unwrap();
-    let path = JointPath { arm, path: CartesianPath::from_spec(&sc.path).unwrap(), ik: sc.ik };
+    let path = JointPath::from_scenario(sc, arm).unwrap();
     let fine = 40_000;
-    let grid: Vec<f64> = (0..=fine).map(|k| path.path.length() * k as f64 / fine as f64).collect();
+    let grid: Vec<f64> = (0..=fine).map(|k| path.length() * k as f64 / fine as f64).collect();
     let points: Vec<GridPoint<N>> =
         path.sample_grid(&grid).unwrap().iter().map(|p| grid_point(&arm, p)).collect();
     let t_pp = phase_plane_time(&points, &planned.limits);
