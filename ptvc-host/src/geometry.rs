@@ -199,6 +199,7 @@ impl CartesianPath {
                 }
             };
             let start_tangent = s.at(0.0).d1;
+            let mut s = s;
             if let Some(t) = tangent {
                 let angle = t.dot(&start_tangent).clamp(-1.0, 1.0).acos();
                 if angle > JUNCTION_ANGLE {
@@ -207,13 +208,23 @@ impl CartesianPath {
                     } else {
                         format!("junction {i} (after segment {})", i - 1)
                     };
-                    return Err(Error::Input(format!(
-                        "path.segments[{i}]: corner at {junction}: the tangent turns by {:.3}°; the path must be tangent continuous",
-                        angle.to_degrees()
-                    )));
+                    let Some(radius) = spec.blend_radius.filter(|_| i > 0) else {
+                        return Err(Error::Input(format!(
+                            "path.segments[{i}]: corner at {junction}: the tangent turns by {:.3}°; the path must be tangent continuous (or set path.blend_radius to round line–line corners)",
+                            angle.to_degrees()
+                        )));
+                    };
+                    let (before, after) = blend_corner(segments.pop(), s, radius, angle).map_err(|m| {
+                        Error::Input(format!(
+                            "path.segments[{i}]: cannot round the corner at {junction}: {m}"
+                        ))
+                    })?;
+                    segments.extend(before);
+                    s = after;
                 }
             }
             let end = s.at(s.length());
+
             p = end.p;
             tangent = Some(end.d1);
             segments.push(s);
@@ -286,4 +297,42 @@ fn segment_distance(seg: &Segment, x: &Vector3<f64>) -> f64 {
             }
         }
     }
+}
+
+/// Rounds the corner between a line ending at the corner and a line leaving it by an arc of
+/// `radius` tangent to both (paper §8.1): both lines are shortened by R·tan(θ/2). Returns the
+/// shortened first line with the arc, and the shortened second line.
+fn blend_corner(
+    previous: Option<Segment>,
+    next: Segment,
+    radius: f64,
+    angle: f64,
+) -> Result<(Vec<Segment>, Segment), String> {
+    let (
+        Some(Segment::Line { start, direction: d0, length: l0, normal: n0 }),
+        Segment::Line { direction: d1, length: l1, .. },
+    ) = (previous, next)
+    else {
+        return Err("blending rounds corners between two lines only".into());
+    };
+    if !(radius > 0.0 && radius.is_finite()) {
+        return Err("path.blend_radius must be > 0".into());
+    }
+    if angle > std::f64::consts::PI - 1e-6 {
+        return Err("the path reverses".into());
+    }
+    let cut = radius * (angle / 2.0).tan();
+    if cut >= l0 || cut >= l1 {
+        return Err(format!("a blend of radius {radius} m needs {cut:.4} m of both lines"));
+    }
+    let corner = start + d0 * l0;
+    let axis = d0.cross(&d1).normalize();
+    let arc_start = corner - d0 * cut;
+    let center = arc_start + axis.cross(&d0) * radius;
+    let u = (arc_start - center) / radius;
+    let arc = Segment::Arc { center, u, w: axis.cross(&u), axis, radius, sweep: angle };
+    let first = Segment::Line { start, direction: d0, length: l0 - cut, normal: n0 };
+    let second =
+        Segment::Line { start: corner + d1 * cut, direction: d1, length: l1 - cut, normal: line_normal(&d1) };
+    Ok((vec![first, arc], second))
 }

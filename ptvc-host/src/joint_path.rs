@@ -50,7 +50,7 @@ impl<const N: usize> JointCurve<N> {
             if !finite || !k.s.is_finite() {
                 return Err(Error::Input(format!("joint path point {i} (s = {}) is not finite", k.s)));
             }
-            if i > 0 && !(k.s > knots[i - 1].s) {
+            if i > 0 && k.s <= knots[i - 1].s {
                 return Err(Error::Input(format!("joint path point {i}: s = {} does not increase", k.s)));
             }
         }

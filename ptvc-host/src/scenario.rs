@@ -172,6 +172,10 @@ pub struct PathSpec {
     /// Cartesian segments, each starting where the previous one ends.
     #[serde(default)]
     pub segments: Vec<SegmentSpec>,
+    /// Round corners between two lines by arcs of this radius (m) instead of refusing them
+    /// (paper §8.1); the lines are shortened to make room.
+    pub blend_radius: Option<f64>,
+
     /// Joint-space waypoints (rad), interpolated by a natural cubic spline (C²) whose
     /// parameter s is the cumulative joint-space chord length.
     pub joint_waypoints: Option<Vec<Vec<f64>>>,

@@ -235,3 +235,34 @@ fn a_joint_csv_of_s1_plans_like_s1() {
         .to_string();
     assert!(e.contains("s1-joints.csv:2: needs 7 columns"), "{e}");
 }
+
+#[test]
+fn line_corners_can_be_rounded_by_a_blend() {
+    let square = |blend| PathSpec {
+        start: Some([0.0, 0.0, 0.0]),
+        segments: vec![
+            SegmentSpec::Line { from: None, to: Some([1.0, 0.0, 0.0]), length: None },
+            SegmentSpec::Line { from: None, to: Some([1.0, 1.0, 0.0]), length: None },
+            SegmentSpec::Line { from: None, to: Some([0.0, 1.0, 0.0]), length: None },
+        ],
+        blend_radius: blend,
+        ..Default::default()
+    };
+    assert!(CartesianPath::from_spec(&square(None)).is_err());
+    let path = CartesianPath::from_spec(&square(Some(0.2))).unwrap();
+    // Three lines shortened by R·tan(45°) = 0.2 at each corner, two quarter circles added.
+    let expected = 3.0 - 4.0 * 0.2 + 2.0 * std::f64::consts::FRAC_PI_2 * 0.2;
+    assert!((path.length() - expected).abs() < 1e-12, "{} vs {expected}", path.length());
+    assert_eq!(path.segments().len(), 5);
+    assert!(
+        (path.at(path.length()).p - Vector3::new(0.0, 1.0, 0.0)).norm() < 1e-12,
+        "ends at the last point"
+    );
+    let mid_arc = path.at(0.8 + 0.05 * std::f64::consts::PI);
+    assert!((mid_arc.frame.curvature - 5.0).abs() < 1e-12);
+    assert!(
+        (mid_arc.frame.center_of_curvature(&mid_arc.p).unwrap() - Vector3::new(0.8, 0.2, 0.0)).norm() < 1e-12
+    );
+    let e = CartesianPath::from_spec(&square(Some(0.6))).unwrap_err().to_string();
+    assert!(e.contains("needs 0.6000 m of both lines"), "{e}");
+}
