@@ -107,6 +107,10 @@ pub struct RunSummary {
     pub scenario: String,
     /// Controller.
     pub controller: Controller,
+    /// A variant of the scenario, e.g. "plan at 90%" for a torque reserve.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub variant: Option<String>,
+
     /// Scalar of the core.
     pub scalar: String,
     /// σ reached s_f and the robot came to rest.
@@ -340,6 +344,9 @@ fn run_with<T: Real, R: Robot<T, N>, A: Arm<N>, const N: usize>(
     let summary = RunSummary {
         scenario: sc.name.clone(),
         controller,
+        variant: (sc.limits.plan_reserve < 1.0)
+            .then(|| format!("plan at {:.0}%", sc.limits.plan_reserve * 100.0)),
+
         scalar: scalar.to_string(),
         finished: finished_at.is_some(),
         traversal_time_s: finished_at.unwrap_or(f64::NAN),

@@ -254,7 +254,10 @@ pub fn markdown_table(summaries: &[RunSummary]) -> String {
         md += &format!(
             "| {} | {} | {:.1} | {:.1} | {:.3} | {:.3} | {:.3} | {:.3} | {} | {} | {:.0}% |\n",
             s.scenario,
-            s.controller.label(),
+            match &s.variant {
+                Some(v) => format!("{}, {v}", s.controller.label()),
+                None => s.controller.label().to_string(),
+            },
             s.max_path_error_m * 1e3,
             s.rms_path_error_m * 1e3,
             s.traversal_time_s,
@@ -295,8 +298,23 @@ pub fn compare(
             }
         }
         figures(&prep, &runs, &dir)?;
+        // What a planning torque reserve buys (standard practice in PVC; the paper plans with
+        // 100%): PTVC on a plan made with 90% of the limits.
+        if scenario.limits.plan_reserve >= 1.0 {
+            let mut reserved = scenario.clone();
+            reserved.limits.plan_reserve = 0.9;
+            let floor = prep.true_optimal_time;
+            let mut prep = experiment::prepare(&reserved, arm)?;
+            prep.true_optimal_time = floor; // the physical floor is with the full limits
+
+            runs.push(experiment::simulate(&prep, Controller::Ptvc, &RunOptions::default())?);
+            if let Some(p) = progress {
+                p.inc(1);
+            }
+        }
         runs
     });
+
     let summaries: Vec<RunSummary> = runs.iter().map(|r| r.summary.clone()).collect();
     let markdown = markdown_table(&summaries);
     write_text(&dir.join("summary.md"), &markdown)?;
@@ -476,7 +494,7 @@ pub const BUILT_IN_SCENARIOS: [(&str, &str); 3] = [
 pub fn demo(out: &Path, json: bool) -> Result<()> {
     let started = std::time::Instant::now();
     std::fs::create_dir_all(out).map_err(|e| Error::Io(format!("{}: {e}", out.display())))?;
-    let bar = indicatif::ProgressBar::new((BUILT_IN_SCENARIOS.len() * Controller::ALL.len()) as u64);
+    let bar = indicatif::ProgressBar::new((BUILT_IN_SCENARIOS.len() * (Controller::ALL.len() + 1)) as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template(
             "{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} runs  {msg}",

@@ -124,7 +124,9 @@ fn s2_arcs_line_paper_claims() {
 
 #[test]
 fn s3_3d_arcs_paper_claims() {
-    check_paper_claims(&runs("s3-3d-arcs", ScalarKind::F32));
+    let r = runs("s3-3d-arcs", ScalarKind::F32);
+    check_paper_claims(&r);
+    check_below_trajectory_tracking(&r);
 }
 
 #[test]
@@ -138,10 +140,4 @@ fn the_core_in_f64_gives_the_same_conclusions() {
 #[ignore = "not reproduced: with back-EMF limits of 45 N m at rest plus its 5% margin, trajectory tracking is as accurate as PTVC and more than PVC in s2 (the paper shows no trajectory tracking in Section 7.2)"]
 fn s2_both_below_trajectory_tracking() {
     check_below_trajectory_tracking(&runs("s2-arcs-line", ScalarKind::F32));
-}
-
-#[test]
-#[ignore = "not reproduced: PVC deviates more than trajectory tracking in s3 (the paper shows no trajectory tracking in Section 7.3)"]
-fn s3_both_below_trajectory_tracking() {
-    check_below_trajectory_tracking(&runs("s3-3d-arcs", ScalarKind::F32));
 }
