@@ -417,50 +417,43 @@ fn figures<A: Arm<N>, const N: usize>(prep: &Prepared<A, N>, runs: &[Run], dir: 
 
     // Path velocity against the nominal (Figures 7, 10, 13).
     let law = experiment::nominal_time_law(&prep.planned.plan.s, &prep.planned.plan.b);
-    let mut series = vec![Series {
-        label: "nominal ṡ (time optimal)".into(),
-        color: REF_COLOR,
-        points: law.iter().map(|&(t, _, v)| (t, v)).collect(),
-        dashed: true,
-    }];
-    for run in runs.iter().filter(|r| r.summary.controller != Controller::Tt) {
-        let c = run.summary.controller;
-        series.push(Series {
-            label: format!("σ̇ {}", c.label()),
-            color: color_of(c),
-            points: run.log.iter().map(|r| (r.t, r.sigma_dot)).collect(),
-            dashed: false,
-        });
-    }
-    let velocity = Panel {
-        title: format!("{}: path velocity over time", sc.name),
-        x_label: "t (s)".into(),
-        y_label: "σ̇ (m/s)".into(),
-        series,
-        equal_axes: false,
+    let velocity_panel = |title: &str, x_label: &str, nominal: Vec<(f64, f64)>, x: fn(&LogRow) -> f64| {
+        let mut series = vec![Series {
+            label: "nominal ṡ (time optimal)".into(),
+            color: REF_COLOR,
+            points: nominal,
+            dashed: true,
+        }];
+        for run in runs.iter().filter(|r| r.summary.controller != Controller::Tt) {
+            let c = run.summary.controller;
+            let points = run.log.iter().map(|r| (x(r), r.sigma_dot)).collect();
+            series.push(Series {
+                label: format!("σ̇ {}", c.label()),
+                color: color_of(c),
+                points,
+                dashed: false,
+            });
+        }
+        Panel {
+            title: format!("{}: {title}", sc.name),
+            x_label: x_label.into(),
+            y_label: "σ̇ (m/s)".into(),
+            series,
+            equal_axes: false,
+        }
     };
-    let mut series = vec![Series {
-        label: "nominal ṡ(s)".into(),
-        color: REF_COLOR,
-        points: law.iter().map(|&(_, s, v)| (s, v)).collect(),
-        dashed: true,
-    }];
-    for run in runs.iter().filter(|r| r.summary.controller != Controller::Tt) {
-        let c = run.summary.controller;
-        series.push(Series {
-            label: format!("σ̇ {}", c.label()),
-            color: color_of(c),
-            points: run.log.iter().map(|r| (r.sigma, r.sigma_dot)).collect(),
-            dashed: false,
-        });
-    }
-    let along = Panel {
-        title: format!("{}: path velocity along the path", sc.name),
-        x_label: "σ (m)".into(),
-        y_label: "σ̇ (m/s)".into(),
-        series,
-        equal_axes: false,
-    };
+    let velocity = velocity_panel(
+        "path velocity over time",
+        "t (s)",
+        law.iter().map(|&(t, _, v)| (t, v)).collect(),
+        |r| r.t,
+    );
+    let along = velocity_panel(
+        "path velocity along the path",
+        "σ (m)",
+        law.iter().map(|&(_, s, v)| (s, v)).collect(),
+        |r| r.sigma,
+    );
     let mut series = Vec::new();
     for run in runs {
         let c = run.summary.controller;

@@ -28,21 +28,7 @@ fn runs(name: &str, scalar: ScalarKind) -> [RunSummary; 3] {
         }
     };
     let r = [all(Controller::Ptvc), all(Controller::Pvc), all(Controller::Tt)];
-    for s in &r {
-        println!(
-            "{} {:>20}: max {:6.1} mm, rms {:5.1} mm, traversal {:.3} s (σ at s_f {:.3} s), T {:.3} s, t*_true {:.3} s, violations {}, empty-bound ticks {}",
-            s.scenario,
-            s.controller.label(),
-            s.max_path_error_m * 1e3,
-            s.rms_path_error_m * 1e3,
-            s.traversal_time_s,
-            s.path_time_s,
-            s.planned_time_s,
-            s.true_optimal_time_s,
-            s.torque_violations,
-            s.clipped_ticks
-        );
-    }
+    print!("{}", ptvc_host::plots::markdown_table(&r));
     r
 }
 
