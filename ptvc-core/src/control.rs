@@ -513,6 +513,20 @@ mod tests {
     }
 
     #[test]
+    fn redundant_arms_get_the_minimum_norm_pseudo_inverse() {
+        // Remark 3, N > 3: Jᵀ(JJᵀ)⁻¹ v — reproduces v and has no null-space component.
+        let jac = nalgebra::SMatrix::<f64, 3, 4>::new(
+            1.0, 0.2, -0.3, 0.5, 0.1, 1.1, 0.4, -0.2, -0.2, 0.3, 0.9, 0.7,
+        );
+        let v = V3::new(0.3, -0.4, 0.2);
+        let qd = damped_inverse_apply(&jac, &v, 0.05, 0.05);
+        assert!((jac * qd - v).norm() < 1e-12, "J J⁺ v = v");
+        // Minimum norm: q̇ lies in the row space of J (q̇ = Jᵀy).
+        let y = (jac * jac.transpose()).try_inverse().unwrap() * (jac * qd);
+        assert!((jac.transpose() * y - qd).norm() < 1e-12, "minimum norm");
+    }
+
+    #[test]
     fn desired_acceleration_never_stalls_at_rest() {
         // On the nominal, (49) plus γ²s̈ as in the paper.
         assert_eq!(desired_acceleration(0.9, 2.0, -3.0, 1.8, 10.0), 0.81 * -3.0);
