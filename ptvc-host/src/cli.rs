@@ -104,6 +104,18 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// The paper's analyses: `transversal` simulates (53) for Figures 3 and 4 and checks (56), (57).
+    Analyze {
+        /// What to analyse.
+        #[arg(value_enum)]
+        what: Analysis,
+        /// Output folder.
+        #[arg(long, default_value = "out/analysis")]
+        out: PathBuf,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// The main job: the paper's three scenarios, all controllers, summary and plots.
     Demo {
         /// Output folder.
@@ -113,6 +125,13 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+}
+
+/// An analysis of the paper.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum Analysis {
+    /// The n-transversal convergence of Section 6: Figures 3 and 4, (56), (57).
+    Transversal,
 }
 
 /// Scalar choice on the command line.
@@ -210,6 +229,24 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::Demo { out, json } => crate::plots::demo(&out, json),
+        Command::Analyze { what: Analysis::Transversal, out, json } => {
+            let r = crate::analysis::transversal(&out)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&r).map_err(|e| Error::Io(e.to_string()))?);
+            } else {
+                println!("(56) against (53): largest difference {:.2e} m", r.eq56_max_error);
+                println!(
+                    "(57) against (56): {:.2}% of max |δ| for a small deviation, {:.0}% for a large one",
+                    r.eq57_small_relative_error * 100.0,
+                    r.eq57_large_relative_error * 100.0
+                );
+                for (omega, d) in &r.figure3_late_deviation {
+                    println!("Figure 3, ω = {omega} rad/s: |r − R| ≤ {d:.4} over t ∈ [5, 10] s");
+                }
+                println!("figure3, figure4 (PNG, SVG) and transversal.json written to {}", out.display());
+            }
+            Ok(())
+        }
     }
 }
 

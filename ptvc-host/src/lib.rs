@@ -6,6 +6,8 @@
 //!
 //! | module | concept |
 //! |---|---|
+//! | [`analysis`] | the convergence analysis of Sections 2.1 and 6 (Figures 3, 4) |
+
 //! | [`scenario`] | TOML scenario files |
 //! | [`geometry`] | lines and arcs in 3D, natural coordinates, distance to the curve |
 //! | [`arm`] | robots from scenarios, closed-form IK, differential IK |
@@ -16,6 +18,7 @@
 //! | [`plots`] | the paper's figures as PNG and SVG |
 //! | [`cli`] | the `ptvc` command |
 
+pub mod analysis;
 pub mod arm;
 pub mod cli;
 pub mod experiment;
