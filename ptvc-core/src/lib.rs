@@ -68,7 +68,9 @@
 //! }
 //! assert!(tracker.is_finished());
 //! ```
-#![no_std]
+// no_std for firmware; unit tests run on the host with std (the freestanding link check in
+// tests/nostd-check proves that the real build needs neither std nor alloc).
+#![cfg_attr(not(test), no_std)]
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 // `!(a > b)` is used on purpose: it is true for NaN, which must fail every check.

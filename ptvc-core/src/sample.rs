@@ -158,7 +158,6 @@ impl Cursor {
 
 #[cfg(test)]
 mod tests {
-    extern crate std;
     use super::*;
     use crate::table::{table_bytes, write_table};
     use nalgebra::Vector2;

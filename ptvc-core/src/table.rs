@@ -629,8 +629,6 @@ mod tests {
         out
     }
 
-    extern crate std;
-
     #[test]
     fn round_trip_f64_and_f32() {
         let r = rows();

@@ -553,7 +553,6 @@ fn clip<T: Real, const N: usize>(
 
 #[cfg(test)]
 mod tests {
-    extern crate std;
     use super::*;
     use crate::frame::NaturalFrame;
     use crate::robot::Planar2;
