@@ -8,7 +8,7 @@
 
 use crate::control::{
     acceleration_bounds, desired_acceleration, feasible_feedback_scale, least_violation, parametrise,
-    saturate, scaling_rate, transversal_velocity, AccelerationBounds, TransversalGains,
+    saturate, scaling_rate, transversal_velocity, AccelerationBounds, Parametrisation, TransversalGains,
 };
 use crate::limits::TorqueLimits;
 use crate::robot::{JointVector, Robot};
@@ -16,7 +16,6 @@ use crate::sample::{Cursor, PathSample};
 use crate::scalar::Real;
 use crate::table::Table;
 use core::fmt;
-use core::marker::PhantomData;
 
 /// How σ is driven: the paper's PTVC and its two baselines, on the same machinery.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -169,6 +168,8 @@ pub enum TickFault {
     NonFiniteMeasurement,
     /// dt ≤ 0 or not finite.
     BadTimeStep,
+    /// A table row could not be read (cannot happen for a table that passed validation).
+    TableUnreadable,
 }
 
 impl fmt::Display for TickFault {
@@ -176,6 +177,7 @@ impl fmt::Display for TickFault {
         f.write_str(match self {
             TickFault::NonFiniteMeasurement => "measurement is not finite",
             TickFault::BadTimeStep => "time step is not positive and finite",
+            TickFault::TableUnreadable => "a table row could not be read",
         })
     }
 }
@@ -195,6 +197,13 @@ impl<T: Real, const N: usize> fmt::Display for TickError<T, N> {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(f, "tick refused: {}; safe command applied", self.fault)
     }
+}
+
+/// The path acceleration chosen for a tick.
+struct PathAcceleration<T> {
+    sigma_ddot: T,
+    saturated: bool,
+    feedback_scale: T,
 }
 
 /// Why a tracker could not be built.
@@ -238,7 +247,6 @@ pub struct Tracker<'a, T: Real, R: Robot<T, N>, const N: usize> {
     last_good: Measurement<T, N>,
     empty_bound_ticks: u32,
     feedback_scaled_ticks: u32,
-    _scalar: PhantomData<T>,
 }
 
 impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
@@ -288,7 +296,6 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
             last_good: Measurement { q: start, qd: JointVector::zeros() },
             empty_bound_ticks: 0,
             feedback_scaled_ticks: 0,
-            _scalar: PhantomData,
         })
     }
 
@@ -343,7 +350,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         }
         let cfg = self.config;
         let Some(path) = self.cursor.sample(&self.table, self.sigma) else {
-            return Err(self.refuse(TickFault::NonFiniteMeasurement));
+            return Err(self.refuse(TickFault::TableUnreadable));
         };
         let model = self.robot.dynamics(&m.q, &m.qd);
 
@@ -365,51 +372,15 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
 
         // σ̈ from (47)–(50).
         let bounds = acceleration_bounds(&law, &lower, &upper);
-        let mut bounds_empty = false;
-        let mut feedback_scale = T::one();
-        let unbounded = T::max_value().unwrap_or(T::of(1e30));
-        let (sigma_ddot, saturated) = match cfg.mode {
-            Mode::TrajectoryTracking => (path.s_ddot, false),
-            Mode::Ptvc | Mode::Pvc => {
-                // (49) with the nominal s̈ of Section 5.6.2.
-                let u_r =
-                    desired_acceleration(self.gamma, path.s_dot, path.s_ddot, self.sigma_dot, cfg.xi_fb);
-                // Above the scaled nominal the path must slow down at least as ψ asks (the
-                // trap guard); below it, a forced acceleration only catches up and is allowed.
-                let too_fast = self.sigma_dot > self.gamma * path.s_dot;
-                let cap = if cfg.trap_guard && too_fast { u_r } else { unbounded };
-                bounds_empty = bounds.is_empty();
-                let trapped = !bounds_empty && bounds.lower > cap;
-                if bounds_empty {
-                    self.empty_bound_ticks = self.empty_bound_ticks.saturating_add(1);
-                }
-                if trapped || (bounds_empty && cfg.empty_bounds == EmptyBoundsRule::ScaleFeedback) {
-                    self.feedback_scaled_ticks = self.feedback_scaled_ticks.saturating_add(1);
-                    match feasible_feedback_scale(&law, &lower, &upper, cap) {
-                        Some(lambda) => {
-                            feedback_scale = lambda;
-                            law = law.with_feedback_scale(lambda);
-                            let b = acceleration_bounds(&law, &lower, &upper);
-                            let hi = b.upper.min(cap).max(b.lower.min(cap));
-                            (saturate(u_r, b.lower.min(hi), hi), true)
-                        }
-                        None => {
-                            // Even the feedforward does not fit: no feedback, the σ̈ of least
-                            // violation, never faster than the cap; τ is clipped below.
-                            feedback_scale = T::zero();
-                            law = law.with_feedback_scale(T::zero());
-                            (least_violation(&law, &lower, &upper).min(cap), true)
-                        }
-                    }
-                } else if bounds_empty {
-                    // The plain rule: least worst violation, every joint clipped on its own.
-                    (least_violation(&law, &lower, &upper).min(cap), true)
-                } else {
-                    let s = saturate(u_r, bounds.lower, bounds.upper);
-                    (s, s != u_r)
-                }
+        let choice = match cfg.mode {
+            Mode::TrajectoryTracking => {
+                PathAcceleration { sigma_ddot: path.s_ddot, saturated: false, feedback_scale: T::one() }
             }
+            Mode::Ptvc | Mode::Pvc => self.path_acceleration(&mut law, &path, &bounds, &lower, &upper),
         };
+        let (sigma_ddot, saturated, feedback_scale) =
+            (choice.sigma_ddot, choice.saturated, choice.feedback_scale);
+        let bounds_empty = cfg.mode != Mode::TrajectoryTracking && bounds.is_empty();
         let (torque, torque_clipped) = clip(&law.torque(sigma_ddot), &lower, &upper);
 
         // γ (48), then σ̇, σ over the tick (σ̈ held, σ̇ ≥ 0).
@@ -431,6 +402,59 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         };
         let status = self.advance(sigma_ddot, dt);
         Ok(Command { torque, status, diagnostics })
+    }
+
+    /// σ̈ for PVC and PTVC: (49) with the nominal s̈, saturated by (47) as in (50), and the
+    /// rules for when (47) is empty or traps the path (see [`EmptyBoundsRule`] and
+    /// [`TrackerConfig::trap_guard`]). May scale the feedback part of `law`. O(N²) work.
+    fn path_acceleration(
+        &mut self,
+        law: &mut Parametrisation<T, N>,
+        path: &PathSample<T, N>,
+        bounds: &AccelerationBounds<T>,
+        lower: &JointVector<T, N>,
+        upper: &JointVector<T, N>,
+    ) -> PathAcceleration<T> {
+        let cfg = &self.config;
+        let u_r = desired_acceleration(self.gamma, path.s_dot, path.s_ddot, self.sigma_dot, cfg.xi_fb);
+        // Above the scaled nominal the path must slow down at least as ψ asks (the trap guard);
+        // below it, a forced acceleration only catches up and is allowed.
+        let too_fast = self.sigma_dot > self.gamma * path.s_dot;
+        let cap = if cfg.trap_guard && too_fast { u_r } else { T::max_value().unwrap_or(T::of(1e30)) };
+        let empty = bounds.is_empty();
+        let trapped = !empty && bounds.lower > cap;
+        if empty {
+            self.empty_bound_ticks = self.empty_bound_ticks.saturating_add(1);
+        }
+        if !(trapped || empty) {
+            let s = saturate(u_r, bounds.lower, bounds.upper);
+            return PathAcceleration { sigma_ddot: s, saturated: s != u_r, feedback_scale: T::one() };
+        }
+        if empty && cfg.empty_bounds == EmptyBoundsRule::LeastViolation {
+            // The plain rule: least worst violation, every joint clipped on its own.
+            let s = least_violation(law, lower, upper).min(cap);
+            return PathAcceleration { sigma_ddot: s, saturated: true, feedback_scale: T::one() };
+        }
+        self.feedback_scaled_ticks = self.feedback_scaled_ticks.saturating_add(1);
+        match feasible_feedback_scale(law, lower, upper, cap) {
+            Some(lambda) => {
+                *law = law.with_feedback_scale(lambda);
+                let b = acceleration_bounds(law, lower, upper);
+                let hi = b.upper.min(cap).max(b.lower.min(cap));
+                PathAcceleration {
+                    sigma_ddot: saturate(u_r, b.lower.min(hi), hi),
+                    saturated: true,
+                    feedback_scale: lambda,
+                }
+            }
+            None => {
+                // Even the feedforward does not fit: no feedback, the σ̈ of least violation,
+                // never faster than the cap; τ is clipped by the caller.
+                *law = law.with_feedback_scale(T::zero());
+                let s = least_violation(law, lower, upper).min(cap);
+                PathAcceleration { sigma_ddot: s, saturated: true, feedback_scale: T::zero() }
+            }
+        }
     }
 
     /// q̇_r,⊥ of (41)/(42) at the measured state for the path sample (zero unless PTVC).

@@ -356,8 +356,8 @@ fn run_with<T: Real, R: Robot<T, N>, A: Arm<N>, const N: usize>(
         max_path_error_m: max_err,
         rms_path_error_m: rms_err,
         torque_violations: violations,
-        clipped_ticks: u64::from(tracker.config().mode != Mode::TrajectoryTracking)
-            * log.iter().filter(|r| r.bounds_empty).count() as u64,
+        // (Only PVC and PTVC decide σ̈ from (47); trajectory tracking never reports empty bounds.)
+        clipped_ticks: log.iter().filter(|r| r.bounds_empty).count() as u64,
         saturated_share: saturated as f64 / n,
         ticks,
         tick_median_ns: tick_ns.get(tick_ns.len() / 2).copied().unwrap_or(0),
