@@ -234,8 +234,10 @@ impl fmt::Display for ConfigError {
 
 /// The tracker: a validated table, the model, the gains and the state (σ, σ̇, γ).
 ///
-/// Its size is fixed by `T`, `N` and `R`; it never allocates.
+/// Its size is fixed by `T`, `N` and `R`; it never allocates. Cloning it snapshots the state.
+#[derive(Clone, Debug)]
 pub struct Tracker<'a, T: Real, R: Robot<T, N>, const N: usize> {
+
     robot: R,
     table: Table<'a, T, N>,
     config: TrackerConfig<T, N>,
