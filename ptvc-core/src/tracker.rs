@@ -237,7 +237,6 @@ impl fmt::Display for ConfigError {
 /// Its size is fixed by `T`, `N` and `R`; it never allocates. Cloning it snapshots the state.
 #[derive(Clone, Debug)]
 pub struct Tracker<'a, T: Real, R: Robot<T, N>, const N: usize> {
-
     robot: R,
     table: Table<'a, T, N>,
     config: TrackerConfig<T, N>,

@@ -4,6 +4,7 @@
 //! the same states. `cargo bench -p ptvc-host --bench tick`.
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
+use embedded_hal::delay::DelayNs;
 use nalgebra::SVector;
 use ptvc_core::control::computed_torque;
 use ptvc_core::robot::Robot;
@@ -13,7 +14,6 @@ use ptvc_core::Real;
 use ptvc_host::arm::{anthropomorphic3, planar2, Arm};
 use ptvc_host::experiment::{prepare, tracker_config, Controller, Prepared};
 use ptvc_host::scenario::Scenario;
-use embedded_hal::delay::DelayNs;
 use ptvc_sim_target::io::{Encoders, IdealTorque, JointActuators, JointSensors, SimDelay};
 use ptvc_sim_target::Plant;
 use std::cell::RefCell;
@@ -121,9 +121,17 @@ where
 }
 
 fn ticks(c: &mut Criterion) {
-    let s1 = Scenario::load(std::path::Path::new(&format!("{}/../scenarios/s1-circle.toml", env!("CARGO_MANIFEST_DIR")))).unwrap();
+    let s1 = Scenario::load(std::path::Path::new(&format!(
+        "{}/../scenarios/s1-circle.toml",
+        env!("CARGO_MANIFEST_DIR")
+    )))
+    .unwrap();
     bench_scenario(c, "s1-circle", planar2(&s1.robot).unwrap());
-    let s3 = Scenario::load(std::path::Path::new(&format!("{}/../scenarios/s3-3d-arcs.toml", env!("CARGO_MANIFEST_DIR")))).unwrap();
+    let s3 = Scenario::load(std::path::Path::new(&format!(
+        "{}/../scenarios/s3-3d-arcs.toml",
+        env!("CARGO_MANIFEST_DIR")
+    )))
+    .unwrap();
     bench_scenario(c, "s3-3d-arcs", anthropomorphic3(&s3.robot).unwrap());
 }
 

@@ -1,0 +1,98 @@
+//! Runs one scenario × mode × scalar on the simulated board, for counting the instructions of
+//! `Tracker::tick` under callgrind (`scripts/tick-instructions`); prints the number of ticks.
+//! First `tick_count --plan DIR` writes the tables, so that planning stays out of the count;
+//! then `tick_count DIR s1-circle ptvc f32`.
+
+use nalgebra::SVector;
+use ptvc_core::robot::Robot;
+use ptvc_core::table::Table;
+use ptvc_core::tracker::{Status, Tracker};
+use ptvc_core::Real;
+use ptvc_host::arm::{anthropomorphic3, planar2, Arm};
+use ptvc_host::experiment::{tracker_config, true_robot, Controller};
+use ptvc_host::pipeline;
+use ptvc_host::scenario::{RobotKind, Scenario};
+use ptvc_sim_target::io::{Encoders, IdealTorque, SimDelay};
+use ptvc_sim_target::{Board, Plant};
+use std::cell::RefCell;
+use std::path::Path;
+use std::rc::Rc;
+
+fn scenario(name: &str) -> Scenario {
+    Scenario::load(Path::new(&format!("{}/../scenarios/{name}.toml", env!("CARGO_MANIFEST_DIR")))).unwrap()
+}
+
+fn run<T: Real, R: Robot<T, N>, A: Arm<N>, const N: usize>(
+    sc: &Scenario,
+    arm: A,
+    model: R,
+    bytes: &[u8],
+    c: Controller,
+) -> u64 {
+    let table = Table::<T, N>::from_bytes(bytes).unwrap();
+    let mut tracker = Tracker::new(model, table, tracker_config::<T, N>(sc, c)).unwrap();
+    let start = table.row(0).map(|r| SVector::<f64, N>::from_fn(|i, _| r.f[i].to_f64())).unwrap();
+    let limits = ptvc_core::limits::TorqueLimits::symmetric(40.0);
+    let plant = Rc::new(RefCell::new(Plant::new(true_robot(sc, &arm), limits, start, 10)));
+    let mut board = Board {
+        sensors: Encoders::new(plant.clone(), false),
+        actuators: IdealTorque::new(plant.clone()),
+        delay: SimDelay::new(plant.clone()),
+        period_ns: 1_000_000,
+    };
+    board.run(&mut tracker, 20_000, |r| r.command.status != Status::Holding)
+}
+
+fn write_tables<A: Arm<N>, const N: usize>(sc: &Scenario, arm: A, dir: &Path) {
+    let planned = pipeline::plan(sc, arm, None).unwrap();
+    let stem = dir.join(&sc.name);
+    std::fs::write(stem.with_extension("f32.ptvc"), planned.table::<f32>(arm.fingerprint()).unwrap())
+        .unwrap();
+    std::fs::write(stem.with_extension("f64.ptvc"), planned.table::<f64>(arm.fingerprint()).unwrap())
+        .unwrap();
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let arg = |i: usize| args.get(i).cloned().unwrap_or_default();
+    if arg(0) == "--plan" {
+        let dir = Path::new(&args[1]);
+        std::fs::create_dir_all(dir).unwrap();
+        for name in ["s1-circle", "s3-3d-arcs"] {
+            let sc = scenario(name);
+            match sc.robot.kind {
+                RobotKind::Planar2 => write_tables(&sc, planar2(&sc.robot).unwrap(), dir),
+                RobotKind::Anthropomorphic3 => write_tables(&sc, anthropomorphic3(&sc.robot).unwrap(), dir),
+            }
+        }
+        return;
+    }
+    let (dir, name, mode, scalar) = (arg(0), arg(1), arg(2), arg(3));
+    let sc = scenario(&name);
+    let c = match mode.as_str() {
+        "ptvc" => Controller::Ptvc,
+        "pvc" => Controller::Pvc,
+        "tt" => Controller::Tt,
+        other => panic!("mode {other}: ptvc, pvc or tt"),
+    };
+    let bytes = std::fs::read(Path::new(&dir).join(format!("{name}.{scalar}.ptvc"))).unwrap();
+    let ticks = match (sc.robot.kind, scalar.as_str()) {
+        (RobotKind::Planar2, "f32") => {
+            let a = planar2(&sc.robot).unwrap();
+            run::<f32, _, _, 2>(&sc, a, a.to_f32(), &bytes, c)
+        }
+        (RobotKind::Planar2, _) => {
+            let a = planar2(&sc.robot).unwrap();
+            run::<f64, _, _, 2>(&sc, a, a, &bytes, c)
+        }
+        (_, "f32") => {
+            let a = anthropomorphic3(&sc.robot).unwrap();
+            run::<f32, _, _, 3>(&sc, a, a.to_f32(), &bytes, c)
+        }
+        _ => {
+            let a = anthropomorphic3(&sc.robot).unwrap();
+            run::<f64, _, _, 3>(&sc, a, a, &bytes, c)
+        }
+    };
+    println!("ticks: {ticks}");
+}
