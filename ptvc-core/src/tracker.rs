@@ -63,6 +63,9 @@ pub struct TrackerConfig<T: Real, const N: usize> {
     pub gamma_min: T,
     /// σ within this distance of s_f counts as the end (m).
     pub end_tolerance: T,
+    /// Plausibility bound on joint speed (rad/s): a measured |q̇_i| above it, or a jump of q_i
+    /// since the previous sample larger than twice what it allows, is refused.
+    pub max_joint_speed: T,
     /// What to do when the σ̈ bounds (47) are empty.
     pub empty_bounds: EmptyBoundsRule,
     /// Above the scaled nominal, never let (47) force the path to speed up against ψ; shrink
@@ -104,6 +107,7 @@ impl<T: Real, const N: usize> TrackerConfig<T, N> {
             gamma_min: T::of(0.05),
             end_tolerance: T::of(1e-6),
             empty_bounds: EmptyBoundsRule::ScaleFeedback,
+            max_joint_speed: T::of(20.0),
             trap_guard: true,
         }
     }
@@ -168,6 +172,9 @@ pub enum TickFault {
     NonFiniteMeasurement,
     /// dt ≤ 0 or not finite.
     BadTimeStep,
+    /// A joint speed above the plausibility bound, or a position jump no joint can make in one
+    /// tick (a glitch, a dropped encoder count).
+    ImplausibleMeasurement,
     /// A table row could not be read (cannot happen for a table that passed validation).
     TableUnreadable,
 }
@@ -177,6 +184,7 @@ impl fmt::Display for TickFault {
         f.write_str(match self {
             TickFault::NonFiniteMeasurement => "measurement is not finite",
             TickFault::BadTimeStep => "time step is not positive and finite",
+            TickFault::ImplausibleMeasurement => "measurement is not physically plausible",
             TickFault::TableUnreadable => "a table row could not be read",
         })
     }
@@ -246,6 +254,8 @@ pub struct Tracker<'a, T: Real, R: Robot<T, N>, const N: usize> {
     cursor: Cursor,
     finished: bool,
     last_good: Measurement<T, N>,
+    /// The previous raw sample, for the jump test (accepted or not).
+    previous: Option<JointVector<T, N>>,
     empty_bound_ticks: u32,
     feedback_scaled_ticks: u32,
 }
@@ -275,6 +285,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
                 tg.dls_damping,
                 tg.max_correction_rate,
                 config.end_tolerance,
+                config.max_joint_speed,
             ]
             .into_iter()
             .all(ok_scalar)
@@ -295,6 +306,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
             cursor: Cursor::new(),
             finished: false,
             last_good: Measurement { q: start, qd: JointVector::zeros() },
+            previous: None,
             empty_bound_ticks: 0,
             feedback_scaled_ticks: 0,
         })
@@ -336,6 +348,9 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
     /// O(N³) arithmetic for (47) and the empty-bounds rule. No allocation, no panic. The
     /// returned torque is finite and inside this tick's limits; on bad input an error carries
     /// the safe command (see [`TickError`]).
+    // Never inlined: it is called once per control period, so inlining gains nothing, and as a
+    // function of its own its cost can be measured (`scripts/tick-instructions`).
+    #[inline(never)]
     pub fn tick(&mut self, m: &Measurement<T, N>, dt: T) -> Result<Command<T, N>, TickError<T, N>> {
         let finite = m.q.iter().chain(m.qd.iter()).all(|x| x.finite());
         if !finite {
@@ -343,6 +358,16 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         }
         if !(dt.finite() && dt > T::zero()) {
             return Err(self.refuse(TickFault::BadTimeStep));
+        }
+        // Plausibility: speeds within the bound, and no jump larger than twice what that speed
+        // allows since the previous raw sample (so a one-tick glitch is refused on the way in
+        // and on the way back, and a lasting offset is accepted after one tick).
+        let vmax = self.config.max_joint_speed;
+        let jump_bound = vmax * dt * T::of(2.0) + T::of(1e-3);
+        let jumped = self.previous.is_some_and(|p| (m.q - p).amax() > jump_bound);
+        self.previous = Some(m.q);
+        if m.qd.amax() > vmax || jumped {
+            return Err(self.refuse(TickFault::ImplausibleMeasurement));
         }
         self.last_good = *m;
         let (lower, upper) = self.config.limits.at(&m.qd);
@@ -721,6 +746,33 @@ mod tests {
         assert!(tracker.sigma() > sigma, "tracking resumes");
     }
 
+    #[test]
+    fn implausible_samples_are_refused_and_tracking_resumes() {
+        let robot = Planar2::<f64>::paper();
+        let bytes = table_bytes_in(&robot);
+        let table = Table::<f64, 2>::from_bytes(&bytes).unwrap();
+        let cfg = TrackerConfig::paper(Mode::Ptvc, 10.0, TorqueLimits::symmetric(40.0));
+        let mut tracker = Tracker::new(robot, table, cfg).unwrap();
+        let at = |q1: f64| Measurement { q: Vector2::new(q1, 1.2), qd: Vector2::zeros() };
+        for _ in 0..50 {
+            tracker.tick(&at(0.3), 1e-3).unwrap();
+        }
+        // A one-tick glitch of 0.5 rad (20 rad/s allows 0.04 rad in 1 ms): refused, and so is
+        // the way back; then tracking resumes.
+        assert_eq!(tracker.tick(&at(0.8), 1e-3).unwrap_err().fault, TickFault::ImplausibleMeasurement);
+        assert_eq!(tracker.tick(&at(0.3), 1e-3).unwrap_err().fault, TickFault::ImplausibleMeasurement);
+        assert!(tracker.tick(&at(0.3), 1e-3).is_ok());
+        // An absurd speed.
+        let fast = Measurement { q: Vector2::new(0.3, 1.2), qd: Vector2::new(0.0, 1e3) };
+        let e = tracker.tick(&fast, 1e-3).unwrap_err();
+        assert_eq!(e.fault, TickFault::ImplausibleMeasurement);
+        assert!(e.safe.torque.iter().all(|t| t.abs() <= 40.0));
+        assert!(tracker.tick(&at(0.3), 1e-3).is_ok());
+        // A lasting offset (a re-zeroed encoder) is accepted after one refused tick.
+        assert!(tracker.tick(&at(0.5), 1e-3).is_err());
+        assert!(tracker.tick(&at(0.5), 1e-3).is_ok());
+    }
+
     proptest! {
         #[test]
         fn torque_is_always_finite_and_inside_the_limits(
@@ -734,9 +786,13 @@ mod tests {
             let limits = TorqueLimits::BackEmf { stall: Vector2::repeat(stall), slope: Vector2::repeat(slope) };
             let mut tracker = Tracker::new(robot, table, TrackerConfig::paper(mode, kperp, limits)).unwrap();
             let m = Measurement { q: Vector2::from(q), qd: Vector2::from(qd) };
-            let (lo, hi) = limits.at(&m.qd);
             for _ in 0..ticks {
-                let cmd = tracker.tick(&m, 1e-3).unwrap();
+                // A refused tick's safe command respects the limits at the last plausible
+                // velocity (here, as every sample is the same, at rest).
+                let (cmd, (lo, hi)) = match tracker.tick(&m, 1e-3) {
+                    Ok(c) => (c, limits.at(&m.qd)),
+                    Err(e) => (e.safe, limits.at(&Vector2::zeros())),
+                };
                 for i in 0..2 {
                     prop_assert!(cmd.torque[i].is_finite() && cmd.torque[i] >= lo[i] && cmd.torque[i] <= hi[i]);
                 }

@@ -212,6 +212,8 @@ pub fn tracker_config<T: Real, const N: usize>(
         EmptyBounds::ScaleFeedback => EmptyBoundsRule::ScaleFeedback,
     };
     cfg.trap_guard = c.trap_guard;
+    cfg.max_joint_speed = T::of(c.max_joint_speed);
+
     cfg.transversal = TransversalGains {
         k_perp: SVector::repeat(T::of(c.k_perp)),
         kappa_low: T::of(c.kappa_low),

@@ -264,6 +264,10 @@ pub struct ControllerSpec {
     /// Bound on the largest joint component of the transversal term q̇_r,⊥ (rad/s).
     #[serde(default = "d_max_correction")]
     pub max_correction_rate: f64,
+    /// Plausibility bound on measured joint speed (rad/s); faster samples, or jumps larger
+    /// than it allows, are refused with a safe command.
+    #[serde(default = "d_max_joint_speed")]
+    pub max_joint_speed: f64,
     /// What PVC/PTVC do when the σ̈ bounds (47) are empty.
     #[serde(default)]
     pub empty_bounds: EmptyBounds,
@@ -281,6 +285,10 @@ pub enum EmptyBounds {
     /// Shrink the feedback until the torque fits.
     #[default]
     ScaleFeedback,
+}
+
+fn d_max_joint_speed() -> f64 {
+    20.0
 }
 
 fn d_max_correction() -> f64 {
@@ -321,6 +329,8 @@ impl Default for ControllerSpec {
             dls_threshold: d_dls(),
             dls_damping: d_dls(),
             max_correction_rate: d_max_correction(),
+            max_joint_speed: d_max_joint_speed(),
+
             empty_bounds: EmptyBounds::default(),
             trap_guard: true,
         }
