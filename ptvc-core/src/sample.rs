@@ -112,7 +112,7 @@ impl Cursor {
     }
 
     /// The interval index k with s_k ≤ σ < s_k+1 (the last interval for σ ≥ s_f, the first for
-    /// σ < 0). At most [`WALK_STEPS`] steps from the previous interval, else bisection:
+    /// σ < 0). At most 4 steps from the previous interval, else bisection:
     /// O(1) amortised for a σ that moves forward, O(log rows) worst case. No panics.
     pub fn locate<T: Real, const N: usize>(&mut self, table: &Table<'_, T, N>, sigma: T) -> usize {
         let last = table.rows() - 2;

@@ -23,7 +23,7 @@ use core::fmt;
 pub enum Mode {
     /// Path-tracking velocity control: tangential PVC plus the transversal control (41)–(42).
     Ptvc,
-    /// Path-velocity control alone (the paper's baseline [32]): q̇_r,⊥ = 0.
+    /// Path-velocity control alone (the paper's baseline, its reference \[32\]): q̇_r,⊥ = 0.
     Pvc,
     /// Trajectory tracking: σ follows the planned time law (σ̈ = s̈(σ)), no scaling, no
     /// transversal term; the torque is only clipped to the limits.
@@ -145,7 +145,7 @@ pub struct Diagnostics<T: Real, const N: usize> {
     pub transversal: JointVector<T, N>,
     /// Scale λ ∈ [0, 1] applied to the feedback part of the law this tick (1 unless the
     /// bounds were empty or forced the path to speed up; see
-    /// [`feasible_feedback_scale`](crate::control::feasible_feedback_scale)).
+    /// [`feasible_feedback_scale`]).
     pub feedback_scale: T,
     /// Ticks so far whose (47) bounds were empty.
     pub empty_bound_ticks: u32,
