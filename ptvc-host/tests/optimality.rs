@@ -153,3 +153,36 @@ fn dense_torque_stays_within_the_limits() {
         assert!(ratio <= pipeline::DENSE_RATIO_LIMIT, "{name}: {ratio}");
     }
 }
+
+#[test]
+fn the_plain_verscheure_form_has_the_same_optimum() {
+    for name in ["s1-circle", "s3-3d-arcs"] {
+        let sc = scenario(name);
+        let check = |points_t: f64, plain_t: f64| {
+            assert!(
+                (points_t - plain_t).abs() / points_t < 1e-5,
+                "{name}: reduced {points_t} vs plain {plain_t}"
+            );
+        };
+        match sc.robot.kind {
+            ptvc_host::scenario::RobotKind::Planar2 => {
+                let planned = pipeline::plan(&sc, planar2(&sc.robot).unwrap(), Some(300)).unwrap();
+                let pts: Vec<GridPoint<2>> =
+                    planned.samples.iter().map(|p| grid_point(&planar2(&sc.robot).unwrap(), p)).collect();
+                check(
+                    planned.plan.time,
+                    ptvc_host::planner::solve_unreduced(&pts, &planned.limits).unwrap().time,
+                );
+            }
+            _ => {
+                let arm = anthropomorphic3(&sc.robot).unwrap();
+                let planned = pipeline::plan(&sc, arm, Some(300)).unwrap();
+                let pts: Vec<GridPoint<3>> = planned.samples.iter().map(|p| grid_point(&arm, p)).collect();
+                check(
+                    planned.plan.time,
+                    ptvc_host::planner::solve_unreduced(&pts, &planned.limits).unwrap().time,
+                );
+            }
+        }
+    }
+}
