@@ -129,17 +129,7 @@ pub fn solve<const N: usize>(points: &[GridPoint<N>], limits: &PlanLimits<N>) ->
     let di = |k: usize| 2 * nb + k;
     let n_var = 2 * nb + k_int;
 
-    let (mut rows, mut cols, mut vals, mut rhs) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    let mut row = 0usize;
-    let mut push = |r: usize, c: Option<usize>, v: f64| {
-        if let Some(c) = c {
-            if v != 0.0 {
-                rows.push(r);
-                cols.push(c);
-                vals.push(v);
-            }
-        }
-    };
+    let mut t = Triplets::default();
 
     // Linear inequalities (nonnegative cone: rhs − A x ≥ 0).
     for k in 0..k_int {
@@ -151,20 +141,20 @@ pub fn solve<const N: usize>(points: &[GridPoint<N>], limits: &PlanLimits<N>) ->
                 let coef_k = -p.m[i] * inv + if end == k { p.c[i] } else { 0.0 };
                 let coef_k1 = p.m[i] * inv + if end == k + 1 { p.c[i] } else { 0.0 };
                 for sign in [1.0, -1.0] {
-                    push(row, bi(k), sign * coef_k);
-                    push(row, bi(k + 1), sign * coef_k1);
-                    rhs.push(if sign > 0.0 { limits.upper[i] - p.g[i] } else { p.g[i] - limits.lower[i] });
-                    row += 1;
+                    t.put(t.row, bi(k), sign * coef_k);
+                    t.put(t.row, bi(k + 1), sign * coef_k1);
+                    t.rhs.push(if sign > 0.0 { limits.upper[i] - p.g[i] } else { p.g[i] - limits.lower[i] });
+                    t.row += 1;
                 }
                 if let Some(amax) = &limits.acceleration {
                     // q̈_i = f′_i a + f″_i b_end
                     let ak = -p.df[i] * inv + if end == k { p.ddf[i] } else { 0.0 };
                     let ak1 = p.df[i] * inv + if end == k + 1 { p.ddf[i] } else { 0.0 };
                     for sign in [1.0, -1.0] {
-                        push(row, bi(k), sign * ak);
-                        push(row, bi(k + 1), sign * ak1);
-                        rhs.push(amax[i]);
-                        row += 1;
+                        t.put(t.row, bi(k), sign * ak);
+                        t.put(t.row, bi(k + 1), sign * ak1);
+                        t.rhs.push(amax[i]);
+                        t.row += 1;
                     }
                 }
             }
@@ -176,45 +166,22 @@ pub fn solve<const N: usize>(points: &[GridPoint<N>], limits: &PlanLimits<N>) ->
                 let f = p.df.amax();
                 let bound = (0..N).map(|i| (vmax[i] / p.df[i].abs()).powi(2)).fold(f64::INFINITY, f64::min);
                 if f > 0.0 && bound.is_finite() {
-                    push(row, Some(b), 1.0);
-                    rhs.push(bound);
-                    row += 1;
+                    t.put(t.row, Some(b), 1.0);
+                    t.rhs.push(bound);
+                    t.row += 1;
                 }
             }
         }
     }
-    let n_linear = row;
+    let n_linear = t.row;
     let mut cones: Vec<SupportedConeT<f64>> = vec![SupportedConeT::NonnegativeConeT(n_linear)];
-    // c_k² ≤ b_k: (b_k + 1, 2c_k, b_k − 1) ∈ SOC.
-    for k in 1..k_int {
-        push(row, bi(k), -1.0);
-        rhs.push(1.0);
-        push(row + 1, ci(k), -2.0);
-        rhs.push(0.0);
-        push(row + 2, bi(k), -1.0);
-        rhs.push(-1.0);
-        row += 3;
-        cones.push(SupportedConeT::SecondOrderConeT(3));
-    }
-    // d_k (c_k + c_k+1) ≥ 1: (d_k + e, 2, d_k − e) ∈ SOC, e = c_k + c_k+1.
-    for k in 0..k_int {
-        push(row, Some(di(k)), -1.0);
-        push(row, ci(k), -1.0);
-        push(row, ci(k + 1), -1.0);
-        rhs.push(0.0);
-        rhs.push(2.0);
-        push(row + 2, Some(di(k)), -1.0);
-        push(row + 2, ci(k), 1.0);
-        push(row + 2, ci(k + 1), 1.0);
-        rhs.push(0.0);
-        row += 3;
-        cones.push(SupportedConeT::SecondOrderConeT(3));
-    }
+    push_time_cones(1..k_int, k_int, bi, ci, di, &mut t, &mut cones);
     let mut q = vec![0.0; n_var];
     for k in 0..k_int {
         q[di(k)] = 2.0 * (points[k + 1].s - points[k].s);
     }
-    let a = CscMatrix::new_from_triplets(row, n_var, rows, cols, vals);
+    let constraints = t.row;
+    let a = CscMatrix::new_from_triplets(t.row, n_var, t.rows, t.cols, t.vals);
     let p = CscMatrix::zeros((n_var, n_var));
     // Healthy solves take 18–26 iterations; a stall beyond 80 falls back to the plain form.
     let settings = DefaultSettingsBuilder::default()
@@ -222,7 +189,7 @@ pub fn solve<const N: usize>(points: &[GridPoint<N>], limits: &PlanLimits<N>) ->
         .max_iter(80)
         .build()
         .map_err(|e| PlanError::Solver(format!("{e:?}")))?;
-    let mut solver = DefaultSolver::new(&p, &q, &a, &rhs, &cones, settings)
+    let mut solver = DefaultSolver::new(&p, &q, &a, &t.rhs, &cones, settings)
         .map_err(|e| PlanError::Solver(format!("{e:?}")))?;
     solver.solve();
     let status = solver.solution.status;
@@ -264,7 +231,7 @@ pub fn solve<const N: usize>(points: &[GridPoint<N>], limits: &PlanLimits<N>) ->
         iterations: solver.solution.iterations,
         status: status_text,
         variables: n_var,
-        constraints: row,
+        constraints,
     })
 }
 
@@ -353,87 +320,60 @@ pub fn solve_unreduced<const N: usize>(
     let c = |k: usize| 2 * k_int + 1 + 2 * k_int * N + k;
     let d = |k: usize| 3 * k_int + 2 + 2 * k_int * N + k;
     let n_var = 4 * k_int + 2 + 2 * k_int * N;
-    let (mut rows, mut cols, mut vals, mut rhs) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    let mut row = 0usize;
-    let mut put = |r: usize, col: usize, v: f64| {
-        rows.push(r);
-        cols.push(col);
-        vals.push(v);
-    };
+    let mut t = Triplets::default();
     // Zero cone: b_0 = b_K = 0, (34), and the torque equalities.
-    put(row, b(0), 1.0);
-    rhs.push(0.0);
-    put(row + 1, b(k_int), 1.0);
-    rhs.push(0.0);
-    row += 2;
+    t.put(t.row, Some(b(0)), 1.0);
+    t.rhs.push(0.0);
+    t.put(t.row + 1, Some(b(k_int)), 1.0);
+    t.rhs.push(0.0);
+    t.row += 2;
     for k in 0..k_int {
         let ds = points[k + 1].s - points[k].s;
-        put(row, b(k + 1), 1.0);
-        put(row, b(k), -1.0);
-        put(row, a(k), -2.0 * ds);
-        rhs.push(0.0);
-        row += 1;
+        t.put(t.row, Some(b(k + 1)), 1.0);
+        t.put(t.row, Some(b(k)), -1.0);
+        t.put(t.row, Some(a(k)), -2.0 * ds);
+        t.rhs.push(0.0);
+        t.row += 1;
         for (end, node) in [(0, k), (1, k + 1)] {
             let p = &points[node];
             for i in 0..N {
                 // τ − m a − c b = g
-                put(row, tau(end, k, i), 1.0);
-                put(row, a(k), -p.m[i]);
-                put(row, b(node), -p.c[i]);
-                rhs.push(p.g[i]);
-                row += 1;
+                t.put(t.row, Some(tau(end, k, i)), 1.0);
+                t.put(t.row, Some(a(k)), -p.m[i]);
+                t.put(t.row, Some(b(node)), -p.c[i]);
+                t.rhs.push(p.g[i]);
+                t.row += 1;
             }
         }
     }
-    let n_zero = row;
+    let n_zero = t.row;
     // Nonnegative cone: torque boxes.
     for k in 0..k_int {
         for end in 0..2 {
             for i in 0..N {
-                put(row, tau(end, k, i), 1.0);
-                rhs.push(limits.upper[i]);
-                put(row + 1, tau(end, k, i), -1.0);
-                rhs.push(-limits.lower[i]);
-                row += 2;
+                t.put(t.row, Some(tau(end, k, i)), 1.0);
+                t.rhs.push(limits.upper[i]);
+                t.put(t.row + 1, Some(tau(end, k, i)), -1.0);
+                t.rhs.push(-limits.lower[i]);
+                t.row += 2;
             }
         }
     }
-    let n_nonneg = row - n_zero;
+    let n_nonneg = t.row - n_zero;
     let mut cones = vec![SupportedConeT::ZeroConeT(n_zero), SupportedConeT::NonnegativeConeT(n_nonneg)];
-    for k in 0..=k_int {
-        put(row, b(k), -1.0);
-        rhs.push(1.0);
-        put(row + 1, c(k), -2.0);
-        rhs.push(0.0);
-        put(row + 2, b(k), -1.0);
-        rhs.push(-1.0);
-        row += 3;
-        cones.push(SupportedConeT::SecondOrderConeT(3));
-    }
-    for k in 0..k_int {
-        put(row, d(k), -1.0);
-        put(row, c(k), -1.0);
-        put(row, c(k + 1), -1.0);
-        rhs.push(0.0);
-        rhs.push(2.0);
-        put(row + 2, d(k), -1.0);
-        put(row + 2, c(k), 1.0);
-        put(row + 2, c(k + 1), 1.0);
-        rhs.push(0.0);
-        row += 3;
-        cones.push(SupportedConeT::SecondOrderConeT(3));
-    }
+    push_time_cones(0..k_int + 1, k_int, |k| Some(b(k)), |k| Some(c(k)), d, &mut t, &mut cones);
     let mut q = vec![0.0; n_var];
     for k in 0..k_int {
         q[d(k)] = 2.0 * (points[k + 1].s - points[k].s);
     }
-    let a_mat = CscMatrix::new_from_triplets(row, n_var, rows, cols, vals);
+    let constraints = t.row;
+    let a_mat = CscMatrix::new_from_triplets(t.row, n_var, t.rows, t.cols, t.vals);
     let p_mat = CscMatrix::zeros((n_var, n_var));
     let settings = DefaultSettingsBuilder::default()
         .verbose(false)
         .build()
         .map_err(|e| PlanError::Solver(format!("{e:?}")))?;
-    let mut solver = DefaultSolver::new(&p_mat, &q, &a_mat, &rhs, &cones, settings)
+    let mut solver = DefaultSolver::new(&p_mat, &q, &a_mat, &t.rhs, &cones, settings)
         .map_err(|e| PlanError::Solver(format!("{e:?}")))?;
     solver.solve();
     let status = solver.solution.status;
@@ -454,6 +394,63 @@ pub fn solve_unreduced<const N: usize>(
         iterations: solver.solution.iterations,
         status: format!("{status:?} (plain form)"),
         variables: n_var,
-        constraints: row,
+        constraints,
     })
+}
+
+/// Sparse constraint rows under construction: A as triplets, the right-hand side, the row count.
+#[derive(Default)]
+struct Triplets {
+    rows: Vec<usize>,
+    cols: Vec<usize>,
+    vals: Vec<f64>,
+    rhs: Vec<f64>,
+    row: usize,
+}
+
+impl Triplets {
+    /// A_{r,c} = v, skipped for an eliminated variable (`None`) or a zero.
+    fn put(&mut self, r: usize, c: Option<usize>, v: f64) {
+        if let Some(c) = c {
+            if v != 0.0 {
+                self.rows.push(r);
+                self.cols.push(c);
+                self.vals.push(v);
+            }
+        }
+    }
+}
+
+/// The cones of the travel time Σ 2Δs_k d_k (35): c_k² ≤ b_k, i.e. (b_k + 1, 2c_k, b_k − 1) ∈ SOC,
+/// for the nodes in `nodes`, and d_k (c_k + c_k+1) ≥ 1, i.e. (d_k + e, 2, d_k − e) ∈ SOC with
+/// e = c_k + c_k+1, for every interval. `b`, `c`, `d` map to variable indices (`None` where the
+/// form has eliminated the variable).
+fn push_time_cones(
+    nodes: std::ops::Range<usize>,
+    k_int: usize,
+    b: impl Fn(usize) -> Option<usize>,
+    c: impl Fn(usize) -> Option<usize>,
+    d: impl Fn(usize) -> usize,
+    t: &mut Triplets,
+    cones: &mut Vec<SupportedConeT<f64>>,
+) {
+    for k in nodes {
+        t.put(t.row, b(k), -1.0);
+        t.put(t.row + 1, c(k), -2.0);
+        t.put(t.row + 2, b(k), -1.0);
+        t.rhs.extend([1.0, 0.0, -1.0]);
+        t.row += 3;
+        cones.push(SupportedConeT::SecondOrderConeT(3));
+    }
+    for k in 0..k_int {
+        t.put(t.row, Some(d(k)), -1.0);
+        t.put(t.row, c(k), -1.0);
+        t.put(t.row, c(k + 1), -1.0);
+        t.put(t.row + 2, Some(d(k)), -1.0);
+        t.put(t.row + 2, c(k), 1.0);
+        t.put(t.row + 2, c(k + 1), 1.0);
+        t.rhs.extend([0.0, 2.0, 0.0]);
+        t.row += 3;
+        cones.push(SupportedConeT::SecondOrderConeT(3));
+    }
 }
