@@ -176,22 +176,9 @@ pub fn solve<const N: usize>(points: &[GridPoint<N>], limits: &PlanLimits<N>) ->
     let n_linear = t.row;
     let mut cones: Vec<SupportedConeT<f64>> = vec![SupportedConeT::NonnegativeConeT(n_linear)];
     push_time_cones(1..k_int, k_int, bi, ci, di, &mut t, &mut cones);
-    let mut q = vec![0.0; n_var];
-    for k in 0..k_int {
-        q[di(k)] = 2.0 * (points[k + 1].s - points[k].s);
-    }
     let constraints = t.row;
-    let a = CscMatrix::new_from_triplets(t.row, n_var, t.rows, t.cols, t.vals);
-    let p = CscMatrix::zeros((n_var, n_var));
     // Healthy solves take 18–26 iterations; a stall beyond 80 falls back to the plain form.
-    let settings = DefaultSettingsBuilder::default()
-        .verbose(false)
-        .max_iter(80)
-        .build()
-        .map_err(|e| PlanError::Solver(format!("{e:?}")))?;
-    let mut solver = DefaultSolver::new(&p, &q, &a, &t.rhs, &cones, settings)
-        .map_err(|e| PlanError::Solver(format!("{e:?}")))?;
-    solver.solve();
+    let solver = minimise_time(points, n_var, t, &cones, di, 80)?;
     let status = solver.solution.status;
     let status_text = format!("{status:?}");
     match status {
@@ -216,23 +203,63 @@ pub fn solve<const N: usize>(points: &[GridPoint<N>], limits: &PlanLimits<N>) ->
         _ => return Err(PlanError::Solver(status_text)),
     }
     let x = &solver.solution.x;
-    let mut b: Vec<f64> = (0..=k_int).map(|k| bi(k).map_or(0.0, |i| x[i].max(0.0))).collect();
-    b[0] = 0.0;
-    b[k_int] = 0.0;
+    let b = (0..=k_int).map(|k| bi(k).map_or(0.0, |i| x[i])).collect();
+    Ok(profile(points, b, solver.solution.iterations, status_text, n_var, constraints, started))
+}
+
+/// Minimises the travel time Σ 2Δs_k d_k (`d` maps interval k to its variable) subject to the
+/// rows of `t` in `cones`, with Clarabel; returns the solver after solving.
+fn minimise_time<const N: usize>(
+    points: &[GridPoint<N>],
+    n_var: usize,
+    t: Triplets,
+    cones: &[SupportedConeT<f64>],
+    d: impl Fn(usize) -> usize,
+    max_iter: u32,
+) -> Result<DefaultSolver<f64>, PlanError> {
+    let mut q = vec![0.0; n_var];
+    for (k, w) in points.windows(2).enumerate() {
+        q[d(k)] = 2.0 * (w[1].s - w[0].s);
+    }
+    let a = CscMatrix::new_from_triplets(t.row, n_var, t.rows, t.cols, t.vals);
+    let p = CscMatrix::zeros((n_var, n_var));
+    let settings = DefaultSettingsBuilder::default()
+        .verbose(false)
+        .max_iter(max_iter)
+        .build()
+        .map_err(|e| PlanError::Solver(format!("{e:?}")))?;
+    let mut solver = DefaultSolver::new(&p, &q, &a, &t.rhs, cones, settings)
+        .map_err(|e| PlanError::Solver(format!("{e:?}")))?;
+    solver.solve();
+    Ok(solver)
+}
+
+/// The plan of solved b values: b ≥ 0 and 0 at both ends, a_k = (b_k+1 − b_k)/(2Δs_k) (34), T (35).
+fn profile<const N: usize>(
+    points: &[GridPoint<N>],
+    mut b: Vec<f64>,
+    iterations: u32,
+    status: String,
+    variables: usize,
+    constraints: usize,
+    started: Instant,
+) -> Plan {
+    let last = b.len() - 1;
+    b.iter_mut().for_each(|x| *x = x.max(0.0));
+    (b[0], b[last]) = (0.0, 0.0);
     let s: Vec<f64> = points.iter().map(|p| p.s).collect();
-    let a: Vec<f64> = (0..k_int).map(|k| (b[k + 1] - b[k]) / (2.0 * (s[k + 1] - s[k]))).collect();
-    let time = travel_time(&s, &b);
-    Ok(Plan {
+    let a = (0..last).map(|k| (b[k + 1] - b[k]) / (2.0 * (s[k + 1] - s[k]))).collect();
+    Plan {
+        time: travel_time(&s, &b),
         s,
         b,
         a,
-        time,
         solve_seconds: started.elapsed().as_secs_f64(),
-        iterations: solver.solution.iterations,
-        status: status_text,
-        variables: n_var,
+        iterations,
+        status,
+        variables,
         constraints,
-    })
+    }
 }
 
 /// T = Σ 2Δs_k/(√b_k + √b_k+1): exact for constant acceleration on each interval (35).
@@ -362,40 +389,16 @@ pub fn solve_unreduced<const N: usize>(
     let n_nonneg = t.row - n_zero;
     let mut cones = vec![SupportedConeT::ZeroConeT(n_zero), SupportedConeT::NonnegativeConeT(n_nonneg)];
     push_time_cones(0..k_int + 1, k_int, |k| Some(b(k)), |k| Some(c(k)), d, &mut t, &mut cones);
-    let mut q = vec![0.0; n_var];
-    for k in 0..k_int {
-        q[d(k)] = 2.0 * (points[k + 1].s - points[k].s);
-    }
     let constraints = t.row;
-    let a_mat = CscMatrix::new_from_triplets(t.row, n_var, t.rows, t.cols, t.vals);
-    let p_mat = CscMatrix::zeros((n_var, n_var));
-    let settings = DefaultSettingsBuilder::default()
-        .verbose(false)
-        .build()
-        .map_err(|e| PlanError::Solver(format!("{e:?}")))?;
-    let mut solver = DefaultSolver::new(&p_mat, &q, &a_mat, &t.rhs, &cones, settings)
-        .map_err(|e| PlanError::Solver(format!("{e:?}")))?;
-    solver.solve();
+    let solver = minimise_time(points, n_var, t, &cones, d, 200)?;
     let status = solver.solution.status;
     if !matches!(status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
         return Err(PlanError::Solver(format!("{status:?}")));
     }
     let x = &solver.solution.x;
-    let s: Vec<f64> = points.iter().map(|p| p.s).collect();
-    let mut bs: Vec<f64> = (0..=k_int).map(|k| x[b(k)].max(0.0)).collect();
-    (bs[0], bs[k_int]) = (0.0, 0.0);
-    let a: Vec<f64> = (0..k_int).map(|k| (bs[k + 1] - bs[k]) / (2.0 * (s[k + 1] - s[k]))).collect();
-    Ok(Plan {
-        time: travel_time(&s, &bs),
-        s,
-        b: bs,
-        a,
-        solve_seconds: started.elapsed().as_secs_f64(),
-        iterations: solver.solution.iterations,
-        status: format!("{status:?} (plain form)"),
-        variables: n_var,
-        constraints,
-    })
+    let bs = (0..=k_int).map(|k| x[b(k)]).collect();
+    let status = format!("{status:?} (plain form)");
+    Ok(profile(points, bs, solver.solution.iterations, status, n_var, constraints, started))
 }
 
 /// Sparse constraint rows under construction: A as triplets, the right-hand side, the row count.
