@@ -392,6 +392,7 @@ impl<'a, T: Real, const N: usize> Table<'a, T, N> {
     /// Validates `bytes` once — header, sizes, CRC, finite values, s strictly increasing from
     /// 0, ṡ² ≥ 0 and 0 at both ends, b and a consistent (34), unit right-handed frames, κ ≥ 0 —
     /// and returns a view that reads rows in place. O(rows) work, no allocation, no panic.
+    #[cfg_attr(feature = "no-panic", no_panic::no_panic)]
     pub fn from_bytes(bytes: &'a [u8]) -> Result<Self, TableError> {
         let len = bytes.len();
         let short = TableError::TooShort { len };

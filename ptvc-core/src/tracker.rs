@@ -351,6 +351,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
     // Never inlined: it is called once per control period, so inlining gains nothing, and as a
     // function of its own its cost can be measured (`scripts/tick-instructions`).
     #[inline(never)]
+    #[cfg_attr(feature = "no-panic", no_panic::no_panic)]
     pub fn tick(&mut self, m: &Measurement<T, N>, dt: T) -> Result<Command<T, N>, TickError<T, N>> {
         let finite = m.q.iter().chain(m.qd.iter()).all(|x| x.finite());
         if !finite {

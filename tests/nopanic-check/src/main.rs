@@ -1,0 +1,65 @@
+//! Instantiates `Table::from_bytes` and `Tracker::tick` (both carrying `#[no_panic]` under the
+//! core's `no-panic` feature) for both paper robots, f32 and f64, with inputs the optimiser
+//! cannot see through. If any path to a panic survived optimisation, this fails to link.
+//!
+//! Run: `ptvc-nopanic-check TABLE...` loads each table with every instantiation (the one that
+//! matches the table's robot, N and scalar accepts it), then ticks it in all three modes with
+//! the robot held at the path's start, and prints how many tables and ticks were run.
+use core::hint::black_box;
+use nalgebra::SVector;
+use ptvc_core::limits::TorqueLimits;
+use ptvc_core::robot::{Anthropomorphic3, Planar2, Robot};
+use ptvc_core::table::Table;
+use ptvc_core::tracker::{Measurement, Mode, Tracker, TrackerConfig};
+use ptvc_core::Real;
+
+/// Ticks run, or `None` if this instantiation does not accept the table.
+fn exercise<T: Real, R: Robot<T, N> + Copy, const N: usize>(robot: R, bytes: &[u8]) -> Option<usize> {
+    let table = Table::<T, N>::from_bytes(black_box(bytes)).ok()?;
+    if table.fingerprint() != robot.fingerprint() {
+        return None;
+    }
+    let start = table.row(0)?.f;
+    let mut ticks = 0;
+    for mode in [Mode::Ptvc, Mode::Pvc, Mode::TrajectoryTracking] {
+        let config = TrackerConfig::paper(mode, T::of(10.0), TorqueLimits::symmetric(T::of(40.0)));
+        let mut tracker = Tracker::new(robot, table, black_box(config)).ok()?;
+        let m = Measurement { q: black_box(start), qd: black_box(SVector::<T, N>::zeros()) };
+        for _ in 0..black_box(100) {
+            tracker.tick(black_box(&m), black_box(T::of(1e-3))).ok()?;
+            ticks += 1;
+        }
+    }
+    Some(ticks)
+}
+
+fn main() {
+    let mut tables = 0;
+    let mut ticks = 0;
+    for path in std::env::args().skip(1) {
+        let bytes = match std::fs::read(&path) {
+            Ok(b) => b,
+            Err(e) => {
+                eprintln!("{path}: {e}");
+                std::process::exit(2);
+            }
+        };
+        let runs = [
+            exercise::<f32, _, 2>(Planar2::<f32>::paper(), &bytes),
+            exercise::<f64, _, 2>(Planar2::<f64>::paper(), &bytes),
+            exercise::<f32, _, 3>(Anthropomorphic3::<f32>::paper(), &bytes),
+            exercise::<f64, _, 3>(Anthropomorphic3::<f64>::paper(), &bytes),
+        ];
+        match runs.iter().flatten().next() {
+            Some(n) => {
+                tables += 1;
+                ticks += n;
+            }
+            None => {
+                eprintln!("{path}: no paper robot accepts this table");
+                std::process::exit(1);
+            }
+        }
+    }
+    println!("no-panic check linked (Tracker::tick and Table::from_bytes cannot panic); ran {tables} tables, {ticks} ticks");
+}
