@@ -58,6 +58,23 @@ pub trait Robot<T: Real, const N: usize> {
         Dynamics { mass: self.mass_matrix(q), bias }
     }
 
+    /// Tool point and position Jacobian together. Models may override it to share
+    /// trigonometry; the result equals `(tool_position(q), position_jacobian(q))`.
+    fn kinematics(&self, q: &JointVector<T, N>) -> (Vector3<T>, PositionJacobian<T, N>) {
+        (self.tool_position(q), self.position_jacobian(q))
+    }
+
+    /// [`Robot::dynamics`] and [`Robot::kinematics`] at one state, as the PTVC tick needs
+    /// them. Models may override it to share trigonometry between the two.
+    fn dynamics_and_kinematics(
+        &self,
+        q: &JointVector<T, N>,
+        qd: &JointVector<T, N>,
+    ) -> (Dynamics<T, N>, Vector3<T>, PositionJacobian<T, N>) {
+        let (x, jac) = self.kinematics(q);
+        (self.dynamics(q, qd), x, jac)
+    }
+
     /// Inverse dynamics (24): τ = M q̈ + C q̇ + D q̇ + G.
     fn inverse_dynamics(
         &self,

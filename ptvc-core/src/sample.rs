@@ -51,8 +51,7 @@ pub fn hermite5<T: Real, const N: usize>(
     r1: &Row<T, N>,
     sigma: T,
 ) -> (JointVector<T, N>, JointVector<T, N>, JointVector<T, N>) {
-    let knot = |r: &Row<T, N>| Knot { s: r.s, f: r.f, df: r.df, ddf: r.ddf };
-    hermite5_knots(&knot(r0), &knot(r1), sigma)
+    Quintic::new(&r0.knot(), &r1.knot()).eval(sigma)
 }
 
 /// The quintic Hermite interpolant through two knots (f, f′, f″ at both ends), at σ: its
@@ -62,59 +61,142 @@ pub fn hermite5_knots<T: Real, const N: usize>(
     r1: &Knot<T, N>,
     sigma: T,
 ) -> (JointVector<T, N>, JointVector<T, N>, JointVector<T, N>) {
-    let h = r1.s - r0.s;
-    let t = (sigma - r0.s) / h;
-    let c = |x: f64| T::of(x);
-    let h2 = h * h;
-    let d = r1.f - r0.f;
-    let (v0, v1) = (r0.df * h, r1.df * h);
-    let (w0, w1) = (r0.ddf * h2, r1.ddf * h2);
-
-    // Monomial coefficients of p(t) = Σ c_i t^i on t ∈ [0, 1].
-    let c2 = w0 * c(0.5);
-    let c3 = d * c(10.0) - v0 * c(6.0) - v1 * c(4.0) - w0 * c(1.5) + w1 * c(0.5);
-    let c4 = d * c(-15.0) + v0 * c(8.0) + v1 * c(7.0) + w0 * c(1.5) - w1;
-    let c5 = d * c(6.0) - v0 * c(3.0) - v1 * c(3.0) - w0 * c(0.5) + w1 * c(0.5);
-    let f = r0.f + (v0 + (c2 + (c3 + (c4 + c5 * t) * t) * t) * t) * t;
-    let df = (v0 + (c2 * c(2.0) + (c3 * c(3.0) + (c4 * c(4.0) + c5 * (c(5.0) * t)) * t) * t) * t) / h;
-    let ddf = (c2 * c(2.0) + (c3 * c(6.0) + (c4 * c(12.0) + c5 * (c(20.0) * t)) * t) * t) / h2;
-    (f, df, ddf)
+    Quintic::new(r0, r1).eval(sigma)
 }
 
-/// Samples the interval [r0, r1] at σ (σ is clamped into the interval).
+/// The quintic Hermite interpolant of one interval as monomial coefficients in
+/// t = (σ − s0)/h ∈ [0, 1]: p(t) = f0 + v0 t + c2 t² + c3 t³ + c4 t⁴ + c5 t⁵. Built once per
+/// interval, evaluated by Horner's rule.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Quintic<T: Real, const N: usize> {
+    s0: T,
+    inv_h: T,
+    f0: JointVector<T, N>,
+    v0: JointVector<T, N>,
+    c2: JointVector<T, N>,
+    c3: JointVector<T, N>,
+    c4: JointVector<T, N>,
+    c5: JointVector<T, N>,
+}
+
+impl<T: Real, const N: usize> Quintic<T, N> {
+    /// The interpolant through `k0` and `k1` (k1.s > k0.s).
+    pub fn new(k0: &Knot<T, N>, k1: &Knot<T, N>) -> Self {
+        let h = k1.s - k0.s;
+        let c = |x: f64| T::of(x);
+        let h2 = h * h;
+        let d = k1.f - k0.f;
+        let (v0, v1) = (k0.df * h, k1.df * h);
+        let (w0, w1) = (k0.ddf * h2, k1.ddf * h2);
+        Quintic {
+            s0: k0.s,
+            inv_h: T::one() / h,
+            f0: k0.f,
+            v0,
+            c2: w0 * c(0.5),
+            c3: d * c(10.0) - v0 * c(6.0) - v1 * c(4.0) - w0 * c(1.5) + w1 * c(0.5),
+            c4: d * c(-15.0) + v0 * c(8.0) + v1 * c(7.0) + w0 * c(1.5) - w1,
+            c5: d * c(6.0) - v0 * c(3.0) - v1 * c(3.0) - w0 * c(0.5) + w1 * c(0.5),
+        }
+    }
+
+    /// f, f′, f″ at σ.
+    pub fn eval(&self, sigma: T) -> (JointVector<T, N>, JointVector<T, N>, JointVector<T, N>) {
+        let c = |x: f64| T::of(x);
+        let t = (sigma - self.s0) * self.inv_h;
+        let (c2, c3, c4, c5) = (&self.c2, &self.c3, &self.c4, &self.c5);
+        let f = self.f0 + (self.v0 + (c2 + (c3 + (c4 + c5 * t) * t) * t) * t) * t;
+        let df = (self.v0 + (c2 * c(2.0) + (c3 * c(3.0) + (c4 * c(4.0) + c5 * (c(5.0) * t)) * t) * t) * t)
+            * self.inv_h;
+        let ddf = (c2 * c(2.0) + (c3 * c(6.0) + (c4 * c(12.0) + c5 * (c(20.0) * t)) * t) * t)
+            * (self.inv_h * self.inv_h);
+        (f, df, ddf)
+    }
+}
+
+/// One interval of the table ready to sample: its quintic and the row data the tick needs.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Segment<T: Real, const N: usize> {
+    /// Index of the interval's first row.
+    pub interval: usize,
+    s0: T,
+    s1: T,
+    b0: T,
+    a0: T,
+    quintic: Quintic<T, N>,
+    frame: NaturalFrame<T>,
+    anchor: Vector3<T>,
+}
+
+impl<T: Real, const N: usize> Segment<T, N> {
+    /// The interval [r0.s, r1.s] (rows `interval` and `interval + 1`).
+    pub fn new(r0: &Row<T, N>, r1: &Row<T, N>, interval: usize) -> Self {
+        Segment {
+            interval,
+            s0: r0.s,
+            s1: r1.s,
+            b0: r0.b,
+            a0: r0.a,
+            quintic: Quintic::new(&r0.knot(), &r1.knot()),
+            frame: r0.frame,
+            anchor: r0.p,
+        }
+    }
+
+    /// The sample at σ, clamped into the interval. Fixed work.
+    pub fn at(&self, sigma: T) -> PathSample<T, N> {
+        let sigma = sigma.max(self.s0).min(self.s1);
+        let (f, df, ddf) = self.quintic.eval(sigma);
+        // b(σ) = b_k + 2 a_k (σ − s_k), linear on the interval (35).
+        let b = (self.b0 + T::of(2.0) * self.a0 * (sigma - self.s0)).max(T::zero());
+        PathSample {
+            f,
+            df,
+            ddf,
+            s_dot: b.sqrt(),
+            s_ddot: self.a0,
+            frame: self.frame,
+            anchor: self.anchor,
+            interval: self.interval,
+        }
+    }
+}
+
+/// Sample on the interval [r0.s, r1.s] (rows `interval` and `interval + 1`) at σ, clamped
+/// into the interval. Fixed work.
 pub fn sample_interval<T: Real, const N: usize>(
     r0: &Row<T, N>,
     r1: &Row<T, N>,
     sigma: T,
     interval: usize,
 ) -> PathSample<T, N> {
-    let sigma = sigma.max(r0.s).min(r1.s);
-    let (f, df, ddf) = hermite5(r0, r1, sigma);
-    // b linear with slope 2a (34); never below zero from rounding.
-    let b = (r0.b + T::of(2.0) * r0.a * (sigma - r0.s)).max(T::zero());
-    PathSample { f, df, ddf, s_dot: b.sqrt(), s_ddot: r0.a, frame: r0.frame, anchor: r0.p, interval }
+    Segment::new(r0, r1, interval).at(sigma)
 }
 
-/// Remembers the interval of the last lookup so that tracking σ forward costs O(1) per tick.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-#[cfg_attr(feature = "defmt", derive(defmt::Format))]
-pub struct Cursor {
+/// Finds the interval of σ, starting from the previous one, and keeps that interval decoded.
+///
+/// σ moves by ṡ·dt per tick, a fraction of an interval at the paper's grids, so the search
+/// walks at most [`WALK_STEPS`] rows from the last interval; a larger jump (a reset, a
+/// corrupted σ) falls back to a bisection of ⌈log₂ rows⌉ steps. Either way the work is
+/// bounded. While σ stays in one interval, sampling only evaluates the cached quintic; the
+/// two rows are decoded and the quintic built once per interval.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Cursor<T: Real, const N: usize> {
     interval: usize,
+    segment: Option<Segment<T, N>>,
 }
 
-/// Intervals the cursor walks before it falls back to bisection.
-const WALK_STEPS: usize = 4;
+/// Rows walked before the cursor switches to bisection.
+pub const WALK_STEPS: usize = 4;
 
-impl Cursor {
+impl<T: Real, const N: usize> Cursor<T, N> {
     /// A cursor at the first interval.
     pub const fn new() -> Self {
-        Cursor { interval: 0 }
+        Cursor { interval: 0, segment: None }
     }
 
-    /// The interval index k with s_k ≤ σ < s_k+1 (the last interval for σ ≥ s_f, the first for
-    /// σ < 0). At most 4 steps from the previous interval, else bisection:
-    /// O(1) amortised for a σ that moves forward, O(log rows) worst case. No panics.
-    pub fn locate<T: Real, const N: usize>(&mut self, table: &Table<'_, T, N>, sigma: T) -> usize {
+    /// Index k of the interval [s_k, s_k+1) containing σ (σ clamped to the table's range).
+    pub fn locate(&mut self, table: &Table<'_, T, N>, sigma: T) -> usize {
         let last = table.rows() - 2;
         let s = |k: usize| table.s(k).unwrap_or(T::zero());
         let mut k = self.interval.min(last);
@@ -130,7 +212,7 @@ impl Cursor {
             }
             steps += 1;
         }
-        // Bisection for the largest k ≤ last with s_k ≤ σ.
+        // Bisection: the largest k with s_k ≤ σ.
         let (mut lo, mut hi) = (0usize, last);
         while lo < hi {
             let mid = hi - (hi - lo) / 2;
@@ -144,15 +226,14 @@ impl Cursor {
         lo
     }
 
-    /// Samples `table` at σ, moving the cursor. `None` only if the table were unreadable,
-    /// which a validated table is not.
-    pub fn sample<T: Real, const N: usize>(
-        &mut self,
-        table: &Table<'_, T, N>,
-        sigma: T,
-    ) -> Option<PathSample<T, N>> {
+    /// The path sample at σ; `None` only if the table cannot be read (never for a table that
+    /// passed [`Table::from_bytes`]).
+    pub fn sample(&mut self, table: &Table<'_, T, N>, sigma: T) -> Option<PathSample<T, N>> {
         let k = self.locate(table, sigma);
-        Some(sample_interval(&table.row(k)?, &table.row(k + 1)?, sigma, k))
+        if !matches!(&self.segment, Some(segment) if segment.interval == k) {
+            self.segment = Some(Segment::new(&table.row(k)?, &table.row(k + 1)?, k));
+        }
+        self.segment.as_ref().map(|segment| segment.at(sigma))
     }
 }
 

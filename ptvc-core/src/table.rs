@@ -26,6 +26,7 @@
 
 use crate::frame::NaturalFrame;
 use crate::robot::JointVector;
+use crate::sample::Knot;
 use crate::scalar::Real;
 use core::fmt;
 use core::marker::PhantomData;
@@ -74,6 +75,13 @@ pub struct Row<T: Real, const N: usize> {
     pub p: Vector3<T>,
     /// Natural frame on [s_k, s_k+1).
     pub frame: NaturalFrame<T>,
+}
+
+impl<T: Real, const N: usize> Row<T, N> {
+    /// The row's joint path data as an interpolation knot.
+    pub fn knot(&self) -> Knot<T, N> {
+        Knot { s: self.s, f: self.f, df: self.df, ddf: self.ddf }
+    }
 }
 
 /// Which row field an error is about.

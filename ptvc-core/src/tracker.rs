@@ -11,11 +11,12 @@ use crate::control::{
     saturate, scaling_rate, transversal_velocity, AccelerationBounds, Parametrisation, TransversalGains,
 };
 use crate::limits::TorqueLimits;
-use crate::robot::{JointVector, Robot};
+use crate::robot::{JointVector, PositionJacobian, Robot};
 use crate::sample::{Cursor, PathSample};
 use crate::scalar::Real;
 use crate::table::Table;
 use core::fmt;
+use nalgebra::Vector3;
 
 /// How σ is driven: the paper's PTVC and its two baselines, on the same machinery.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -251,7 +252,7 @@ pub struct Tracker<'a, T: Real, R: Robot<T, N>, const N: usize> {
     sigma: T,
     sigma_dot: T,
     gamma: T,
-    cursor: Cursor,
+    cursor: Cursor<T, N>,
     finished: bool,
     last_good: Measurement<T, N>,
     /// The previous raw sample, for the jump test (accepted or not).
@@ -379,10 +380,13 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         let Some(path) = self.cursor.sample(&self.table, self.sigma) else {
             return Err(self.refuse(TickFault::TableUnreadable));
         };
-        let model = self.robot.dynamics(&m.q, &m.qd);
-
         // References (43)–(45), with the transversal term (41)/(42) in PTVC.
-        let transversal = self.transversal_term(m, &path);
+        let (model, transversal) = if cfg.mode == Mode::Ptvc {
+            let (model, x, jac) = self.robot.dynamics_and_kinematics(&m.q, &m.qd);
+            (model, self.transversal_term(&x, &jac, &path))
+        } else {
+            (self.robot.dynamics(&m.q, &m.qd), JointVector::zeros())
+        };
         let qd_r = path.df * self.sigma_dot + transversal;
         let mut law = parametrise(
             &model,
@@ -484,20 +488,20 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         }
     }
 
-    /// q̇_r,⊥ of (41)/(42) at the measured state for the path sample (zero unless PTVC).
-    fn transversal_term(&self, m: &Measurement<T, N>, path: &PathSample<T, N>) -> JointVector<T, N> {
+    /// q̇_r,⊥ of (41)/(42) for the PTVC tick, from the measured tool point `x` and Jacobian.
+    fn transversal_term(
+        &self,
+        x: &Vector3<T>,
+        jac: &PositionJacobian<T, N>,
+        path: &PathSample<T, N>,
+    ) -> JointVector<T, N> {
         let gains = &self.config.transversal;
-        if self.config.mode != Mode::Ptvc {
-            return JointVector::zeros();
-        }
-        let x = self.robot.tool_position(&m.q);
-        let jac = self.robot.position_jacobian(&m.q);
         let x_r = if path.frame.curvature < gains.kappa_low {
             self.robot.tool_position(&path.f)
         } else {
             path.anchor
         };
-        transversal_velocity(&x, &jac, &path.frame, &path.anchor, &x_r, gains)
+        transversal_velocity(x, jac, &path.frame, &path.anchor, &x_r, gains)
     }
 
     fn advance(&mut self, sigma_ddot: T, dt: T) -> Status {
@@ -536,8 +540,13 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         let end = self.cursor.sample(&self.table, s_f);
         let q_end = end.map_or(m.q, |p| p.f);
         // PTVC keeps steering back across the path while it holds the end point.
-        let qd_r = end.map_or(JointVector::zeros(), |p| self.transversal_term(m, &p));
-        let model = self.robot.dynamics(&m.q, &m.qd);
+        let (model, qd_r) = match end {
+            Some(p) if self.config.mode == Mode::Ptvc => {
+                let (model, x, jac) = self.robot.dynamics_and_kinematics(&m.q, &m.qd);
+                (model, self.transversal_term(&x, &jac, &p))
+            }
+            _ => (self.robot.dynamics(&m.q, &m.qd), JointVector::zeros()),
+        };
         let zero = JointVector::zeros();
         let cfg = &self.config;
         let tau =

@@ -1,12 +1,15 @@
 //! Runs one scenario × mode × scalar on the simulated board, for counting the instructions of
 //! `Tracker::tick` under callgrind (`scripts/tick-instructions`); prints the number of ticks.
 //! First `tick_count --plan DIR` writes the tables, so that planning stays out of the count;
-//! then `tick_count DIR s1-circle ptvc f32`.
+//! then `tick_count DIR s1-circle ptvc f32`. The mode `floor` runs PTVC and, at every tick's
+//! measurement, also calls [`floor_law`]: the computed-torque law (36) alone, M, C q̇ + G and
+//! the matrix-vector work, which is what the tick is compared with.
 
 use nalgebra::SVector;
+use ptvc_core::control::computed_torque;
 use ptvc_core::robot::Robot;
 use ptvc_core::table::Table;
-use ptvc_core::tracker::{Status, Tracker};
+use ptvc_core::tracker::{Measurement, Status, Tracker};
 use ptvc_core::Real;
 use ptvc_host::arm::{anthropomorphic3, planar2, Arm};
 use ptvc_host::experiment::{tracker_config, true_robot, Controller};
@@ -22,13 +25,24 @@ fn scenario(name: &str) -> Scenario {
     Scenario::load(Path::new(&format!("{}/../scenarios/{name}.toml", env!("CARGO_MANIFEST_DIR")))).unwrap()
 }
 
-fn run<T: Real, R: Robot<T, N>, A: Arm<N>, const N: usize>(
+/// The floor: dynamics and (36) at one measured state, the references taken as the measured
+/// ones. Never inlined, so that callgrind can count it on its own.
+#[inline(never)]
+fn floor_law<T: Real, R: Robot<T, N>, const N: usize>(model: &R, m: &Measurement<T, N>) -> SVector<T, N> {
+    let (kp, kv) = (SVector::<T, N>::repeat(T::of(64.0)), SVector::<T, N>::repeat(T::of(16.0)));
+    let d = model.dynamics(&m.q, &m.qd);
+    computed_torque(&d, &m.q, &m.qd, &m.q, &m.qd, &m.qd, &kp, &kv)
+}
+
+fn run<T: Real, R: Robot<T, N> + Clone, A: Arm<N>, const N: usize>(
     sc: &Scenario,
     arm: A,
     model: R,
     bytes: &[u8],
     c: Controller,
+    floor: bool,
 ) -> u64 {
+    let floor_model = model.clone();
     let table = Table::<T, N>::from_bytes(bytes).unwrap();
     let mut tracker = Tracker::new(model, table, tracker_config::<T, N>(sc, c)).unwrap();
     let start = table.row(0).map(|r| SVector::<f64, N>::from_fn(|i, _| r.f[i].to_f64())).unwrap();
@@ -40,7 +54,12 @@ fn run<T: Real, R: Robot<T, N>, A: Arm<N>, const N: usize>(
         delay: SimDelay::new(plant.clone()),
         period_ns: 1_000_000,
     };
-    board.run(&mut tracker, 20_000, |r| r.command.status != Status::Holding)
+    board.run(&mut tracker, 20_000, |r| {
+        if floor {
+            std::hint::black_box(floor_law(&floor_model, std::hint::black_box(&r.measurement)));
+        }
+        r.command.status != Status::Holding
+    })
 }
 
 fn write_tables<A: Arm<N>, const N: usize>(sc: &Scenario, arm: A, dir: &Path) {
@@ -70,28 +89,29 @@ fn main() {
     let (dir, name, mode, scalar) = (arg(0), arg(1), arg(2), arg(3));
     let sc = scenario(&name);
     let c = match mode.as_str() {
-        "ptvc" => Controller::Ptvc,
+        "ptvc" | "floor" => Controller::Ptvc,
         "pvc" => Controller::Pvc,
         "tt" => Controller::Tt,
-        other => panic!("mode {other}: ptvc, pvc or tt"),
+        other => panic!("mode {other}: ptvc, pvc, tt or floor"),
     };
+    let floor = mode == "floor";
     let bytes = std::fs::read(Path::new(&dir).join(format!("{name}.{scalar}.ptvc"))).unwrap();
     let ticks = match (sc.robot.kind, scalar.as_str()) {
         (RobotKind::Planar2, "f32") => {
             let a = planar2(&sc.robot).unwrap();
-            run::<f32, _, _, 2>(&sc, a, a.to_f32(), &bytes, c)
+            run::<f32, _, _, 2>(&sc, a, a.to_f32(), &bytes, c, floor)
         }
         (RobotKind::Planar2, _) => {
             let a = planar2(&sc.robot).unwrap();
-            run::<f64, _, _, 2>(&sc, a, a, &bytes, c)
+            run::<f64, _, _, 2>(&sc, a, a, &bytes, c, floor)
         }
         (_, "f32") => {
             let a = anthropomorphic3(&sc.robot).unwrap();
-            run::<f32, _, _, 3>(&sc, a, a.to_f32(), &bytes, c)
+            run::<f32, _, _, 3>(&sc, a, a.to_f32(), &bytes, c, floor)
         }
         _ => {
             let a = anthropomorphic3(&sc.robot).unwrap();
-            run::<f64, _, _, 3>(&sc, a, a, &bytes, c)
+            run::<f64, _, _, 3>(&sc, a, a, &bytes, c, floor)
         }
     };
     println!("ticks: {ticks}");

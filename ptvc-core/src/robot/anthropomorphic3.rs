@@ -9,7 +9,7 @@
 //! The closed form below comes from the Lagrangian: ω₂ = (q̇1 sin q2, q̇1 cos q2, q̇2) and
 //! ω₃ = (q̇1 sin q23, q̇1 cos q23, q̇2 + q̇3) in frames 2 and 3.
 
-use super::{christoffel, fingerprint_of, JointMatrix, JointVector, PositionJacobian, Robot};
+use super::{christoffel, fingerprint_of, Dynamics, JointMatrix, JointVector, PositionJacobian, Robot};
 use crate::scalar::Real;
 use nalgebra::{Matrix3, Vector3};
 
@@ -61,50 +61,65 @@ impl<T: Real> Anthropomorphic3<T> {
     }
 }
 
-impl<T: Real> Robot<T, 3> for Anthropomorphic3<T> {
-    fn mass_matrix(&self, q: &JointVector<T, 3>) -> JointMatrix<T, 3> {
+/// The trigonometry of q2, q2 + q3 and q3 that M, C and G share: two `sin_cos` calls, with
+/// sin q3 and cos q3 from the difference formulas.
+#[derive(Clone, Copy)]
+struct Angles<T> {
+    s2: T,
+    c2: T,
+    s23: T,
+    c23: T,
+    s3: T,
+    c3: T,
+}
+
+impl<T: Real> Angles<T> {
+    fn of(q: &JointVector<T, 3>) -> Self {
         let (s2, c2) = q[1].sin_cos();
         let (s23, c23) = (q[1] + q[2]).sin_cos();
-        let cos3 = q[2].cos();
+        // q3 = (q2 + q3) − q2.
+        Angles { s2, c2, s23, c23, s3: s23 * c2 - c23 * s2, c3: c23 * c2 + s23 * s2 }
+    }
+}
+
+impl<T: Real> Anthropomorphic3<T> {
+    fn mass_at(&self, a: &Angles<T>) -> JointMatrix<T, 3> {
         let [_, i1yy, _] = self.inertia1;
         let [i2xx, i2yy, i2zz] = self.inertia2;
         let [i3xx, i3yy, i3zz] = self.inertia3;
-        let rho2 = self.c2 * c2;
-        let rho3 = self.a2 * c2 + self.c3 * c23;
+        let rho2 = self.c2 * a.c2;
+        let rho3 = self.a2 * a.c2 + self.c3 * a.c23;
         let m11 = i1yy
-            + i2xx * s2 * s2
-            + i2yy * c2 * c2
+            + i2xx * a.s2 * a.s2
+            + i2yy * a.c2 * a.c2
             + self.m2 * rho2 * rho2
-            + i3xx * s23 * s23
-            + i3yy * c23 * c23
+            + i3xx * a.s23 * a.s23
+            + i3yy * a.c23 * a.c23
             + self.m3 * rho3 * rho3;
         let m33 = i3zz + self.m3 * self.c3 * self.c3;
-        let m23 = m33 + self.m3 * self.a2 * self.c3 * cos3;
+        let m23 = m33 + self.m3 * self.a2 * self.c3 * a.c3;
         let m22 = i2zz
             + self.m2 * self.c2 * self.c2
             + self.m3 * self.a2 * self.a2
-            + T::of(2.0) * self.m3 * self.a2 * self.c3 * cos3
+            + T::of(2.0) * self.m3 * self.a2 * self.c3 * a.c3
             + m33;
         let z = T::zero();
         Matrix3::new(m11, z, z, z, m22, m23, z, m23, m33)
     }
 
-    fn coriolis_matrix(&self, q: &JointVector<T, 3>, qd: &JointVector<T, 3>) -> JointMatrix<T, 3> {
-        let (s2, c2) = q[1].sin_cos();
-        let (s23, c23) = (q[1] + q[2]).sin_cos();
-        let s3 = q[2].sin();
+    fn coriolis_at(&self, a: &Angles<T>, qd: &JointVector<T, 3>) -> JointMatrix<T, 3> {
         let two = T::of(2.0);
         let [i2xx, i2yy, _] = self.inertia2;
         let [i3xx, i3yy, _] = self.inertia3;
-        let rho3 = self.a2 * c2 + self.c3 * c23;
-        let z3 = self.a2 * s2 + self.c3 * s23;
-        let sin_2q2 = two * s2 * c2;
-        let sin_2q23 = two * s23 * c23;
+        let rho3 = self.a2 * a.c2 + self.c3 * a.c23;
+        let z3 = self.a2 * a.s2 + self.c3 * a.s23;
+        let sin_2q2 = two * a.s2 * a.c2;
+        let sin_2q23 = two * a.s23 * a.c23;
         // ∂M/∂q2 and ∂M/∂q3 (M does not depend on q1).
         let dm11_dq2 = sin_2q2 * (i2xx - i2yy - self.m2 * self.c2 * self.c2) + sin_2q23 * (i3xx - i3yy)
             - two * self.m3 * rho3 * z3;
-        let dm11_dq3 = sin_2q23 * (i3xx - i3yy) - two * self.m3 * rho3 * self.c3 * s23;
-        let dm23_dq3 = -self.m3 * self.a2 * self.c3 * s3;
+        let dm11_dq3 = sin_2q23 * (i3xx - i3yy) - two * self.m3 * rho3 * self.c3 * a.s23;
+        let dm23_dq3 = -self.m3 * self.a2 * self.c3 * a.s3;
         let z = T::zero();
         let dm = [
             Matrix3::zeros(),
@@ -114,28 +129,20 @@ impl<T: Real> Robot<T, 3> for Anthropomorphic3<T> {
         christoffel(&dm, qd)
     }
 
-    fn gravity(&self, q: &JointVector<T, 3>) -> JointVector<T, 3> {
-        let c2 = q[1].cos();
-        let c23 = (q[1] + q[2]).cos();
-        let g3 = self.g * self.m3 * self.c3 * c23;
-        Vector3::new(T::zero(), self.g * (self.m2 * self.c2 + self.m3 * self.a2) * c2 + g3, g3)
+    fn gravity_at(&self, a: &Angles<T>) -> JointVector<T, 3> {
+        let g3 = self.g * self.m3 * self.c3 * a.c23;
+        Vector3::new(T::zero(), self.g * (self.m2 * self.c2 + self.m3 * self.a2) * a.c2 + g3, g3)
     }
 
-    fn tool_position(&self, q: &JointVector<T, 3>) -> Vector3<T> {
-        let (s1, c1) = q[0].sin_cos();
-        let (s2, c2) = q[1].sin_cos();
-        let (s23, c23) = (q[1] + q[2]).sin_cos();
-        let rho = self.a2 * c2 + self.a3 * c23;
-        Vector3::new(c1 * rho, s1 * rho, self.a2 * s2 + self.a3 * s23)
+    fn dynamics_at(&self, a: &Angles<T>, qd: &JointVector<T, 3>) -> Dynamics<T, 3> {
+        Dynamics { mass: self.mass_at(a), bias: self.coriolis_at(a, qd) * qd + self.gravity_at(a) }
     }
 
-    fn position_jacobian(&self, q: &JointVector<T, 3>) -> PositionJacobian<T, 3> {
-        let (s1, c1) = q[0].sin_cos();
-        let (s2, c2) = q[1].sin_cos();
-        let (s23, c23) = (q[1] + q[2]).sin_cos();
+    fn kinematics_at(&self, (s1, c1): (T, T), a: &Angles<T>) -> (Vector3<T>, PositionJacobian<T, 3>) {
+        let (s2, c2, s23, c23) = (a.s2, a.c2, a.s23, a.c23);
         let rho = self.a2 * c2 + self.a3 * c23;
         let height = self.a2 * s2 + self.a3 * s23;
-        Matrix3::new(
+        let jacobian = Matrix3::new(
             -s1 * rho,
             -c1 * height,
             -c1 * self.a3 * s23,
@@ -145,7 +152,48 @@ impl<T: Real> Robot<T, 3> for Anthropomorphic3<T> {
             T::zero(),
             rho,
             self.a3 * c23,
-        )
+        );
+        (Vector3::new(c1 * rho, s1 * rho, height), jacobian)
+    }
+}
+
+impl<T: Real> Robot<T, 3> for Anthropomorphic3<T> {
+    fn mass_matrix(&self, q: &JointVector<T, 3>) -> JointMatrix<T, 3> {
+        self.mass_at(&Angles::of(q))
+    }
+
+    fn coriolis_matrix(&self, q: &JointVector<T, 3>, qd: &JointVector<T, 3>) -> JointMatrix<T, 3> {
+        self.coriolis_at(&Angles::of(q), qd)
+    }
+
+    fn gravity(&self, q: &JointVector<T, 3>) -> JointVector<T, 3> {
+        self.gravity_at(&Angles::of(q))
+    }
+
+    fn dynamics(&self, q: &JointVector<T, 3>, qd: &JointVector<T, 3>) -> Dynamics<T, 3> {
+        self.dynamics_at(&Angles::of(q), qd)
+    }
+
+    fn tool_position(&self, q: &JointVector<T, 3>) -> Vector3<T> {
+        self.kinematics(q).0
+    }
+
+    fn position_jacobian(&self, q: &JointVector<T, 3>) -> PositionJacobian<T, 3> {
+        self.kinematics(q).1
+    }
+
+    fn kinematics(&self, q: &JointVector<T, 3>) -> (Vector3<T>, PositionJacobian<T, 3>) {
+        self.kinematics_at(q[0].sin_cos(), &Angles::of(q))
+    }
+
+    fn dynamics_and_kinematics(
+        &self,
+        q: &JointVector<T, 3>,
+        qd: &JointVector<T, 3>,
+    ) -> (Dynamics<T, 3>, Vector3<T>, PositionJacobian<T, 3>) {
+        let a = Angles::of(q);
+        let (x, jac) = self.kinematics_at(q[0].sin_cos(), &a);
+        (self.dynamics_at(&a, qd), x, jac)
     }
 
     fn fingerprint(&self) -> u32 {

@@ -75,23 +75,19 @@ impl<T: Real> Robot<T, 2> for Planar2<T> {
     }
 
     fn tool_position(&self, q: &JointVector<T, 2>) -> Vector3<T> {
-        let (s1, c1) = q[0].sin_cos();
-        let (s12, c12) = (q[0] + q[1]).sin_cos();
-        Vector3::new(self.l1 * c1 + self.l2 * c12, self.l1 * s1 + self.l2 * s12, T::zero())
+        self.kinematics(q).0
     }
 
     fn position_jacobian(&self, q: &JointVector<T, 2>) -> PositionJacobian<T, 2> {
+        self.kinematics(q).1
+    }
+
+    fn kinematics(&self, q: &JointVector<T, 2>) -> (Vector3<T>, PositionJacobian<T, 2>) {
         let (s1, c1) = q[0].sin_cos();
         let (s12, c12) = (q[0] + q[1]).sin_cos();
+        let (x, y) = (self.l1 * c1 + self.l2 * c12, self.l1 * s1 + self.l2 * s12);
         let z = T::zero();
-        PositionJacobian::<T, 2>::new(
-            -self.l1 * s1 - self.l2 * s12,
-            -self.l2 * s12,
-            self.l1 * c1 + self.l2 * c12,
-            self.l2 * c12,
-            z,
-            z,
-        )
+        (Vector3::new(x, y, z), PositionJacobian::<T, 2>::new(-y, -self.l2 * s12, x, self.l2 * c12, z, z))
     }
 
     fn fingerprint(&self) -> u32 {
