@@ -3,7 +3,9 @@
 //! First `tick_count --plan DIR` writes the tables, so that planning stays out of the count;
 //! then `tick_count DIR s1-circle ptvc f32`. The mode `floor` runs PTVC and, at every tick's
 //! measurement, also calls [`floor_law`]: the computed-torque law (36) alone, M, C q̇ + G and
-//! the matrix-vector work, which is what the tick is compared with.
+//! the matrix-vector work, which is what the tick is compared with. The modes `worst-*` tick
+//! one adversarial state many times (see [`Case`]), each time from the same tracker state,
+//! through [`counted_tick`].
 
 use nalgebra::SVector;
 use ptvc_core::control::computed_torque;
@@ -32,6 +34,111 @@ fn floor_law<T: Real, R: Robot<T, N>, const N: usize>(model: &R, m: &Measurement
     let (kp, kv) = (SVector::<T, N>::repeat(T::of(64.0)), SVector::<T, N>::repeat(T::of(16.0)));
     let d = model.dynamics(&m.q, &m.qd);
     computed_torque(&d, &m.q, &m.qd, &m.q, &m.qd, &m.qd, &kp, &kv)
+}
+
+/// The adversarial states of the worst-case search, each built from a state in the middle of
+/// a real PTVC run.
+#[derive(Clone, Copy, PartialEq)]
+enum Case {
+    /// The state as measured.
+    Typical,
+    /// A long period (dt such that σ moves over 8 rows): the cursor walks its 4 rows, then
+    /// bisects, and builds a new interval.
+    CursorJump,
+    /// Joint speeds at 90% of the plausibility bound against the path: the feedback cannot
+    /// fit, (47) is empty, the exact LP of the feedback scale runs and fails, and the
+    /// least-violation rule decides.
+    Saturated,
+    /// The last joint at 1e-4 rad (elbow stretched): the Jacobian is singular and the damped
+    /// least-squares inverse is active.
+    Singular,
+    /// All three at once.
+    All,
+}
+
+/// One counted tick (never inlined, so callgrind counts only these calls).
+#[inline(never)]
+fn counted_tick<T: Real, R: Robot<T, N>, const N: usize>(
+    tracker: &mut Tracker<'_, T, R, N>,
+    m: &Measurement<T, N>,
+    dt: T,
+) -> bool {
+    tracker.tick(m, dt).is_ok()
+}
+
+/// Ticks the adversarial state of `case` `REPS` times from the same tracker state; returns
+/// the number of counted ticks. Fails if the state was refused (then the worst case was not
+/// reached).
+fn worst<T: Real, R: Robot<T, N> + Clone, A: Arm<N>, const N: usize>(
+    sc: &Scenario,
+    arm: A,
+    model: R,
+    bytes: &[u8],
+    case: Case,
+) -> u64 {
+    const REPS: u64 = 200;
+    let table = Table::<T, N>::from_bytes(bytes).unwrap();
+    let cfg = tracker_config::<T, N>(sc, Controller::Ptvc);
+    let mut tracker = Tracker::new(model, table, cfg).unwrap();
+    let start = table.row(0).map(|r| SVector::<f64, N>::from_fn(|i, _| r.f[i].to_f64())).unwrap();
+    let limits = ptvc_core::limits::TorqueLimits::symmetric(40.0);
+    let plant = Rc::new(RefCell::new(Plant::new(true_robot(sc, &arm), limits, start, 10)));
+    let mut board = Board {
+        sensors: Encoders::new(plant.clone(), false),
+        actuators: IdealTorque::new(plant.clone()),
+        delay: SimDelay::new(plant.clone()),
+        period_ns: 1_000_000,
+    };
+    let half = table.path_length() * T::of(0.4);
+    let mut last = None;
+    board.run(&mut tracker, 20_000, |r| {
+        last = Some(r.measurement);
+        false
+    });
+    while tracker.sigma() < half {
+        let mut stop = false;
+        board.run(&mut tracker, 1, |r| {
+            last = Some(r.measurement);
+            stop = r.command.status != Status::Tracking;
+            true
+        });
+        assert!(!stop, "the run ended before 40% of the path");
+    }
+    let mut m = last.unwrap();
+    let mut dt = T::of(1e-3);
+    let vmax = cfg.max_joint_speed;
+    if matches!(case, Case::CursorJump | Case::All) {
+        let spacing = table.path_length() / T::of((table.rows() - 1) as f64);
+        dt = spacing * T::of(8.0) / tracker.sigma_dot();
+    }
+    if matches!(case, Case::Saturated | Case::All) {
+        let df = table.row(0).unwrap().df;
+        m.qd = SVector::from_fn(|i, _| if df[i] >= T::zero() { -vmax } else { vmax } * T::of(0.9));
+    }
+    if matches!(case, Case::Singular | Case::All) {
+        m.q[N - 1] = T::of(1e-4);
+    }
+    // One uncounted tick at the adversarial measurement, so that the plausibility check's
+    // jump test (against the previous sample) passes for the counted ones.
+    let before = tracker.sigma();
+    let _ = tracker.tick(&m, dt);
+    if std::env::var_os("TICK_COUNT_DEBUG").is_some() {
+        let spacing = table.path_length() / T::of((table.rows() - 1) as f64);
+        eprintln!(
+            "σ {:?} -> {:?} ({:?} rows), dt {:?}",
+            before,
+            tracker.sigma(),
+            (tracker.sigma() - before) / spacing,
+            dt
+        );
+    }
+    let mut ticks = 0;
+    for _ in 0..REPS {
+        let mut t = tracker.clone();
+        assert!(counted_tick(&mut t, std::hint::black_box(&m), dt), "adversarial state refused");
+        ticks += 1;
+    }
+    ticks
 }
 
 fn run<T: Real, R: Robot<T, N> + Clone, A: Arm<N>, const N: usize>(
@@ -88,6 +195,37 @@ fn main() {
     }
     let (dir, name, mode, scalar) = (arg(0), arg(1), arg(2), arg(3));
     let sc = scenario(&name);
+    let case = match mode.as_str() {
+        "worst-typical" => Some(Case::Typical),
+        "worst-cursor" => Some(Case::CursorJump),
+        "worst-saturated" => Some(Case::Saturated),
+        "worst-singular" => Some(Case::Singular),
+        "worst-all" => Some(Case::All),
+        _ => None,
+    };
+    if let Some(case) = case {
+        let bytes = std::fs::read(Path::new(&dir).join(format!("{name}.{scalar}.ptvc"))).unwrap();
+        let ticks = match (sc.robot.kind, scalar.as_str()) {
+            (RobotKind::Planar2, "f32") => {
+                let a = planar2(&sc.robot).unwrap();
+                worst::<f32, _, _, 2>(&sc, a, a.to_f32(), &bytes, case)
+            }
+            (RobotKind::Planar2, _) => {
+                let a = planar2(&sc.robot).unwrap();
+                worst::<f64, _, _, 2>(&sc, a, a, &bytes, case)
+            }
+            (_, "f32") => {
+                let a = anthropomorphic3(&sc.robot).unwrap();
+                worst::<f32, _, _, 3>(&sc, a, a.to_f32(), &bytes, case)
+            }
+            _ => {
+                let a = anthropomorphic3(&sc.robot).unwrap();
+                worst::<f64, _, _, 3>(&sc, a, a, &bytes, case)
+            }
+        };
+        println!("ticks: {ticks}");
+        return;
+    }
     let c = match mode.as_str() {
         "ptvc" | "floor" => Controller::Ptvc,
         "pvc" => Controller::Pvc,
