@@ -223,9 +223,14 @@ fn minimise_time<const N: usize>(
     }
     let a = CscMatrix::new_from_triplets(t.row, n_var, t.rows, t.cols, t.vals);
     let p = CscMatrix::zeros((n_var, n_var));
+    // Iterative refinement of the KKT solves is off: on these banded programs it took ~40% of
+    // the solve time and changed neither the iterations nor T in six digits (s1–s3, N = 1000),
+    // and with it on the reduced s3 program stalled at N = 2000 (44 iterations and the plain
+    // fallback, against 25 without).
     let settings = DefaultSettingsBuilder::default()
         .verbose(false)
         .max_iter(max_iter)
+        .iterative_refinement_enable(false)
         .build()
         .map_err(|e| PlanError::Solver(format!("{e:?}")))?;
     let mut solver = DefaultSolver::new(&p, &q, &a, &t.rhs, cones, settings)
