@@ -41,6 +41,9 @@ pub enum Status {
     Finished,
     /// Holding the end point (every tick after `Finished`).
     Holding,
+    /// Stopped short of s_f at [`Tracker::stop_point`], because the limits set by
+    /// [`Tracker::set_limits`] cannot hold the robot on the path further on; holding there.
+    Stopped,
 }
 
 /// Controller parameters. All gains are diagonals of the paper's matrices.
@@ -72,6 +75,21 @@ pub struct TrackerConfig<T: Real, const N: usize> {
     /// Above the scaled nominal, never let (47) force the path to speed up against ψ; shrink
     /// the feedback instead (see [`feasible_feedback_scale`]).
     pub trap_guard: bool,
+    /// Sensor consistency check: positions must move as the measured velocities say. The
+    /// residual r ← 0.9 r + Δq − ½(q̇_prev + q̇) dt over consecutive accepted samples is
+    /// compared with this bound (rad); `None` turns the check off. A stuck encoder on a
+    /// joint moving at v rad/s drives |r| towards 10 v dt.
+    pub consistency_tolerance: Option<T>,
+    /// Consecutive ticks with the residual over its bound before the tracker latches
+    /// [`TickFault::InconsistentSensors`].
+    pub consistency_ticks: u32,
+    /// Deceleration of the nominal profile towards a stop point (m/s²), see
+    /// [`Tracker::set_limits`].
+    pub stop_deceleration: T,
+    /// Following-error limit: when some |q_i − f_i(σ)| exceeds it (rad) the robot has lost
+    /// the path and the tracker latches [`TickFault::FollowingError`], then holds where it
+    /// is. `None` turns it off.
+    pub max_following_error: Option<T>,
 }
 
 /// The rule for ticks whose σ̈ bounds (47) are empty (σ̈_min > σ̈_max).
@@ -110,6 +128,10 @@ impl<T: Real, const N: usize> TrackerConfig<T, N> {
             empty_bounds: EmptyBoundsRule::ScaleFeedback,
             max_joint_speed: T::of(20.0),
             trap_guard: true,
+            consistency_tolerance: Some(T::of(2e-3)),
+            consistency_ticks: 3,
+            stop_deceleration: T::of(5.0),
+            max_following_error: Some(T::of(0.25)),
         }
     }
 }
@@ -178,6 +200,14 @@ pub enum TickFault {
     ImplausibleMeasurement,
     /// A table row could not be read (cannot happen for a table that passed validation).
     TableUnreadable,
+    /// Positions and velocities disagree for [`TrackerConfig::consistency_ticks`] ticks (a
+    /// stuck or slipping encoder). Latched: every later tick refuses with this fault and the
+    /// safe command until [`Tracker::clear_fault`].
+    InconsistentSensors,
+    /// The robot is further from the path than [`TrackerConfig::max_following_error`]: it has
+    /// lost the path (a torque deficit, a collision). Latched like
+    /// [`TickFault::InconsistentSensors`]; the tracker holds the position where it was caught.
+    FollowingError,
 }
 
 impl fmt::Display for TickFault {
@@ -187,6 +217,10 @@ impl fmt::Display for TickFault {
             TickFault::BadTimeStep => "time step is not positive and finite",
             TickFault::ImplausibleMeasurement => "measurement is not physically plausible",
             TickFault::TableUnreadable => "a table row could not be read",
+            TickFault::InconsistentSensors => {
+                "joint positions and velocities disagree (stuck or slipping encoder); latched"
+            }
+            TickFault::FollowingError => "the robot is further from the path than allowed; latched",
         })
     }
 }
@@ -257,6 +291,20 @@ pub struct Tracker<'a, T: Real, R: Robot<T, N>, const N: usize> {
     last_good: Measurement<T, N>,
     /// The previous raw sample, for the jump test (accepted or not).
     previous: Option<JointVector<T, N>>,
+    /// The previous tick's sample was accepted (it is `last_good`).
+    previous_accepted: bool,
+    /// Leaky residual of the consistency check.
+    residual: JointVector<T, N>,
+    /// Consecutive ticks with the residual over its bound.
+    inconsistent_ticks: u32,
+    /// A latched fault.
+    latched: Option<TickFault>,
+    /// While latched: q estimated from the last good sample and the measured q̇ since,
+    /// the q̇ of the previous tick, and the position held.
+    estimate: Measurement<T, N>,
+    hold_q: JointVector<T, N>,
+    /// Where the path must end early (see [`Tracker::set_limits`]).
+    stop_at: Option<T>,
     empty_bound_ticks: u32,
     feedback_scaled_ticks: u32,
 }
@@ -292,7 +340,11 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
             .all(ok_scalar)
             && config.gamma_min > T::zero()
             && config.gamma_min <= T::one()
-            && config.limits.is_valid();
+            && config.limits.is_valid()
+            && config.consistency_tolerance.is_none_or(|t| t.finite() && t > T::zero())
+            && config.stop_deceleration.finite()
+            && config.stop_deceleration > T::zero()
+            && config.max_following_error.is_none_or(|e| e.finite() && e > T::zero());
         if !valid {
             return Err(ConfigError::InvalidParameter);
         }
@@ -308,6 +360,13 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
             finished: false,
             last_good: Measurement { q: start, qd: JointVector::zeros() },
             previous: None,
+            previous_accepted: false,
+            residual: JointVector::zeros(),
+            inconsistent_ticks: 0,
+            latched: None,
+            estimate: Measurement { q: start, qd: JointVector::zeros() },
+            hold_q: start,
+            stop_at: None,
             empty_bound_ticks: 0,
             feedback_scaled_ticks: 0,
         })
@@ -341,6 +400,53 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
     pub fn is_finished(&self) -> bool {
         self.finished
     }
+    /// The latched fault, if any (see [`TickFault::InconsistentSensors`]).
+    pub fn latched_fault(&self) -> Option<TickFault> {
+        self.latched
+    }
+    /// Clears a latched fault once its cause is fixed: tracking resumes from the held σ at
+    /// rest, and the consistency check starts afresh.
+    pub fn clear_fault(&mut self) {
+        self.latched = None;
+        self.residual = JointVector::zeros();
+        self.inconsistent_ticks = 0;
+        self.previous_accepted = false;
+    }
+    /// New actuator limits from this tick on (a drive derating, a supply change). Refused,
+    /// and the old ones kept, unless every lower bound is below its upper bound.
+    ///
+    /// The rest of the path is then checked statically: at the first row ahead where the new
+    /// limits at rest cannot hold gravity, G(f(s_k)) ∉ [τ_min, τ_max], the path is blocked.
+    /// The tracker then ends the path early: its nominal speed is capped by
+    /// √(2 a_stop (s_stop − σ)) ([`TrackerConfig::stop_deceleration`]) towards the last
+    /// holdable row before it, s_stop, where it stops and holds ([`Status::Stopped`]).
+    /// Returns the blocked s, if any. O(rows) work: call it when the limits change, not
+    /// every tick.
+    pub fn set_limits(&mut self, limits: TorqueLimits<T, N>) -> Result<Option<T>, ConfigError> {
+        if !limits.is_valid() {
+            return Err(ConfigError::InvalidParameter);
+        }
+        self.config.limits = limits;
+        let (lower, upper) = limits.at(&JointVector::zeros());
+        let first = self.cursor.locate(&self.table, self.sigma);
+        let mut holdable = self.sigma;
+        for k in first..self.table.rows() {
+            let Some(row) = self.table.row(k) else { break };
+            let g = self.robot.gravity(&row.f);
+            let fits = (0..N).all(|i| g[i] >= lower[i] && g[i] <= upper[i]);
+            if !fits {
+                self.stop_at = Some(holdable.max(self.sigma));
+                return Ok(Some(row.s));
+            }
+            holdable = row.s;
+        }
+        self.stop_at = None;
+        Ok(None)
+    }
+    /// Where the tracker stops short of s_f, if new limits block the path.
+    pub fn stop_point(&self) -> Option<T> {
+        self.stop_at
+    }
 
     /// One control period: measurement in, torque out.
     ///
@@ -361,6 +467,9 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         if !(dt.finite() && dt > T::zero()) {
             return Err(self.refuse(TickFault::BadTimeStep));
         }
+        if let Some(fault) = self.latched {
+            return Err(self.latched_hold(fault, m, dt));
+        }
         // Plausibility: speeds within the bound, and no jump larger than twice what that speed
         // allows since the previous raw sample (so a one-tick glitch is refused on the way in
         // and on the way back, and a lasting offset is accepted after one tick).
@@ -369,17 +478,40 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         let jumped = self.previous.is_some_and(|p| (m.q - p).amax() > jump_bound);
         self.previous = Some(m.q);
         if m.qd.amax() > vmax || jumped {
+            self.previous_accepted = false;
             return Err(self.refuse(TickFault::ImplausibleMeasurement));
         }
+        if self.inconsistent(m, dt) {
+            self.latched = Some(TickFault::InconsistentSensors);
+            self.estimate = self.last_good;
+            self.hold_q = self.last_good.q;
+            return Err(self.latched_hold(TickFault::InconsistentSensors, m, T::zero()));
+        }
+        self.previous_accepted = true;
         self.last_good = *m;
         let (lower, upper) = self.config.limits.at(&m.qd);
         if self.finished {
             return Ok(self.hold(m, &lower, &upper));
         }
         let cfg = self.config;
-        let Some(path) = self.cursor.sample(&self.table, self.sigma) else {
+        let Some(mut path) = self.cursor.sample(&self.table, self.sigma) else {
             return Err(self.refuse(TickFault::TableUnreadable));
         };
+        if cfg.max_following_error.is_some_and(|limit| (m.q - path.f).amax() > limit) {
+            self.latched = Some(TickFault::FollowingError);
+            self.estimate = *m;
+            self.hold_q = m.q;
+            return Err(self.latched_hold(TickFault::FollowingError, m, T::zero()));
+        }
+        if let Some(stop) = self.stop_at {
+            // Ending early: the nominal brakes at a_stop to rest at the stop point.
+            let a_stop = cfg.stop_deceleration;
+            let cap = (T::of(2.0) * a_stop * (stop - self.sigma).max(T::zero())).sqrt();
+            if cap < path.s_dot {
+                path.s_dot = cap;
+                path.s_ddot = -a_stop;
+            }
+        }
         // References (43)–(45), with the transversal term (41)/(42) in PTVC.
         let (model, transversal) = if cfg.mode == Mode::Ptvc {
             let (model, x, jac) = self.robot.dynamics_and_kinematics(&m.q, &m.qd);
@@ -433,6 +565,27 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         };
         let status = self.advance(sigma_ddot, dt);
         Ok(Command { torque, status, diagnostics })
+    }
+
+    /// The consistency check: updates the leaky residual of Δq against the trapezoidal
+    /// integral of q̇ since the previous accepted sample, and says whether it has been over
+    /// its bound for [`TrackerConfig::consistency_ticks`] ticks in a row.
+    fn inconsistent(&mut self, m: &Measurement<T, N>, dt: T) -> bool {
+        let Some(tolerance) = self.config.consistency_tolerance else { return false };
+        if !self.previous_accepted {
+            self.residual = JointVector::zeros();
+            self.inconsistent_ticks = 0;
+            return false;
+        }
+        let good = &self.last_good;
+        let step = (m.q - good.q) - (m.qd + good.qd) * (T::of(0.5) * dt);
+        self.residual = self.residual * T::of(0.9) + step;
+        if self.residual.amax() > tolerance {
+            self.inconsistent_ticks = self.inconsistent_ticks.saturating_add(1);
+        } else {
+            self.inconsistent_ticks = 0;
+        }
+        self.inconsistent_ticks >= self.config.consistency_ticks.max(1)
     }
 
     /// σ̈ for PVC and PTVC: (49) with the nominal s̈, saturated by (47) as in (50), and the
@@ -515,6 +668,15 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
             self.finished = true;
             return Status::Finished;
         }
+        if let Some(stop) = self.stop_at {
+            // An early end is an emergency stop: within 1 mm counts.
+            if next >= stop - T::of(1e-3).max(self.config.end_tolerance) {
+                self.sigma = stop;
+                self.sigma_dot = T::zero();
+                self.finished = true;
+                return Status::Stopped;
+            }
+        }
         self.sigma = next.max(T::zero());
         self.sigma_dot = next_dot;
         if self.config.mode == Mode::TrajectoryTracking {
@@ -536,8 +698,8 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         lower: &JointVector<T, N>,
         upper: &JointVector<T, N>,
     ) -> Command<T, N> {
-        let s_f = self.table.path_length();
-        let end = self.cursor.sample(&self.table, s_f);
+        let s_hold = self.stop_at.unwrap_or(self.table.path_length());
+        let end = self.cursor.sample(&self.table, s_hold);
         let q_end = end.map_or(m.q, |p| p.f);
         // PTVC keeps steering back across the path while it holds the end point.
         let (model, qd_r) = match end {
@@ -552,7 +714,8 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         let tau =
             crate::control::computed_torque(&model, &m.q, &m.qd, &q_end, &qd_r, &zero, &cfg.kp, &cfg.kv);
         let (torque, torque_clipped) = clip(&tau, lower, upper);
-        Command { torque, status: Status::Holding, diagnostics: self.idle_diagnostics(torque_clipped) }
+        let status = if self.stop_at.is_some() { Status::Stopped } else { Status::Holding };
+        Command { torque, status, diagnostics: self.idle_diagnostics(torque_clipped) }
     }
 
     fn idle_diagnostics(&self, torque_clipped: bool) -> Diagnostics<T, N> {
@@ -580,11 +743,51 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
     /// The safe command on bad input: hold σ, stop the reference, gravity compensation with
     /// velocity damping K_v at the last good measurement, clipped to the limits at rest.
     fn refuse(&mut self, fault: TickFault) -> TickError<T, N> {
+        let qd = self.last_good.qd;
+        self.safe_command(fault, &qd)
+    }
+
+    /// The refusal while a fault is latched: the computed-torque law (36) holds the position
+    /// where the fault was caught, so the arm brakes and stays. After a sensor fault the
+    /// positions cannot be trusted but the velocities can: q is estimated by integrating the
+    /// measured q̇ from the last good sample (trapezoidal). Without a usable q̇, the plain
+    /// safe command.
+    fn latched_hold(&mut self, fault: TickFault, m: &Measurement<T, N>, dt: T) -> TickError<T, N> {
+        let live = m.qd.iter().all(|v| v.finite()) && m.qd.amax() <= self.config.max_joint_speed;
+        if !live {
+            let qd = self.last_good.qd;
+            return self.safe_command(fault, &qd);
+        }
         self.sigma_dot = T::zero();
-        let good = self.last_good;
-        let gravity = self.robot.gravity(&good.q);
-        let tau = gravity - self.config.kv.component_mul(&good.qd);
-        let (lower, upper) = self.config.limits.at(&good.qd);
+        if fault == TickFault::InconsistentSensors {
+            self.estimate.q += (self.estimate.qd + m.qd) * (T::of(0.5) * dt);
+        } else if m.q.iter().all(|x| x.finite()) {
+            // The sensors are fine: the measured position is the estimate.
+            self.estimate.q = m.q;
+        }
+        self.estimate.qd = m.qd;
+        let q = self.estimate.q;
+        let model = self.robot.dynamics(&q, &m.qd);
+        let zero = JointVector::zeros();
+        let cfg = &self.config;
+        let tau =
+            crate::control::computed_torque(&model, &q, &m.qd, &self.hold_q, &zero, &zero, &cfg.kp, &cfg.kv);
+        let (lower, upper) = cfg.limits.at(&m.qd);
+        let (torque, torque_clipped) = clip(&tau, &lower, &upper);
+        let status = if self.finished { Status::Holding } else { Status::Tracking };
+        TickError {
+            fault,
+            safe: Command { torque, status, diagnostics: self.idle_diagnostics(torque_clipped) },
+        }
+    }
+
+    /// The safe command: σ held with σ̇ = 0, gravity compensation at the last good position
+    /// minus K_v q̇, clipped into the limits.
+    fn safe_command(&mut self, fault: TickFault, qd: &JointVector<T, N>) -> TickError<T, N> {
+        self.sigma_dot = T::zero();
+        let gravity = self.robot.gravity(&self.last_good.q);
+        let tau = gravity - self.config.kv.component_mul(qd);
+        let (lower, upper) = self.config.limits.at(qd);
         let (torque, torque_clipped) = clip(&tau, &lower, &upper);
         let status = if self.finished { Status::Holding } else { Status::Tracking };
         TickError {
@@ -622,6 +825,95 @@ mod tests {
     use std::vec::Vec;
 
     /// Joint 1 sweeps 0.4 rad with q2 = 1.2, triangular speed profile, 41 rows, in T.
+    #[test]
+    fn a_stuck_encoder_is_caught_latched_and_braked() {
+        let robot = Planar2::<f64>::paper();
+        let bytes = table_bytes_in(&robot);
+        let table = Table::<f64, 2>::from_bytes(&bytes).unwrap();
+        let cfg = TrackerConfig::paper(Mode::Ptvc, 10.0, TorqueLimits::symmetric(40.0));
+        let mut tracker = Tracker::new(robot, table, cfg).unwrap();
+        // Joint 0 turns at 1 rad/s, its encoder honest for 50 ticks, then stuck.
+        let dt = 1e-3;
+        let at = |k: usize, stuck: bool| {
+            let reading = if stuck { 0.3 + 50.0 * dt } else { 0.3 + k as f64 * dt };
+            Measurement { q: Vector2::new(reading, 1.2), qd: Vector2::new(1.0, 0.0) }
+        };
+        for k in 0..50 {
+            tracker.tick(&at(k, false), dt).unwrap();
+        }
+        let mut caught = None;
+        for k in 50..70 {
+            if let Err(e) = tracker.tick(&at(k, true), dt) {
+                caught = Some((k, e));
+                break;
+            }
+        }
+        let (k, e) = caught.expect("the stuck encoder is caught");
+        assert!(k <= 56, "caught {} ticks after it stuck", k - 50);
+        assert_eq!(e.fault, TickFault::InconsistentSensors);
+        assert_eq!(tracker.latched_fault(), Some(TickFault::InconsistentSensors));
+        // Latched: even a consistent sample is refused. The hold brakes joint 0, which the
+        // live q̇ says still turns forward: less torque than gravity needs at rest there.
+        let still = Measurement { q: Vector2::new(0.35, 1.2), qd: Vector2::new(0.5, 0.0) };
+        let e = tracker.tick(&still, dt).unwrap_err();
+        assert_eq!(e.fault, TickFault::InconsistentSensors);
+        let last_good = at(49, false);
+        assert!(e.safe.torque.iter().all(|t| t.is_finite() && t.abs() <= 40.0));
+        assert!(e.safe.torque[0] < robot.gravity(&last_good.q)[0] - 1.0, "brakes: {}", e.safe.torque);
+        assert_eq!(tracker.sigma_dot(), 0.0);
+        tracker.clear_fault();
+        let resting = Measurement { q: Vector2::new(0.35, 1.2), qd: Vector2::zeros() };
+        assert!(tracker.tick(&resting, dt).is_ok(), "tracking resumes once cleared");
+    }
+
+    #[test]
+    fn encoder_noise_does_not_trip_the_consistency_check() {
+        let robot = Planar2::<f64>::paper();
+        let bytes = table_bytes_in(&robot);
+        let table = Table::<f64, 2>::from_bytes(&bytes).unwrap();
+        let mut cfg = TrackerConfig::paper(Mode::Pvc, 10.0, TorqueLimits::symmetric(40.0));
+        // The measured motion is not the path's: only the consistency check is under test.
+        cfg.max_following_error = None;
+        let mut tracker = Tracker::new(robot, table, cfg).unwrap();
+        // A joint swinging at up to 2 rad/s and 40 rad/s², read with Gaussian noise of
+        // σ = 1e-4 rad on q and 1e-2 rad/s on q̇ (Box–Muller over a fixed LCG).
+        let mut state = 12345u64;
+        let mut uniform = move || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((state >> 11) as f64 + 1.0) / (1u64 << 53) as f64
+        };
+        let mut normal =
+            move || (-2.0 * uniform().ln()).sqrt() * (2.0 * core::f64::consts::PI * uniform()).cos();
+        let dt = 1e-3;
+        for k in 0..10_000 {
+            let t = k as f64 * dt;
+            let q = Vector2::new(0.3 + 0.05 * (20.0 * t).sin() + 1e-4 * normal(), 1.2 + 1e-4 * normal());
+            let qd = Vector2::new((20.0 * t).cos() + 1e-2 * normal(), 1e-2 * normal());
+            let r = tracker.tick(&Measurement { q, qd }, dt);
+            assert!(r.is_ok() || tracker.latched_fault().is_none(), "tripped at tick {k}");
+        }
+        assert_eq!(tracker.latched_fault(), None);
+    }
+
+    #[test]
+    fn limits_change_at_run_time() {
+        let robot = Planar2::<f64>::paper();
+        let bytes = table_bytes_in(&robot);
+        let table = Table::<f64, 2>::from_bytes(&bytes).unwrap();
+        let cfg = TrackerConfig::paper(Mode::Ptvc, 10.0, TorqueLimits::symmetric(40.0));
+        let mut tracker = Tracker::new(robot, table, cfg).unwrap();
+        let m = Measurement { q: Vector2::new(0.3, 1.2), qd: Vector2::zeros() };
+        tracker.tick(&m, 1e-3).unwrap();
+        tracker.set_limits(TorqueLimits::symmetric(5.0)).unwrap();
+        for _ in 0..50 {
+            let cmd = tracker.tick(&m, 1e-3).unwrap();
+            assert!(cmd.torque.amax() <= 5.0, "inside the new limits: {}", cmd.torque);
+        }
+        let bad = TorqueLimits::Constant { lower: Vector2::repeat(1.0), upper: Vector2::repeat(-1.0) };
+        assert_eq!(tracker.set_limits(bad), Err(ConfigError::InvalidParameter));
+        assert_eq!(tracker.config().limits, TorqueLimits::symmetric(5.0), "the old limits are kept");
+    }
+
     fn table_bytes_in<T: Real>(robot: &Planar2<T>) -> Vec<u8> {
         let n = 41;
         let len = 0.4;

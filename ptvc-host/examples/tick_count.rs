@@ -78,7 +78,12 @@ fn worst<T: Real, R: Robot<T, N> + Clone, A: Arm<N>, const N: usize>(
 ) -> u64 {
     const REPS: u64 = 200;
     let table = Table::<T, N>::from_bytes(bytes).unwrap();
-    let cfg = tracker_config::<T, N>(sc, Controller::Ptvc);
+    let mut cfg = tracker_config::<T, N>(sc, Controller::Ptvc);
+    // The sensor consistency check runs (and is counted) but does not latch on the
+    // adversarial states, whose q and q̇ are deliberately unrelated.
+    cfg.consistency_ticks = u32::MAX;
+    // Likewise the following-error check (the singular case moves q far from the path).
+    cfg.max_following_error = Some(T::of(1e9));
     let mut tracker = Tracker::new(model, table, cfg).unwrap();
     let start = table.row(0).map(|r| SVector::<f64, N>::from_fn(|i, _| r.f[i].to_f64())).unwrap();
     let limits = ptvc_core::limits::TorqueLimits::symmetric(40.0);

@@ -11,6 +11,7 @@ use nalgebra::SVector;
 use ptvc_core::robot::Robot;
 use ptvc_core::table::Table;
 use ptvc_core::Real;
+use ptvc_sim_target::faults::Fault;
 use serde_json::json;
 use std::path::{Path, PathBuf};
 
@@ -92,6 +93,10 @@ enum Command {
         /// Write the per-tick log as CSV here.
         #[arg(long)]
         log: Option<PathBuf>,
+        /// Inject a plant or sensor fault, NAME[:PARAM] (repeatable): limit-drop[:0.6],
+        /// payload[:1.5], impulse[:50 N], noise[:1e-4 rad], delay[:1 tick], stuck-encoder[:joint 0].
+        #[arg(long = "fault", value_name = "NAME[:PARAM]")]
+        faults: Vec<Fault>,
     },
     /// Run PTVC, PVC and trajectory tracking on a scenario; write a summary and the plots.
     Compare {
@@ -103,6 +108,10 @@ enum Command {
         /// Print JSON.
         #[arg(long)]
         json: bool,
+        /// Instead of the controller comparison: run PTVC and PVC under each fault and write
+        /// the fault table (`all`, or a comma-separated list of NAME[:PARAM]).
+        #[arg(long, value_name = "all|LIST")]
+        faults: Option<String>,
     },
     /// The paper's analyses: `transversal` simulates (53) for Figures 3 and 4 and checks (56), (57).
     Analyze {
@@ -202,7 +211,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Dynamics { scenario, q, qd, qdd, true_model, json } => {
             in_file(&scenario, dynamics_cmd(&scenario, &q, qd, qdd, true_model, json))
         }
-        Command::Simulate { scenario, controller, table, scalar, json, log } => in_file(
+        Command::Simulate { scenario, controller, table, scalar, json, log, faults } => in_file(
             &scenario,
             simulate_cmd(
                 &scenario,
@@ -211,9 +220,25 @@ fn run(cli: Cli) -> Result<()> {
                 scalar.map(Into::into),
                 json,
                 log.as_deref(),
+                faults,
             ),
         ),
-        Command::Compare { scenario, out, json } => {
+        Command::Compare { scenario, out, json, faults: Some(list) } => {
+            let faults = parse_fault_list(&list)?;
+            let sc = Scenario::load(&scenario)?;
+            let report = in_file(&scenario, crate::plots::fault_table(&sc, &out, &faults))?;
+            if json {
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&report.summaries).map_err(|e| Error::Io(e.to_string()))?
+                );
+            } else {
+                print!("{}", report.markdown);
+                println!("fault table written to {}", out.join(&sc.name).join("faults.md").display());
+            }
+            Ok(())
+        }
+        Command::Compare { scenario, out, json, faults: None } => {
             let sc = Scenario::load(&scenario)?;
             let report = in_file(&scenario, crate::plots::compare(&sc, &out, None))?;
 
@@ -482,6 +507,14 @@ fn dynamics_json<A: Arm<N>, const N: usize>(
     })
 }
 
+/// `all` or a comma-separated list of faults.
+fn parse_fault_list(list: &str) -> Result<Vec<Fault>> {
+    if list.trim() == "all" {
+        return Ok(Fault::ALL.to_vec());
+    }
+    list.split(',').map(|f| f.parse::<Fault>().map_err(|e| Error::Input(e.to_string()))).collect()
+}
+
 fn simulate_cmd(
     path: &Path,
     controller: Controller,
@@ -489,13 +522,14 @@ fn simulate_cmd(
     scalar: Option<ScalarKind>,
     json: bool,
     log: Option<&Path>,
+    faults: Vec<Fault>,
 ) -> Result<()> {
     let sc = Scenario::load(path)?;
     let table = match table {
         Some(t) => Some(std::fs::read(t).map_err(|e| Error::Io(format!("{}: {e}", t.display())))?),
         None => None,
     };
-    let mut options = RunOptions { scalar, table };
+    let mut options = RunOptions { scalar, table, faults };
     if let Some(bytes) = &options.table {
         // A table fixes the scalar: follow it unless told otherwise.
         if options.scalar.is_none() {
@@ -531,6 +565,12 @@ fn simulate_cmd(
             s.clipped_ticks,
             s.saturated_share * 100.0
         );
+        if !s.faults.is_empty() {
+            println!("faults: {}", s.faults.join(", "));
+        }
+        if let Some(why) = &s.stopped {
+            println!("{why}");
+        }
     }
     Ok(())
 }

@@ -15,8 +15,9 @@ use ptvc_core::robot::Robot;
 use ptvc_core::table::Table;
 use ptvc_core::tracker::{EmptyBoundsRule, Mode, Status, Tracker, TrackerConfig};
 use ptvc_core::Real;
+use ptvc_sim_target::faults::{Fault, FaultySensors, IMPULSE_DURATION_S};
 use ptvc_sim_target::io::{Encoders, IdealTorque, JointActuators, PwmTorque, SimDelay, SimPwm};
-use ptvc_sim_target::{Board, Plant};
+use ptvc_sim_target::{Board, Plant, TickRecord};
 use serde::Serialize;
 use std::cell::RefCell;
 use std::rc::Rc;
@@ -138,6 +139,13 @@ pub struct RunSummary {
     pub ticks: u64,
     /// Median wall time of one tick (ns), on this machine.
     pub tick_median_ns: u64,
+    /// Faults injected (`NAME:PARAM`).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub faults: Vec<String>,
+    /// Why the tracker stopped the robot before the end of the path, if it did (a latched
+    /// fault), and when.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stopped: Option<String>,
 }
 
 /// A run: its measures and its log.
@@ -231,6 +239,8 @@ pub struct RunOptions {
     pub scalar: Option<ScalarKind>,
     /// Table bytes to track instead of the freshly planned table.
     pub table: Option<Vec<u8>>,
+    /// Faults to inject, on top of the scenario's.
+    pub faults: Vec<Fault>,
 }
 
 /// Simulates one controller on a prepared scenario.
@@ -271,9 +281,20 @@ fn run_with<T: Real, R: Robot<T, N>, A: Arm<N>, const N: usize>(
     let cfg = tracker_config::<T, N>(sc, controller);
     let mut tracker = Tracker::new(model, table, cfg).map_err(|e| Error::Table(e.to_string()))?;
 
+    let faults: Vec<Fault> = sc.simulation.faults.iter().chain(&options.faults).copied().collect();
     let margin = if controller == Controller::Tt { sc.limits.trajectory_tracking_margin } else { 1.0 };
     let true_limits = limit_law::<f64, N>(&sc.limits.actuator, margin);
-    let plant = Rc::new(RefCell::new(Plant::new(prep.truth, true_limits, start, sc.simulation.substeps)));
+    let mut truth = prep.truth;
+    for f in &faults {
+        if let Fault::Payload { factor } = *f {
+            let mut m = truth.masses();
+            if let Some(last) = m.last_mut() {
+                *last *= factor;
+            }
+            truth = truth.with_masses(&m);
+        }
+    }
+    let plant = Rc::new(RefCell::new(Plant::new(truth, true_limits, start, sc.simulation.substeps)));
     let period_ns = (1e9 / sc.simulation.control_rate_hz).round() as u32;
     let quantised = sc.simulation.quantised_io;
     let actuators: Box<dyn JointActuators<T, N>> = if quantised {
@@ -284,7 +305,7 @@ fn run_with<T: Real, R: Robot<T, N>, A: Arm<N>, const N: usize>(
         Box::new(IdealTorque::new(plant.clone()))
     };
     let mut board = Board {
-        sensors: Encoders::new(plant.clone(), quantised),
+        sensors: FaultySensors::new(Encoders::new(plant.clone(), quantised), &faults),
         actuators: BoxedActuators(actuators),
         delay: SimDelay::new(plant.clone()),
         period_ns,
@@ -298,11 +319,16 @@ fn run_with<T: Real, R: Robot<T, N>, A: Arm<N>, const N: usize>(
     let mut finished_at: Option<f64> = None;
     let mut path_done_at: Option<f64> = None;
     let rest = sc.simulation.rest_tolerance;
-    let ticks = board.run(&mut tracker, max_ticks, |rec| {
+    // Faults strike at half the planned time.
+    let fault_time = 0.5 * planned_time;
+    let mut stopped = None;
+    let blocked = std::cell::Cell::new(None::<f64>);
+    let mut observe = |rec: &TickRecord<T, N>, tracker: &Tracker<'_, T, R, N>| -> bool {
         let p = plant.borrow();
         let t = rec.tick as f64 * dt;
         let tau: Vec<f64> = rec.command.torque.iter().map(|x| x.to_f64()).collect();
-        let (lo, hi) = true_limits.at(&p.qd);
+        // Against the limits the actuators have now (a limit drop changes them).
+        let (lo, hi) = p.limits.at(&p.qd);
         let slack = 1e-5;
         let violated = (0..N).any(|i| {
             tau[i] > hi[i] + slack * hi[i].abs().max(1.0) || tau[i] < lo[i] - slack * lo[i].abs().max(1.0)
@@ -337,8 +363,58 @@ fn run_with<T: Real, R: Robot<T, N>, A: Arm<N>, const N: usize>(
             finished_at = Some(t);
             return false;
         }
+        if rec.command.status == Status::Stopped && at_rest {
+            stopped = Some(format!(
+                "stopped at rest at t = {t:.3} s, σ = {:.3} m: the new limits cannot hold the robot at s = {:.3} m",
+                d.sigma.to_f64(),
+                blocked.get().unwrap_or(f64::NAN)
+            ));
+            return false;
+        }
+        if let (Some(fault), true) = (tracker.latched_fault(), at_rest) {
+            stopped =
+                Some(format!("stopped at rest at t = {t:.3} s, σ = {:.3} m: {fault}", d.sigma.to_f64()));
+            return false;
+        }
         true
-    });
+    };
+    let mut limits_dropped = false;
+    let mut ticks = max_ticks;
+    for tick in 0..max_ticks {
+        let t = tick as f64 * dt;
+        let struck = t >= fault_time;
+        for f in &faults {
+            match *f {
+                Fault::LimitDrop { factor } if struck && !limits_dropped => {
+                    // The drive derates and reports it; the firmware passes it on.
+                    plant.borrow_mut().limits = true_limits.scaled(factor);
+                    let stop = tracker
+                        .set_limits(cfg.limits.scaled(T::of(factor)))
+                        .map_err(|e| Error::Input(format!("limit drop refused: {e}")))?;
+                    blocked.set(stop.map(|s| s.to_f64()));
+                    limits_dropped = true;
+                }
+                Fault::Impulse { force } => {
+                    let on = struck && t < fault_time + IMPULSE_DURATION_S;
+                    let external = if on {
+                        tool_force_torque(&*plant.borrow(), &tracker, force)
+                    } else {
+                        SVector::zeros()
+                    };
+                    plant.borrow_mut().external = external;
+                }
+                Fault::StuckEncoder { .. } => board.sensors.stuck_now = struck,
+                _ => {}
+            }
+        }
+        let rec = board.step(&mut tracker, tick);
+        let go_on = observe(&rec, &tracker);
+        board.wait();
+        if !go_on {
+            ticks = tick + 1;
+            break;
+        }
+    }
     let n = log.len().max(1) as f64;
     let max_err = log.iter().map(|r| r.path_error).fold(0.0, f64::max);
     let rms_err = (log.iter().map(|r| r.path_error * r.path_error).sum::<f64>() / n).sqrt();
@@ -363,8 +439,27 @@ fn run_with<T: Real, R: Robot<T, N>, A: Arm<N>, const N: usize>(
         saturated_share: saturated as f64 / n,
         ticks,
         tick_median_ns: tick_ns.get(tick_ns.len() / 2).copied().unwrap_or(0),
+        faults: faults.iter().map(|f| f.to_string()).collect(),
+        stopped,
     };
     Ok(Run { summary, log })
+}
+
+/// Joint torque Jᵀ F of a force `force` (N) on the tool along the path normal at the
+/// tracker's σ (the first row's normal at or before σ).
+fn tool_force_torque<T: Real, R: Robot<T, N>, A: Robot<f64, N>, const N: usize>(
+    plant: &Plant<A, N>,
+    tracker: &Tracker<'_, T, R, N>,
+    force: f64,
+) -> SVector<f64, N> {
+    let table = tracker.table();
+    let sigma = tracker.sigma();
+    let k = (0..table.rows()).take_while(|&k| table.s(k).is_some_and(|s| s <= sigma)).last().unwrap_or(0);
+    let normal = table.row(k).map_or(nalgebra::Vector3::z(), |r| {
+        let n = r.frame.normal;
+        nalgebra::Vector3::new(n.x.to_f64(), n.y.to_f64(), n.z.to_f64())
+    });
+    plant.robot.position_jacobian(&plant.q).transpose() * (normal * force)
 }
 
 struct BoxedActuators<T: Real, const N: usize>(Box<dyn JointActuators<T, N>>);

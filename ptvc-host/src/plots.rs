@@ -11,6 +11,7 @@ use crate::scenario::{RobotKind, Scenario};
 use crate::{Error, Result};
 use plotters::coord::Shift;
 use plotters::prelude::*;
+use ptvc_sim_target::faults::Fault;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
@@ -270,6 +271,58 @@ pub fn markdown_table(summaries: &[RunSummary]) -> String {
         );
     }
     md
+}
+
+/// The fault table: PTVC and PVC without faults and under each of `faults`, one run each;
+/// writes `out/<scenario>/faults.{md,json}`.
+pub fn fault_table(scenario: &Scenario, out: &Path, faults: &[Fault]) -> Result<CompareReport> {
+    let dir = out.join(&scenario.name);
+    std::fs::create_dir_all(&dir).map_err(|e| Error::Io(format!("{}: {e}", dir.display())))?;
+    let cases: Vec<Option<Fault>> = std::iter::once(None).chain(faults.iter().copied().map(Some)).collect();
+    let summaries = with_arm!(scenario, arm => {
+        let prep = experiment::prepare(scenario, arm)?;
+        let mut summaries = Vec::new();
+        for case in &cases {
+            for c in [Controller::Ptvc, Controller::Pvc] {
+                let options = RunOptions { faults: case.iter().copied().collect(), ..RunOptions::default() };
+                summaries.push(experiment::simulate(&prep, c, &options)?.summary);
+            }
+        }
+        summaries
+    });
+    let mut md = String::from(
+        "| scenario | fault | controller | outcome | max dev (mm) | RMS dev (mm) | time (s) | violations |\n\
+         |---|---|---|---|---:|---:|---:|---:|\n",
+    );
+    for s in &summaries {
+        let outcome = match (&s.stopped, s.finished) {
+            (Some(why), _) => why.clone(),
+            (None, true) => "completed at rest".to_string(),
+            (None, false) => "did not finish in the time allowed".to_string(),
+        };
+        let time = if s.finished {
+            s.traversal_time_s
+        } else {
+            s.ticks as f64 / scenario.simulation.control_rate_hz
+        };
+        md += &format!(
+            "| {} | {} | {} | {} | {:.1} | {:.1} | {:.3} | {} |\n",
+            s.scenario,
+            s.faults.first().map_or("none", String::as_str),
+            s.controller.label(),
+            outcome,
+            s.max_path_error_m * 1e3,
+            s.rms_path_error_m * 1e3,
+            time,
+            s.torque_violations,
+        );
+    }
+    write_text(&dir.join("faults.md"), &md)?;
+    write_text(
+        &dir.join("faults.json"),
+        &serde_json::to_string_pretty(&summaries).map_err(|e| Error::Io(e.to_string()))?,
+    )?;
+    Ok(CompareReport { summaries, markdown: md })
 }
 
 fn write_text(path: &Path, text: &str) -> Result<()> {

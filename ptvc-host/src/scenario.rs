@@ -1,6 +1,7 @@
 //! Scenario files (TOML): every parameter of an experiment — the robot, the model errors of
 //! the true robot, torque limits, the path, the planner grid and the controller gains.
 
+use ptvc_sim_target::faults::Fault;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -370,6 +371,19 @@ pub struct SimulationSpec {
     /// Quantise encoders and duty cycles like the firmware's fixed-point I/O.
     #[serde(default)]
     pub quantised_io: bool,
+    /// Plant and sensor faults to inject, as `"NAME[:PARAM]"` strings (see
+    /// [`ptvc_sim_target::faults`]), e.g. `faults = ["limit-drop:0.6", "noise"]`.
+    #[serde(default, deserialize_with = "faults_from_strings", serialize_with = "faults_to_strings")]
+    pub faults: Vec<Fault>,
+}
+
+fn faults_to_strings<S: serde::Serializer>(faults: &[Fault], s: S) -> std::result::Result<S::Ok, S::Error> {
+    s.collect_seq(faults.iter().map(|f| f.to_string()))
+}
+
+fn faults_from_strings<'de, D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Vec<Fault>, D::Error> {
+    let names = Vec::<String>::deserialize(d)?;
+    names.iter().map(|n| n.parse::<Fault>().map_err(serde::de::Error::custom)).collect()
 }
 
 fn d_rate() -> f64 {
@@ -394,6 +408,7 @@ impl Default for SimulationSpec {
             max_time_s: d_max_time(),
             rest_tolerance: d_rest(),
             quantised_io: false,
+            faults: Vec::new(),
         }
     }
 }

@@ -50,24 +50,44 @@ impl<S, A, D: DelayNs> Board<S, A, D> {
         S: JointSensors<T, N>,
         A: JointActuators<T, N>,
     {
-        let dt = T::of(f64::from(self.period_ns) * 1e-9);
         for tick in 0..max_ticks {
-            let measurement = self.sensors.read();
-            let started = Instant::now();
-            let result = tracker.tick(&measurement, dt);
-            let tick_ns = started.elapsed().as_nanos() as u64;
-            let (command, fault) = match result {
-                Ok(c) => (c, None),
-                Err(e) => (e.safe, Some(e.fault)),
-            };
-            self.actuators.apply(&command.torque);
-            let record = TickRecord { tick, measurement, command, fault, tick_ns };
+            let record = self.step(tracker, tick);
             let go_on = observe(&record);
-            self.delay.delay_ns(self.period_ns);
+            self.wait();
             if !go_on {
                 return tick + 1;
             }
         }
         max_ticks
+    }
+
+    /// The first part of one period: read, tick, write. [`Board::wait`] completes it.
+    pub fn step<T, R, const N: usize>(
+        &mut self,
+        tracker: &mut Tracker<'_, T, R, N>,
+        tick: u64,
+    ) -> TickRecord<T, N>
+    where
+        T: Real,
+        R: Robot<T, N>,
+        S: JointSensors<T, N>,
+        A: JointActuators<T, N>,
+    {
+        let dt = T::of(f64::from(self.period_ns) * 1e-9);
+        let measurement = self.sensors.read();
+        let started = Instant::now();
+        let result = tracker.tick(&measurement, dt);
+        let tick_ns = started.elapsed().as_nanos() as u64;
+        let (command, fault) = match result {
+            Ok(c) => (c, None),
+            Err(e) => (e.safe, Some(e.fault)),
+        };
+        self.actuators.apply(&command.torque);
+        TickRecord { tick, measurement, command, fault, tick_ns }
+    }
+
+    /// The rest of the period: wait for the next one (the simulated robot moves meanwhile).
+    pub fn wait(&mut self) {
+        self.delay.delay_ns(self.period_ns);
     }
 }

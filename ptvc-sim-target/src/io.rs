@@ -46,7 +46,8 @@ impl<R, const N: usize> Encoders<R, N> {
     }
 }
 
-fn quantise(x: f64) -> f64 {
+/// x rounded to the 16.16 fixed-point grid (saturating).
+pub(crate) fn quantise(x: f64) -> f64 {
     I16F16::saturating_from_num(x).to_num::<f64>()
 }
 

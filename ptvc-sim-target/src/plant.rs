@@ -24,6 +24,8 @@ pub struct Plant<R, const N: usize> {
     pub command: SVector<f64, N>,
     /// RK4 steps per advance call of one control period.
     pub substeps: usize,
+    /// External joint torque, e.g. Jᵀ F of a force on the tool, held like the command (N m).
+    pub external: SVector<f64, N>,
 }
 
 impl<R: Robot<f64, N>, const N: usize> Plant<R, N> {
@@ -37,6 +39,7 @@ impl<R: Robot<f64, N>, const N: usize> Plant<R, N> {
             time: 0.0,
             command: SVector::zeros(),
             substeps: substeps.max(1),
+            external: SVector::zeros(),
         }
     }
 
@@ -49,7 +52,7 @@ impl<R: Robot<f64, N>, const N: usize> Plant<R, N> {
 
     fn acceleration(&self, q: &SVector<f64, N>, qd: &SVector<f64, N>) -> SVector<f64, N> {
         let d = self.robot.dynamics(q, qd);
-        solve_spd(&d.mass, &(self.applied(qd) - d.bias)).unwrap_or_else(SVector::zeros)
+        solve_spd(&d.mass, &(self.applied(qd) + self.external - d.bias)).unwrap_or_else(SVector::zeros)
     }
 
     /// Advances by `dt` with `substeps` classic RK4 steps (the command held).

@@ -14,7 +14,7 @@ fn scenario(name: &str) -> Scenario {
 /// PTVC, PVC and trajectory tracking on one scenario, in the given scalar.
 fn runs(name: &str, scalar: ScalarKind) -> [RunSummary; 3] {
     let sc = scenario(name);
-    let options = RunOptions { scalar: Some(scalar), table: None };
+    let options = RunOptions { scalar: Some(scalar), ..RunOptions::default() };
     let all = |c| -> RunSummary {
         match sc.robot.kind {
             RobotKind::Planar2 => {
