@@ -2,6 +2,7 @@
 //! fundamental path-convergence equation ṙ = r(R² − r²) (53), the n-transversal error dynamics
 //! δ̇ = −Ṙ − δ(2R² + 3Rδ + δ²) (56) and its linearisation δ̇ = −Ṙ − 2R²δ (57).
 
+use crate::cli::with_arm;
 use crate::plots::{write_figure, Panel, Series};
 use crate::{Error, Result};
 use plotters::style::RGBColor;
@@ -261,4 +262,104 @@ mod tests {
         assert!(late[0] < 1e-6 && late.windows(2).all(|w| w[0] < w[1]), "{late:?}");
         assert!(dir.join("figure3.png").exists() && dir.join("figure4.svg").exists());
     }
+}
+
+/// One row of the deviation-aware planning trade-off.
+#[derive(Clone, Debug, Serialize)]
+pub struct TradeoffRow {
+    /// Scenario.
+    pub scenario: String,
+    /// δmax (m); `None` for the plan without the deviation rule.
+    pub deviation_bound_m: Option<f64>,
+    /// Planned time T (s).
+    pub planned_time_s: f64,
+    /// PTVC traversal time on the board (σ at s_f and at rest) (s).
+    pub traversal_time_s: f64,
+    /// PTVC max and RMS distance to the path (m).
+    pub max_path_error_m: f64,
+    /// RMS distance (m).
+    pub rms_path_error_m: f64,
+    /// The run finished at rest.
+    pub finished: bool,
+}
+
+/// The δmax values of the trade-off study (m).
+pub const TRADEOFF_BOUNDS: [f64; 5] = [0.05, 0.02, 0.01, 0.005, 0.002];
+
+/// Deviation-aware planning on the board: for each scenario, PTVC on the plain plan and on
+/// plans with each δmax of [`TRADEOFF_BOUNDS`] (see [`crate::pipeline::deviation_caps`]);
+/// writes `out/tradeoff.{md,json}` and a plot of max deviation against traversal time.
+pub fn deviation_tradeoff(scenarios: &[crate::scenario::Scenario], out: &Path) -> Result<Vec<TradeoffRow>> {
+    use crate::experiment::{prepare, simulate, Controller, RunOptions};
+    std::fs::create_dir_all(out).map_err(|e| Error::Io(format!("{}: {e}", out.display())))?;
+    let mut rows = Vec::new();
+    for sc in scenarios {
+        for bound in std::iter::once(None).chain(TRADEOFF_BOUNDS.iter().copied().map(Some)) {
+            let mut variant = sc.clone();
+            variant.planner.deviation_bound = bound;
+            let run = with_arm!(variant, arm => {
+                let prep = prepare(&variant, arm)?;
+                simulate(&prep, Controller::Ptvc, &RunOptions::default())?
+            });
+            let s = run.summary;
+            rows.push(TradeoffRow {
+                scenario: sc.name.clone(),
+                deviation_bound_m: bound,
+                planned_time_s: s.planned_time_s,
+                traversal_time_s: s.traversal_time_s,
+                max_path_error_m: s.max_path_error_m,
+                rms_path_error_m: s.rms_path_error_m,
+                finished: s.finished,
+            });
+        }
+    }
+    let mut md = String::from(
+        "| scenario | δmax (mm) | T (s) | traversal (s) | max dev (mm) | RMS dev (mm) |\n|---|---:|---:|---:|---:|---:|\n",
+    );
+    for r in &rows {
+        md += &format!(
+            "| {} | {} | {:.3} | {:.3} | {:.1} | {:.1} |\n",
+            r.scenario,
+            r.deviation_bound_m.map_or("none".to_string(), |d| format!("{:.0}", d * 1e3)),
+            r.planned_time_s,
+            r.traversal_time_s,
+            r.max_path_error_m * 1e3,
+            r.rms_path_error_m * 1e3
+        );
+    }
+    std::fs::write(out.join("tradeoff.md"), &md).map_err(|e| Error::Io(e.to_string()))?;
+    std::fs::write(
+        out.join("tradeoff.json"),
+        serde_json::to_string_pretty(&rows).map_err(|e| Error::Io(e.to_string()))?,
+    )
+    .map_err(|e| Error::Io(e.to_string()))?;
+    // One panel per scenario, max and RMS deviation against T; left to right the plain plan
+    // and δmax = 50 … 2 mm.
+    let panels: Vec<Panel> = scenarios
+        .iter()
+        .map(|sc| {
+            let mine: Vec<&TradeoffRow> = rows.iter().filter(|r| r.scenario == sc.name).collect();
+            let line = |label: &str, color, f: fn(&TradeoffRow) -> f64| Series {
+                label: label.into(),
+                color,
+                points: mine.iter().map(|r| (r.planned_time_s, f(r) * 1e3)).collect(),
+                dashed: false,
+            };
+            Panel {
+                title: format!(
+                    "{}: PTVC on the board, plans without and with δmax = 50, 20, 10, 5, 2 mm",
+                    sc.name
+                ),
+                x_label: "planned time T (s)".into(),
+                y_label: "deviation (mm)".into(),
+                series: vec![
+                    line("max deviation", COLORS[0], |r| r.max_path_error_m),
+                    line("RMS deviation", COLORS[1], |r| r.rms_path_error_m),
+                ],
+                equal_axes: false,
+            }
+        })
+        .collect();
+    write_figure(&out.join("tradeoff"), &panels, 900, 360)?;
+    Ok(rows)
 }

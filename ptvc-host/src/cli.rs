@@ -121,6 +121,10 @@ enum Command {
         /// Output folder.
         #[arg(long, default_value = "out/analysis")]
         out: PathBuf,
+        /// Scenarios for `deviation` (repeatable; default scenarios/s2-arcs-line.toml and
+        /// scenarios/s3-3d-arcs.toml).
+        #[arg(long)]
+        scenario: Vec<PathBuf>,
         /// Print JSON.
         #[arg(long)]
         json: bool,
@@ -141,6 +145,9 @@ enum Command {
 pub enum Analysis {
     /// The n-transversal convergence of Section 6: Figures 3 and 4, (56), (57).
     Transversal,
+    /// Deviation-aware planning (Section 6.4): PTVC's max deviation and time against δmax
+    /// on the board, for `--scenario` (default s2 and s3).
+    Deviation,
 }
 
 /// Scalar choice on the command line.
@@ -254,7 +261,23 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::Demo { out, json } => crate::plots::demo(&out, json),
-        Command::Analyze { what: Analysis::Transversal, out, json } => {
+        Command::Analyze { what: Analysis::Deviation, out, json, scenario } => {
+            let paths = if scenario.is_empty() {
+                vec![PathBuf::from("scenarios/s2-arcs-line.toml"), PathBuf::from("scenarios/s3-3d-arcs.toml")]
+            } else {
+                scenario
+            };
+            let scenarios = paths.iter().map(|p| Scenario::load(p)).collect::<Result<Vec<_>>>()?;
+            let rows = crate::analysis::deviation_tradeoff(&scenarios, &out)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&rows).map_err(|e| Error::Io(e.to_string()))?);
+            } else {
+                print!("{}", std::fs::read_to_string(out.join("tradeoff.md")).unwrap_or_default());
+                println!("table and plot written to {}", out.display());
+            }
+            Ok(())
+        }
+        Command::Analyze { what: Analysis::Transversal, out, json, .. } => {
             let r = crate::analysis::transversal(&out)?;
             if json {
                 println!("{}", serde_json::to_string_pretty(&r).map_err(|e| Error::Io(e.to_string()))?);

@@ -36,7 +36,64 @@ pub struct Planned<A, const N: usize> {
 pub fn grid_point<A: Arm<N>, const N: usize>(arm: &A, p: &JointSample<N>) -> GridPoint<N> {
     let m = arm.mass_matrix(&p.q);
     let c = m * p.ddf + arm.coriolis_matrix(&p.q, &p.df) * p.df;
-    GridPoint { s: p.s, m: m * p.df, c, g: arm.gravity(&p.q), df: p.df, ddf: p.ddf }
+    GridPoint { s: p.s, m: m * p.df, c, g: arm.gravity(&p.q), df: p.df, ddf: p.ddf, b_max: f64::INFINITY }
+}
+
+/// Deviation-aware planning (Section 6.4; the bounds are this project's, not the paper's):
+/// per grid point, the largest b = ṡ² that keeps the predicted transversal deviation below
+/// δmax.
+///
+/// - Where the radius of curvature R = 1/κ varies, (57) with Ṙ = R′ṡ and the transversal
+///   gain K⊥ gives the quasi-steady deviation δ ≈ |R′| ṡ / (2 K⊥ R²), so
+///   b ≤ (2 K⊥ R² δmax / |R′|)² (linear in b). R′ comes from central differences inside a
+///   segment. Lines (κ below the controller's κ_low) and arcs (R′ = 0) are not limited.
+/// - At a junction the center of curvature jumps together with R, and (57)'s fixed-center
+///   picture does not apply. What deviates there is the step of the reference acceleration,
+///   Δ(κn) ṡ², which a model wrong by a fraction ε turns into a torque error; the PD loop of
+///   (36) with K_p = ω0² holds such a step error at about ε |Δ(κn)| ṡ² / ω0². So
+///   b ≤ δmax ω0² / (ε |Δ(κn)|) at the junction's grid point.
+pub fn deviation_caps<A: Arm<N>, const N: usize>(
+    scenario: &Scenario,
+    path: &JointPath<A, N>,
+    samples: &[JointSample<N>],
+) -> Result<Vec<f64>> {
+    let mut caps = vec![f64::INFINITY; samples.len()];
+    let Some(delta) = scenario.planner.deviation_bound else { return Ok(caps) };
+    if !(delta.is_finite() && delta > 0.0) {
+        return Err(Error::Input(format!(
+            "planner.deviation_bound = {delta}: must be a positive length (m)"
+        )));
+    }
+    let eps = scenario.planner.deviation_model_error;
+    if !(eps.is_finite() && eps > 0.0) {
+        return Err(Error::Input(format!("planner.deviation_model_error = {eps}: must be positive")));
+    }
+    let c = &scenario.controller;
+    let junctions = path.junctions();
+    let across_junction = |a: f64, b: f64| junctions.iter().any(|&j| j > a + 1e-12 && j < b - 1e-12);
+    for k in 1..samples.len().saturating_sub(1) {
+        let (prev, here, next) = (&samples[k - 1], &samples[k], &samples[k + 1]);
+        let kappa = [prev, here, next].map(|p| p.point.frame.curvature);
+        if kappa.iter().any(|&x| x < c.kappa_low) || across_junction(prev.s, next.s) {
+            continue;
+        }
+        let radius = kappa.map(|x| 1.0 / x);
+        let dr = (radius[2] - radius[0]) / (next.s - prev.s);
+        if dr.abs() > 1e-9 {
+            caps[k] = (2.0 * c.k_perp * radius[1] * radius[1] * delta / dr.abs()).powi(2);
+        }
+    }
+    for &j in junctions {
+        let Some(k) = samples.iter().position(|p| (p.s - j).abs() < 1e-9) else { continue };
+        let h = 1e-7;
+        let before = path.sample(j - h, Some(&samples[k].q))?;
+        let after = path.sample(j + h, Some(&samples[k].q))?;
+        let step = (after.point.d2 - before.point.d2).norm();
+        if step > 1e-9 {
+            caps[k] = caps[k].min(delta * c.omega0 * c.omega0 / (eps * step));
+        }
+    }
+    Ok(caps)
 }
 
 fn vector<const N: usize>(v: &[f64]) -> SVector<f64, N> {
@@ -66,7 +123,9 @@ pub fn plan<A: Arm<N>, const N: usize>(
     let mut refinements = 0;
     loop {
         let samples = path.sample_grid(&grid)?;
-        let points: Vec<GridPoint<N>> = samples.iter().map(|p| grid_point(&arm, p)).collect();
+        let caps = deviation_caps(scenario, &path, &samples)?;
+        let points: Vec<GridPoint<N>> =
+            samples.iter().zip(&caps).map(|(p, &b_max)| GridPoint { b_max, ..grid_point(&arm, p) }).collect();
         let plan = planner::solve(&points, &limits)?;
         let (ratio, worst) = plan.dense_torque_ratio(DENSE_POINTS, &limits, |s, k| {
             let near = samples[k].q;

@@ -33,6 +33,8 @@ pub struct GridPoint<const N: usize> {
     pub df: SVector<f64, N>,
     /// f″.
     pub ddf: SVector<f64, N>,
+    /// Upper bound on b = ṡ² here (m²/s²), from deviation-aware planning; ∞ for none.
+    pub b_max: f64,
 }
 
 /// Limits of the program.
@@ -171,6 +173,13 @@ pub fn solve<const N: usize>(points: &[GridPoint<N>], limits: &PlanLimits<N>) ->
                     t.row += 1;
                 }
             }
+        }
+    }
+    for (k, p) in points.iter().enumerate() {
+        if let (Some(b), true) = (bi(k), p.b_max.is_finite()) {
+            t.put(t.row, Some(b), 1.0);
+            t.rhs.push(p.b_max.max(0.0));
+            t.row += 1;
         }
     }
     let n_linear = t.row;

@@ -225,6 +225,16 @@ pub struct PlannerSpec {
     pub joint_velocity_limit: Option<Vec<f64>>,
     /// Optional joint acceleration limits (rad/s²).
     pub joint_acceleration_limit: Option<Vec<f64>>,
+    /// Deviation-aware planning (Section 6.4, beyond the paper's text): a bound δmax (m) on
+    /// the transversal deviation the speed may cause; see [`crate::pipeline::deviation_caps`].
+    pub deviation_bound: Option<f64>,
+    /// The model error fraction ε assumed by the junction rule of deviation-aware planning.
+    #[serde(default = "d_model_error")]
+    pub deviation_model_error: f64,
+}
+
+fn d_model_error() -> f64 {
+    0.25
 }
 
 fn default_grid() -> usize {
@@ -233,7 +243,13 @@ fn default_grid() -> usize {
 
 impl Default for PlannerSpec {
     fn default() -> Self {
-        PlannerSpec { grid: default_grid(), joint_velocity_limit: None, joint_acceleration_limit: None }
+        PlannerSpec {
+            grid: default_grid(),
+            joint_velocity_limit: None,
+            joint_acceleration_limit: None,
+            deviation_bound: None,
+            deviation_model_error: d_model_error(),
+        }
     }
 }
 

@@ -266,3 +266,54 @@ fn line_corners_can_be_rounded_by_a_blend() {
     let e = CartesianPath::from_spec(&square(Some(0.6))).unwrap_err().to_string();
     assert!(e.contains("needs 0.6000 m of both lines"), "{e}");
 }
+
+#[test]
+fn deviation_aware_planning_caps_the_junctions_and_costs_time() {
+    let mut sc = scenario("s2-arcs-line");
+    let arm = planar2(&sc.robot).unwrap();
+    let path = ptvc_host::joint_path::JointPath::from_scenario(&sc, arm).unwrap();
+    let grid = ptvc_host::joint_path::grid_with_junctions(path.length(), 200, path.junctions());
+    let samples = path.sample_grid(&grid).unwrap();
+    let none = pipeline::deviation_caps(&sc, &path, &samples).unwrap();
+    assert!(none.iter().all(|c| c.is_infinite()), "no bound, no caps");
+    sc.planner.deviation_bound = Some(0.01);
+    let caps = pipeline::deviation_caps(&sc, &path, &samples).unwrap();
+    // Arcs and lines: R′ = 0 inside every segment, so only the two junctions are capped.
+    let capped: Vec<usize> = (0..caps.len()).filter(|&k| caps[k].is_finite()).collect();
+    assert_eq!(capped.len(), 2, "capped points {capped:?}");
+    for &k in &capped {
+        assert!(path.junctions().iter().any(|&j| (samples[k].s - j).abs() < 1e-9));
+        // Arc (κ = 1/0.8) to line: |Δ(κn)| = 1.25 1/m, b ≤ δ ω0² / (ε |Δ|).
+        let expected = 0.01 * 64.0 / (0.25 * 1.25);
+        assert!((caps[k] - expected).abs() < 1e-3 * expected, "cap {} against {expected}", caps[k]);
+    }
+    // The caps hold in the plan, and the tighter the bound, the longer the plan.
+    let mut last = pipeline::plan(
+        &{
+            sc.planner.deviation_bound = None;
+            sc.clone()
+        },
+        arm,
+        Some(200),
+    )
+    .unwrap()
+    .plan
+    .time;
+    for bound in [0.05, 0.01, 0.002] {
+        sc.planner.deviation_bound = Some(bound);
+        let planned = pipeline::plan(&sc, arm, Some(200)).unwrap();
+        let caps = pipeline::deviation_caps(&sc, &planned.path, &planned.samples).unwrap();
+        for (k, b) in planned.plan.b.iter().enumerate() {
+            assert!(
+                *b <= caps[k] * (1.0 + 1e-6) + 1e-9,
+                "b = {b} over its cap {} at s = {}",
+                caps[k],
+                planned.plan.s[k]
+            );
+        }
+        assert!(planned.plan.time > last, "δmax {bound}: T {} not above {last}", planned.plan.time);
+        last = planned.plan.time;
+    }
+    sc.planner.deviation_bound = Some(-1.0);
+    assert!(pipeline::deviation_caps(&sc, &path, &samples).is_err(), "a negative bound is refused");
+}

@@ -26,6 +26,7 @@ fn one_joint_against_constant_inertia_takes_two_root_l_m_over_tau() {
             g: SVector::zeros(),
             df: SVector::repeat(1.0),
             ddf: SVector::zeros(),
+            b_max: f64::INFINITY,
         })
         .collect();
     let limits = PlanLimits {
