@@ -317,3 +317,25 @@ fn deviation_aware_planning_caps_the_junctions_and_costs_time() {
     sc.planner.deviation_bound = Some(-1.0);
     assert!(pipeline::deviation_caps(&sc, &path, &samples).is_err(), "a negative bound is refused");
 }
+
+#[test]
+fn a_path_near_the_stretched_singularity_plans_and_one_through_it_is_refused_with_its_s() {
+    // The planar arm (2 m + 2 m) along a vertical line at x = 3.98 m: at its middle the elbow
+    // is at 0.14 rad from stretched, where |J⁻¹| is large but finite.
+    let mut sc = scenario("s1-circle");
+    let line = |x: f64| PathSpec {
+        start: Some([x, -0.3, 0.0]),
+        start_tangent: None,
+        segments: vec![SegmentSpec::Line { from: None, to: Some([x, 0.3, 0.0]), length: None }],
+        ..Default::default()
+    };
+    sc.path = line(3.98);
+    let planned = pipeline::plan(&sc, planar2(&sc.robot).unwrap(), Some(200)).unwrap();
+    assert!(planned.plan.time.is_finite() && planned.plan.time > 0.0);
+    let q2_min = planned.samples.iter().map(|p| p.q[1].abs()).fold(f64::INFINITY, f64::min);
+    assert!(q2_min < 0.15, "the path passes near the singularity: min |q2| = {q2_min}");
+    // Touching the workspace boundary at s = 0.3 m: the elbow is stretched there.
+    sc.path = line(4.0);
+    let e = pipeline::plan(&sc, planar2(&sc.robot).unwrap(), Some(200)).unwrap_err().to_string();
+    assert!(e.contains("s = "), "the error names where: {e}");
+}
