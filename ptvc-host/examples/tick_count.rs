@@ -56,6 +56,25 @@ enum Case {
     All,
 }
 
+/// The board the runs use: the true robot at the table's start, ideal I/O, 1 kHz.
+type SimBoard<A, const N: usize> = Board<Encoders<A, N>, IdealTorque<A, N>, SimDelay<A, N>>;
+
+fn board<T: Real, A: Arm<N>, const N: usize>(
+    sc: &Scenario,
+    arm: &A,
+    table: &Table<'_, T, N>,
+) -> SimBoard<A, N> {
+    let start = table.row(0).map(|r| SVector::<f64, N>::from_fn(|i, _| r.f[i].to_f64())).unwrap();
+    let limits = ptvc_core::limits::TorqueLimits::symmetric(40.0);
+    let plant = Rc::new(RefCell::new(Plant::new(true_robot(sc, arm), limits, start, 10)));
+    Board {
+        sensors: Encoders::new(plant.clone(), false),
+        actuators: IdealTorque::new(plant.clone()),
+        delay: SimDelay::new(plant),
+        period_ns: 1_000_000,
+    }
+}
+
 /// One counted tick (never inlined, so callgrind counts only these calls).
 #[inline(never)]
 fn counted_tick<T: Real, R: Robot<T, N>, const N: usize>(
@@ -85,15 +104,7 @@ fn worst<T: Real, R: Robot<T, N> + Clone, A: Arm<N>, const N: usize>(
     // Likewise the following-error check (the singular case moves q far from the path).
     cfg.max_following_error = Some(T::of(1e9));
     let mut tracker = Tracker::new(model, table, cfg).unwrap();
-    let start = table.row(0).map(|r| SVector::<f64, N>::from_fn(|i, _| r.f[i].to_f64())).unwrap();
-    let limits = ptvc_core::limits::TorqueLimits::symmetric(40.0);
-    let plant = Rc::new(RefCell::new(Plant::new(true_robot(sc, &arm), limits, start, 10)));
-    let mut board = Board {
-        sensors: Encoders::new(plant.clone(), false),
-        actuators: IdealTorque::new(plant.clone()),
-        delay: SimDelay::new(plant.clone()),
-        period_ns: 1_000_000,
-    };
+    let mut board = board(sc, &arm, &table);
     let half = table.path_length() * T::of(0.4);
     let mut last = None;
     board.run(&mut tracker, 20_000, |r| {
@@ -157,15 +168,7 @@ fn run<T: Real, R: Robot<T, N> + Clone, A: Arm<N>, const N: usize>(
     let floor_model = model.clone();
     let table = Table::<T, N>::from_bytes(bytes).unwrap();
     let mut tracker = Tracker::new(model, table, tracker_config::<T, N>(sc, c)).unwrap();
-    let start = table.row(0).map(|r| SVector::<f64, N>::from_fn(|i, _| r.f[i].to_f64())).unwrap();
-    let limits = ptvc_core::limits::TorqueLimits::symmetric(40.0);
-    let plant = Rc::new(RefCell::new(Plant::new(true_robot(sc, &arm), limits, start, 10)));
-    let mut board = Board {
-        sensors: Encoders::new(plant.clone(), false),
-        actuators: IdealTorque::new(plant.clone()),
-        delay: SimDelay::new(plant.clone()),
-        period_ns: 1_000_000,
-    };
+    let mut board = board(sc, &arm, &table);
     board.run(&mut tracker, 20_000, |r| {
         if floor {
             std::hint::black_box(floor_law(&floor_model, std::hint::black_box(&r.measurement)));

@@ -327,12 +327,7 @@ pub fn deviation_tradeoff(scenarios: &[crate::scenario::Scenario], out: &Path) -
             r.rms_path_error_m * 1e3
         );
     }
-    std::fs::write(out.join("tradeoff.md"), &md).map_err(|e| Error::Io(e.to_string()))?;
-    std::fs::write(
-        out.join("tradeoff.json"),
-        serde_json::to_string_pretty(&rows).map_err(|e| Error::Io(e.to_string()))?,
-    )
-    .map_err(|e| Error::Io(e.to_string()))?;
+    crate::plots::write_report(out, "tradeoff", &md, &rows)?;
     // One panel per scenario, max and RMS deviation against T; left to right the plain plan
     // and δmax = 50 … 2 mm.
     let panels: Vec<Panel> = scenarios

@@ -230,10 +230,22 @@ fn run(cli: Cli) -> Result<()> {
                 faults,
             ),
         ),
-        Command::Compare { scenario, out, json, faults: Some(list) } => {
-            let faults = parse_fault_list(&list)?;
+        Command::Compare { scenario, out, json, faults } => {
             let sc = Scenario::load(&scenario)?;
-            let report = in_file(&scenario, crate::plots::fault_table(&sc, &out, &faults))?;
+            let (report, written) = match faults {
+                Some(list) => {
+                    let faults = parse_fault_list(&list)?;
+                    let report = in_file(&scenario, crate::plots::fault_table(&sc, &out, &faults))?;
+                    (
+                        report,
+                        format!("fault table written to {}", out.join(&sc.name).join("faults.md").display()),
+                    )
+                }
+                None => {
+                    let report = in_file(&scenario, crate::plots::compare(&sc, &out, None))?;
+                    (report, format!("plots and summary written to {}", out.display()))
+                }
+            };
             if json {
                 println!(
                     "{}",
@@ -241,22 +253,7 @@ fn run(cli: Cli) -> Result<()> {
                 );
             } else {
                 print!("{}", report.markdown);
-                println!("fault table written to {}", out.join(&sc.name).join("faults.md").display());
-            }
-            Ok(())
-        }
-        Command::Compare { scenario, out, json, faults: None } => {
-            let sc = Scenario::load(&scenario)?;
-            let report = in_file(&scenario, crate::plots::compare(&sc, &out, None))?;
-
-            if json {
-                println!(
-                    "{}",
-                    serde_json::to_string_pretty(&report.summaries).map_err(|e| Error::Io(e.to_string()))?
-                );
-            } else {
-                print!("{}", report.markdown);
-                println!("plots and summary written to {}", out.display());
+                println!("{written}");
             }
             Ok(())
         }

@@ -317,16 +317,24 @@ pub fn fault_table(scenario: &Scenario, out: &Path, faults: &[Fault]) -> Result<
             s.torque_violations,
         );
     }
-    write_text(&dir.join("faults.md"), &md)?;
-    write_text(
-        &dir.join("faults.json"),
-        &serde_json::to_string_pretty(&summaries).map_err(|e| Error::Io(e.to_string()))?,
-    )?;
+    write_report(&dir, "faults", &md, &summaries)?;
     Ok(CompareReport { summaries, markdown: md })
 }
 
 fn write_text(path: &Path, text: &str) -> Result<()> {
     std::fs::write(path, text).map_err(|e| Error::Io(format!("{}: {e}", path.display())))
+}
+
+/// Writes a result twice: `dir/stem.md` (the Markdown table) and `dir/stem.json` (the data).
+pub(crate) fn write_report(
+    dir: &Path,
+    stem: &str,
+    markdown: &str,
+    data: &impl serde::Serialize,
+) -> Result<()> {
+    write_text(&dir.join(format!("{stem}.md")), markdown)?;
+    let json = serde_json::to_string_pretty(data).map_err(|e| Error::Io(e.to_string()))?;
+    write_text(&dir.join(format!("{stem}.json")), &json)
 }
 
 /// Runs all controllers on a scenario; writes `summary.json`, `summary.md` and the plots to
@@ -370,11 +378,7 @@ pub fn compare(
 
     let summaries: Vec<RunSummary> = runs.iter().map(|r| r.summary.clone()).collect();
     let markdown = markdown_table(&summaries);
-    write_text(&dir.join("summary.md"), &markdown)?;
-    write_text(
-        &dir.join("summary.json"),
-        &serde_json::to_string_pretty(&summaries).map_err(|e| Error::Io(e.to_string()))?,
-    )?;
+    write_report(&dir, "summary", &markdown, &summaries)?;
     Ok(CompareReport { summaries, markdown })
 }
 
@@ -556,11 +560,7 @@ pub fn demo(out: &Path, json: bool) -> Result<()> {
     }
     bar.finish_and_clear();
     let markdown = markdown_table(&all);
-    write_text(&out.join("summary.md"), &markdown)?;
-    write_text(
-        &out.join("summary.json"),
-        &serde_json::to_string_pretty(&all).map_err(|e| Error::Io(e.to_string()))?,
-    )?;
+    write_report(out, "summary", &markdown, &all)?;
     if json {
         println!("{}", serde_json::to_string_pretty(&all).map_err(|e| Error::Io(e.to_string()))?);
     } else {
