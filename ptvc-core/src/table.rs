@@ -1,25 +1,49 @@
 //! The trajectory table: the bytes the host writes and the firmware keeps in flash.
 //!
-//! # Format (version 1, all little-endian)
+//! # Format (version 2, all little-endian)
 //!
-//! A 32-byte header followed by `rows` fixed-size rows.
+//! A 36-byte header followed by `rows` fixed-size rows, each sealed by its own CRC.
 //!
 //! | offset | size | field |
 //! |---|---|---|
 //! | 0 | 4 | magic `b"PTVC"` |
-//! | 4 | 2 | format version, `1` |
+//! | 4 | 2 | format version, `2` |
 //! | 6 | 1 | scalar type: bytes per scalar, `4` (f32) or `8` (f64) |
 //! | 7 | 1 | joint count N |
 //! | 8 | 4 | row count (≥ 2) |
-//! | 12 | 4 | bytes per row = (16 + 3N) × scalar size |
+//! | 12 | 4 | row stride in bytes = (16 + 3N) × scalar size + 4 |
 //! | 16 | 4 | fingerprint of the robot model the table was planned for |
-//! | 20 | 4 | CRC-32 (ISO-HDLC) of bytes 0..20 followed by 24..end |
+//! | 20 | 4 | reserved, 0 |
 //! | 24 | 8 | path length s_f (f64) = s of the last row |
+//! | 32 | 4 | CRC-32C of bytes 0..32 |
 //!
-//! Each row, in scalars: s, b = ṡ², a = s̈ on [s_k, s_k+1] (0 in the last row), f (N),
-//! f′ (N), f″ (N), p (3), π (3), n (3), b̂ (3), κ. The frame (π, n, b̂, κ) of row k describes
-//! the curve on [s_k, s_k+1): at a junction of two path segments the row stores the frame of
-//! the segment that starts there.
+//! Row k is its payload — the scalars s, b = ṡ², a = s̈ on [s_k, s_k+1] (0 in the last row),
+//! f (N), f′ (N), f″ (N), p (3), π (3), n (3), b̂ (3), κ — followed by the CRC-32C of the row
+//! index k (u32, little-endian) followed by the payload. The frame (π, n, b̂, κ) of row k
+//! describes the curve on [s_k, s_k+1): at a junction of two path segments the row stores the
+//! frame of the segment that starts there.
+//!
+//! # What the CRCs guarantee
+//!
+//! CRC-32C (Castagnoli, polynomial 0x1EDC6F41) has Hamming distance 6 for data words up to
+//! 5 243 bits (Koopman, *32-bit cyclic redundancy codes for Internet applications*, DSN 2002),
+//! and its generator has the factor (x + 1) (0x1EDC6F41 plus the x³² term has 18 terms, an
+//! even number), so every odd number of flipped bits is detected at any length. A row's data
+//! word is its 4 index bytes plus a payload of at most [`MAX_ROW_PAYLOAD`] = 651 bytes:
+//! 8 × (4 + 651) = 5 240 ≤ 5 243 bits. Every table the writer produces obeys this bound (the
+//! largest row, N = 7 in f64, is 296 bytes). Hence:
+//!
+//! - any pattern of at most 5 flipped bits *within one row* (payload and CRC) or within the
+//!   header is detected, so every table with 1–5 flipped bits anywhere is refused, and more
+//!   generally every table in which no row and not the header has more than 5 flips;
+//! - every burst of at most 32 bits within a row is detected (degree-32 generator);
+//! - a row moved to another position fails its CRC, since the index is part of the CRC input
+//!   (a collision has probability 2⁻³²).
+//!
+//! The weight-2 and weight-4 part of the distance-6 claim is checked exhaustively (all pairs
+//! of single-bit syndromes) for the row sizes of both paper robots and for the largest allowed
+//! row in this module's tests; odd weights follow from the (x + 1) factor, also tested. Version 1 tables (one CRC-32 over the whole table, which only
+//! guaranteed 2 flipped bits at that length) are refused with [`TableError::UnsupportedVersion`].
 //!
 //! [`Table::from_bytes`] validates everything once; afterwards [`Table::row`] decodes rows
 //! in place with bounds-checked, non-panicking access.
@@ -35,20 +59,32 @@ use nalgebra::Vector3;
 /// The table's magic bytes.
 pub const MAGIC: [u8; 4] = *b"PTVC";
 /// The format version this crate reads and writes.
-pub const VERSION: u16 = 1;
-/// Size of the header in bytes.
-pub const HEADER_BYTES: usize = 32;
+pub const VERSION: u16 = 2;
+/// Size of the header in bytes (its CRC included).
+pub const HEADER_BYTES: usize = 36;
+/// Bytes of the CRC that seals each row.
+pub const ROW_CRC_BYTES: usize = 4;
+/// Largest row payload (bytes) for which the row CRC keeps Hamming distance 6 (see the
+/// module documentation).
+pub const MAX_ROW_PAYLOAD: usize = 651;
 
-const CRC32: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC);
+/// The CRC of the header and of every row: CRC-32C (iSCSI, Castagnoli).
+pub const CRC32C: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISCSI);
 
 /// Number of scalars in one row for N joints.
 pub const fn row_scalars(joints: usize) -> usize {
     16 + 3 * joints
 }
 
-/// Bytes of one row for N joints and a scalar of `scalar_bytes` bytes.
-pub const fn row_bytes(joints: usize, scalar_bytes: usize) -> usize {
+/// Bytes of one row's payload (its scalars, without the CRC) for N joints and a scalar of
+/// `scalar_bytes` bytes.
+pub const fn row_payload_bytes(joints: usize, scalar_bytes: usize) -> usize {
     row_scalars(joints) * scalar_bytes
+}
+
+/// Bytes of one row as stored: payload and CRC.
+pub const fn row_bytes(joints: usize, scalar_bytes: usize) -> usize {
+    row_payload_bytes(joints, scalar_bytes) + ROW_CRC_BYTES
 }
 
 /// Total bytes of a table with `rows` rows.
@@ -115,6 +151,7 @@ pub enum Field {
 /// Why a table was refused.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[non_exhaustive]
 pub enum TableError {
     /// Fewer bytes than a header.
     TooShort {
@@ -127,6 +164,13 @@ pub enum TableError {
     UnsupportedVersion {
         /// Version found.
         found: u16,
+    },
+    /// The header's CRC does not match the header.
+    HeaderCrcMismatch {
+        /// CRC stored in the header.
+        stored: u32,
+        /// CRC of the header bytes.
+        computed: u32,
     },
     /// The table's scalar type is not the tracker's.
     ScalarMismatch {
@@ -154,6 +198,8 @@ pub enum TableError {
         /// Found bytes per row.
         found: u32,
     },
+    /// The reserved header field is not 0.
+    ReservedNotZero,
     /// The byte length disagrees with the header.
     LengthMismatch {
         /// Length implied by the header.
@@ -161,12 +207,10 @@ pub enum TableError {
         /// Bytes given.
         found: usize,
     },
-    /// The CRC-32 does not match the contents.
-    CrcMismatch {
-        /// CRC stored in the header.
-        stored: u32,
-        /// CRC of the bytes.
-        computed: u32,
+    /// A row's CRC does not match its contents (a corrupted or moved row).
+    RowCrcMismatch {
+        /// Row index.
+        row: u32,
     },
     /// A NaN or infinite value.
     NonFinite {
@@ -244,7 +288,10 @@ impl fmt::Display for TableError {
             TooShort { len } => write!(f, "table too short: {len} bytes, header needs {HEADER_BYTES}"),
             BadMagic => write!(f, "not a PTVC table (bad magic)"),
             UnsupportedVersion { found } => {
-                write!(f, "unsupported table version {found}, expected {VERSION}")
+                write!(f, "unsupported table version {found}, this build reads version {VERSION} (plan the table again)")
+            }
+            HeaderCrcMismatch { stored, computed } => {
+                write!(f, "header CRC mismatch: stored {stored:#010x}, computed {computed:#010x}")
             }
             ScalarMismatch { expected, found } => {
                 write!(f, "table scalar is {found}-byte, this build reads {expected}-byte")
@@ -256,12 +303,11 @@ impl fmt::Display for TableError {
             RowSizeMismatch { expected, found } => {
                 write!(f, "row size field is {found} bytes, expected {expected}")
             }
+            ReservedNotZero => write!(f, "the reserved header field is not 0"),
             LengthMismatch { expected, found } => {
                 write!(f, "table is {found} bytes, header implies {expected}")
             }
-            CrcMismatch { stored, computed } => {
-                write!(f, "CRC mismatch: stored {stored:#010x}, computed {computed:#010x}")
-            }
+            RowCrcMismatch { row } => write!(f, "row {row}: CRC mismatch (corrupted or moved row)"),
             NonFinite { row, field } => write!(f, "row {row}: {field} is not finite"),
             StartNotZero => write!(f, "row 0: s must be 0"),
             NotIncreasing { row } => write!(f, "row {row}: s does not strictly increase"),
@@ -282,9 +328,12 @@ impl fmt::Display for TableError {
     }
 }
 
+impl core::error::Error for TableError {}
+
 /// A writer failure.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[non_exhaustive]
 pub enum WriteError {
     /// The output buffer is smaller than [`table_bytes`].
     BufferTooSmall {
@@ -293,7 +342,8 @@ pub enum WriteError {
         /// Bytes given.
         given: usize,
     },
-    /// More rows or joints than the header can hold.
+    /// More rows or joints than the header can hold, or a row longer than
+    /// [`MAX_ROW_PAYLOAD`].
     TooLarge,
 }
 
@@ -303,10 +353,12 @@ impl fmt::Display for WriteError {
             WriteError::BufferTooSmall { needed, given } => {
                 write!(f, "table needs {needed} bytes, buffer has {given}")
             }
-            WriteError::TooLarge => write!(f, "too many rows or joints for the table header"),
+            WriteError::TooLarge => write!(f, "too many rows or joints for the table format"),
         }
     }
 }
+
+impl core::error::Error for WriteError {}
 
 fn le_u16(b: &[u8], at: usize) -> Option<u16> {
     Some(u16::from_le_bytes(b.get(at..at + 2)?.try_into().ok()?))
@@ -318,27 +370,86 @@ fn le_f64(b: &[u8], at: usize) -> Option<f64> {
     Some(f64::from_le_bytes(b.get(at..at + 8)?.try_into().ok()?))
 }
 
-/// CRC-32 of a table: everything but the CRC field itself.
-fn table_crc(bytes: &[u8]) -> u32 {
-    let mut digest = CRC32.digest();
-    digest.update(bytes.get(..20).unwrap_or(&[]));
-    digest.update(bytes.get(24..).unwrap_or(&[]));
+/// CRC-32C of row `index`: the index (u32 LE) followed by the payload.
+pub fn row_crc(index: u32, payload: &[u8]) -> u32 {
+    let mut digest = CRC32C.digest();
+    digest.update(&index.to_le_bytes());
+    digest.update(payload);
     digest.finalize()
 }
 
-/// Recomputes and stores the CRC of a table edited in place (for tools and tests). Does
-/// nothing on a buffer shorter than the header.
+/// The header of a table, checked on its own (magic, version, header CRC) but not against a
+/// scalar type or joint count: what a tool needs to decide how to read the rest.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Header {
+    /// Bytes per scalar: 4 (f32) or 8 (f64) in tables this crate writes.
+    pub scalar_bytes: u8,
+    /// Joint count N.
+    pub joints: u8,
+    /// Row count.
+    pub rows: u32,
+    /// Row stride in bytes (payload and CRC).
+    pub row_stride: u32,
+    /// Fingerprint of the robot model the table was planned for.
+    pub fingerprint: u32,
+    /// Path length s_f (m).
+    pub path_length: f64,
+}
+
+impl Header {
+    /// Reads and checks the header: length, magic, version and its CRC. No panic.
+    pub fn parse(bytes: &[u8]) -> Result<Header, TableError> {
+        let short = TableError::TooShort { len: bytes.len() };
+        let head = bytes.get(..HEADER_BYTES).ok_or(short)?;
+        if head.get(0..4) != Some(&MAGIC[..]) {
+            return Err(TableError::BadMagic);
+        }
+        let version = le_u16(head, 4).ok_or(short)?;
+        if version != VERSION {
+            return Err(TableError::UnsupportedVersion { found: version });
+        }
+        let stored = le_u32(head, 32).ok_or(short)?;
+        let computed = CRC32C.checksum(head.get(..32).ok_or(short)?);
+        if stored != computed {
+            return Err(TableError::HeaderCrcMismatch { stored, computed });
+        }
+        if le_u32(head, 20) != Some(0) {
+            return Err(TableError::ReservedNotZero);
+        }
+        Ok(Header {
+            scalar_bytes: *head.get(6).ok_or(short)?,
+            joints: *head.get(7).ok_or(short)?,
+            rows: le_u32(head, 8).ok_or(short)?,
+            row_stride: le_u32(head, 12).ok_or(short)?,
+            fingerprint: le_u32(head, 16).ok_or(short)?,
+            path_length: le_f64(head, 24).ok_or(short)?,
+        })
+    }
+}
+
+/// Recomputes and stores every CRC of a table edited in place (for tools and tests): the
+/// header's and, with the stride the header gives, every whole row's. Does nothing on a
+/// buffer shorter than the header.
 pub fn reseal(bytes: &mut [u8]) {
-    let crc = table_crc(bytes);
-    if let Some(field) = bytes.get_mut(20..24) {
-        field.copy_from_slice(&crc.to_le_bytes());
+    let Some(head) = bytes.get_mut(..HEADER_BYTES) else { return };
+    let crc = CRC32C.checksum(&head[..32]);
+    head[32..36].copy_from_slice(&crc.to_le_bytes());
+    let stride = le_u32(bytes, 12).map_or(0, |s| s as usize);
+    if stride <= ROW_CRC_BYTES {
+        return;
+    }
+    let body = &mut bytes[HEADER_BYTES..];
+    for (k, row) in body.chunks_exact_mut(stride).enumerate() {
+        let (payload, crc) = row.split_at_mut(stride - ROW_CRC_BYTES);
+        crc.copy_from_slice(&row_crc(k as u32, payload).to_le_bytes());
     }
 }
 
 /// Writes a table for a robot with `fingerprint` into `out`; returns the bytes written.
 ///
 /// The writer does not judge the rows (the reader does); it only lays them out and seals
-/// them with the CRC. Allocation-free.
+/// them with the CRCs. Allocation-free.
 pub fn write_table<T: Real, const N: usize>(
     out: &mut [u8],
     fingerprint: u32,
@@ -347,6 +458,9 @@ pub fn write_table<T: Real, const N: usize>(
     let needed = table_bytes(rows.len(), N, T::BYTES);
     let given = out.len();
     let out = out.get_mut(..needed).ok_or(WriteError::BufferTooSmall { needed, given })?;
+    if row_payload_bytes(N, T::BYTES) > MAX_ROW_PAYLOAD {
+        return Err(WriteError::TooLarge);
+    }
     let n_rows = u32::try_from(rows.len()).map_err(|_| WriteError::TooLarge)?;
     let joints = u8::try_from(N).map_err(|_| WriteError::TooLarge)?;
     let row_size = u32::try_from(row_bytes(N, T::BYTES)).map_err(|_| WriteError::TooLarge)?;
@@ -391,73 +505,58 @@ pub fn write_table<T: Real, const N: usize>(
 #[derive(Clone, Copy, Debug)]
 pub struct Table<'a, T: Real, const N: usize> {
     body: &'a [u8],
-    rows: usize,
-    fingerprint: u32,
+    header: Header,
     _scalar: PhantomData<T>,
 }
 
 impl<'a, T: Real, const N: usize> Table<'a, T, N> {
-    /// Validates `bytes` once — header, sizes, CRC, finite values, s strictly increasing from
-    /// 0, ṡ² ≥ 0 and 0 at both ends, b and a consistent (34), unit right-handed frames, κ ≥ 0 —
-    /// and returns a view that reads rows in place. O(rows) work, no allocation, no panic.
+    /// Validates `bytes` once — header and its CRC, sizes, every row's CRC, finite values, s
+    /// strictly increasing from 0, ṡ² ≥ 0 and 0 at both ends, b and a consistent (34), unit
+    /// right-handed frames, κ ≥ 0 — and returns a view that reads rows in place. O(rows) work,
+    /// no allocation, no panic.
     #[cfg_attr(feature = "no-panic", no_panic::no_panic)]
     pub fn from_bytes(bytes: &'a [u8]) -> Result<Self, TableError> {
         let len = bytes.len();
         let short = TableError::TooShort { len };
-        if len < HEADER_BYTES {
-            return Err(short);
+        let header = Header::parse(bytes)?;
+        if header.scalar_bytes != T::TABLE_CODE {
+            return Err(TableError::ScalarMismatch { expected: T::TABLE_CODE, found: header.scalar_bytes });
         }
-        if bytes.get(0..4) != Some(&MAGIC[..]) {
-            return Err(TableError::BadMagic);
+        if usize::from(header.joints) != N {
+            return Err(TableError::JointCountMismatch { expected: N as u8, found: header.joints });
         }
-        let version = le_u16(bytes, 4).ok_or(short)?;
-        if version != VERSION {
-            return Err(TableError::UnsupportedVersion { found: version });
+        if header.rows < 2 {
+            return Err(TableError::TooFewRows { rows: header.rows });
         }
-        let scalar = *bytes.get(6).ok_or(short)?;
-        if scalar != T::TABLE_CODE {
-            return Err(TableError::ScalarMismatch { expected: T::TABLE_CODE, found: scalar });
-        }
-        let joints = *bytes.get(7).ok_or(short)?;
-        if usize::from(joints) != N {
-            return Err(TableError::JointCountMismatch { expected: N as u8, found: joints });
-        }
-        let rows = le_u32(bytes, 8).ok_or(short)?;
-        if rows < 2 {
-            return Err(TableError::TooFewRows { rows });
-        }
-        let row_size = le_u32(bytes, 12).ok_or(short)?;
         let expected_row = row_bytes(N, T::BYTES) as u32;
-        if row_size != expected_row {
-            return Err(TableError::RowSizeMismatch { expected: expected_row, found: row_size });
+        if header.row_stride != expected_row {
+            return Err(TableError::RowSizeMismatch { expected: expected_row, found: header.row_stride });
         }
-        let expected_len = (rows as usize)
+        let expected_len = (header.rows as usize)
             .checked_mul(expected_row as usize)
             .and_then(|b| b.checked_add(HEADER_BYTES))
             .unwrap_or(usize::MAX);
         if len != expected_len {
             return Err(TableError::LengthMismatch { expected: expected_len, found: len });
         }
-        let stored = le_u32(bytes, 20).ok_or(short)?;
-        let computed = table_crc(bytes);
-        if stored != computed {
-            return Err(TableError::CrcMismatch { stored, computed });
+        let body = bytes.get(HEADER_BYTES..).ok_or(short)?;
+        let payload = row_payload_bytes(N, T::BYTES);
+        for (k, row) in body.chunks_exact(expected_row as usize).enumerate() {
+            let stored = le_u32(row, payload);
+            if stored != Some(row_crc(k as u32, row.get(..payload).unwrap_or(&[]))) {
+                return Err(TableError::RowCrcMismatch { row: k as u32 });
+            }
         }
-        let table = Table {
-            body: bytes.get(HEADER_BYTES..).ok_or(short)?,
-            rows: rows as usize,
-            fingerprint: le_u32(bytes, 16).ok_or(short)?,
-            _scalar: PhantomData,
-        };
-        table.check_rows(le_f64(bytes, 24).ok_or(short)?)?;
+        let table = Table { body, header, _scalar: PhantomData };
+        table.check_rows(header.path_length)?;
         Ok(table)
     }
 
     fn check_rows(&self, path_length: f64) -> Result<(), TableError> {
         let tol = T::FRAME_TOLERANCE;
-        let last = self.rows - 1;
+        let last = self.rows() - 1;
         let mut prev: Option<Row<T, N>> = None;
-        for k in 0..self.rows {
+        for k in 0..self.rows() {
             let row_id = k as u32;
             let row = self.decode(k).ok_or(TableError::TooShort { len: 0 })?;
             check_finite(&row, row_id)?;
@@ -493,7 +592,8 @@ impl<'a, T: Real, const N: usize> Table<'a, T, N> {
 
     fn decode(&self, k: usize) -> Option<Row<T, N>> {
         let size = row_bytes(N, T::BYTES);
-        let chunk = self.body.get(k.checked_mul(size)?..k.checked_mul(size)?.checked_add(size)?)?;
+        let start = k.checked_mul(size)?;
+        let chunk = self.body.get(start..start.checked_add(row_payload_bytes(N, T::BYTES))?)?;
         let at = |i: usize| T::read_le(chunk.get(i * T::BYTES..)?);
         let vec_n = |base: usize| -> Option<JointVector<T, N>> {
             let mut v = JointVector::<T, N>::zeros();
@@ -523,7 +623,7 @@ impl<'a, T: Real, const N: usize> Table<'a, T, N> {
 
     /// Row `k`, decoded from the bytes in place; `None` past the end. O(N), no panic.
     pub fn row(&self, k: usize) -> Option<Row<T, N>> {
-        if k < self.rows {
+        if k < self.rows() {
             self.decode(k)
         } else {
             None
@@ -532,7 +632,7 @@ impl<'a, T: Real, const N: usize> Table<'a, T, N> {
 
     /// Path coordinate of row `k` alone (for searching); `None` past the end.
     pub fn s(&self, k: usize) -> Option<T> {
-        if k >= self.rows {
+        if k >= self.rows() {
             return None;
         }
         let at = k.checked_mul(row_bytes(N, T::BYTES))?;
@@ -541,17 +641,22 @@ impl<'a, T: Real, const N: usize> Table<'a, T, N> {
 
     /// Number of rows (≥ 2).
     pub fn rows(&self) -> usize {
-        self.rows
+        self.header.rows as usize
     }
 
     /// Path length s_f = s of the last row.
     pub fn path_length(&self) -> T {
-        self.s(self.rows - 1).unwrap_or(T::zero())
+        self.s(self.rows().saturating_sub(1)).unwrap_or(T::zero())
     }
 
     /// Fingerprint of the robot model the table was planned for.
     pub fn fingerprint(&self) -> u32 {
-        self.fingerprint
+        self.header.fingerprint
+    }
+
+    /// The validated header.
+    pub fn header(&self) -> &Header {
+        &self.header
     }
 }
 
@@ -679,8 +784,8 @@ mod tests {
             Table::<f64, 2>::from_bytes(&out).unwrap_err(),
             TableError::ScalarMismatch { expected: 8, found: 4 }
         );
-        assert_eq!(row_bytes(2, 4), 88);
-        assert_eq!(row_bytes(3, 8), 200);
+        assert_eq!((row_payload_bytes(2, 4), row_bytes(2, 4)), (88, 92));
+        assert_eq!((row_payload_bytes(3, 8), row_bytes(3, 8)), (200, 204));
     }
 
     #[test]
@@ -695,7 +800,7 @@ mod tests {
             Table::<f64, 2>::from_bytes(&b).unwrap_err()
         };
         assert_eq!(edited(0, b"PTVD", true), TableError::BadMagic);
-        assert_eq!(edited(4, &2u16.to_le_bytes(), true), TableError::UnsupportedVersion { found: 2 });
+        assert_eq!(edited(4, &1u16.to_le_bytes(), true), TableError::UnsupportedVersion { found: 1 });
         assert_eq!(edited(6, &[4], true), TableError::ScalarMismatch { expected: 8, found: 4 });
         assert_eq!(edited(7, &[3], true), TableError::JointCountMismatch { expected: 2, found: 3 });
         assert_eq!(edited(8, &1u32.to_le_bytes(), true), TableError::TooFewRows { rows: 1 });
@@ -705,11 +810,14 @@ mod tests {
         );
         assert_eq!(
             edited(12, &100u32.to_le_bytes(), true),
-            TableError::RowSizeMismatch { expected: 176, found: 100 }
+            TableError::RowSizeMismatch { expected: 180, found: 100 }
         );
-        assert!(matches!(edited(20, &[0, 0, 0, 0], false), TableError::CrcMismatch { .. }));
+        assert_eq!(edited(20, &[1, 0, 0, 0], true), TableError::ReservedNotZero);
+        assert!(matches!(edited(32, &[0, 0, 0, 0], false), TableError::HeaderCrcMismatch { .. }));
+        assert!(matches!(edited(16, &[9], false), TableError::HeaderCrcMismatch { .. }));
+        assert_eq!(edited(HEADER_BYTES + 3, &[7], false), TableError::RowCrcMismatch { row: 0 });
         assert_eq!(edited(24, &0.5f64.to_le_bytes(), true), TableError::PathLengthMismatch);
-        assert_eq!(Table::<f64, 2>::from_bytes(&good[..31]).unwrap_err(), TableError::TooShort { len: 31 });
+        assert_eq!(Table::<f64, 2>::from_bytes(&good[..35]).unwrap_err(), TableError::TooShort { len: 35 });
         let mut longer = good.clone();
         longer.push(0);
         assert!(matches!(
@@ -787,6 +895,119 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// The CRC-32C "syndrome" of each single-bit error in a row of `payload` bytes followed by
+    /// its 4 CRC bytes: the change it makes to (computed CRC) ⊕ (stored CRC). An error pattern
+    /// goes undetected exactly when the syndromes of its bits XOR to 0 (the CRC is affine).
+    fn syndromes(payload: usize) -> std::vec::Vec<u32> {
+        let zeros = std::vec![0u8; payload];
+        let base = row_crc(0, &zeros);
+        let mut out = std::vec::Vec::with_capacity(8 * (payload + 4));
+        let mut flipped = zeros.clone();
+        for byte in 0..payload {
+            for bit in 0..8 {
+                flipped[byte] ^= 1 << bit;
+                out.push(row_crc(0, &flipped) ^ base);
+                flipped[byte] ^= 1 << bit;
+            }
+        }
+        out.extend((0..32).map(|bit| 1u32 << bit));
+        out
+    }
+
+    /// Hamming distance ≥ 6 of the row CRC at a payload length: no 2 and no 4 bits whose
+    /// syndromes cancel (odd weights cannot cancel: the generator has the factor x + 1).
+    fn assert_distance_six(payload: usize) {
+        let s = syndromes(payload);
+        let mut singles = s.clone();
+        singles.sort_unstable();
+        assert!(singles[0] != 0, "a 1-bit error undetected");
+        assert!(singles.windows(2).all(|w| w[0] != w[1]), "a 2-bit error undetected at {payload} B");
+        let mut pairs = std::vec::Vec::with_capacity(s.len() * (s.len() - 1) / 2);
+        for i in 0..s.len() {
+            for j in i + 1..s.len() {
+                pairs.push(s[i] ^ s[j]);
+            }
+        }
+        pairs.sort_unstable();
+        // Singles are distinct, so two equal pair-XORs come from 4 distinct bits.
+        assert!(pairs.windows(2).all(|w| w[0] != w[1]), "a 4-bit error undetected at {payload} B");
+    }
+
+    #[test]
+    fn crc32c_has_the_factor_x_plus_1() {
+        // 0x1EDC6F41 and the x³² term: an even number of terms, so (x + 1) divides it and
+        // every odd number of flipped bits changes the CRC.
+        assert_eq!(crc::CRC_32_ISCSI.poly, 0x1EDC_6F41);
+        assert_eq!((crc::CRC_32_ISCSI.poly.count_ones() + 1) % 2, 0);
+        // Checked directly for 3 bits of a short row.
+        let s = syndromes(8);
+        for i in 0..s.len() {
+            for j in i + 1..s.len() {
+                for k in j + 1..s.len() {
+                    assert_ne!(s[i] ^ s[j] ^ s[k], 0);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn row_crc_has_distance_six_for_the_rows_written() {
+        // planar2 and anthropomorphic3 in f32 and f64.
+        for payload in [
+            row_payload_bytes(2, 4),
+            row_payload_bytes(3, 4),
+            row_payload_bytes(2, 8),
+            row_payload_bytes(3, 8),
+        ] {
+            assert_distance_six(payload);
+        }
+    }
+
+    #[test]
+    fn row_crc_has_distance_six_up_to_the_largest_row_allowed() {
+        // About 14 M pair syndromes (0.3 s in release).
+        assert_distance_six(MAX_ROW_PAYLOAD);
+    }
+
+    #[test]
+    fn the_writer_refuses_rows_beyond_the_guarantee() {
+        assert!(row_payload_bytes(7, 8) <= MAX_ROW_PAYLOAD, "N = 7 in f64 fits");
+        let rows: [Row<f64, 200>; 2] = [Row {
+            s: 0.0,
+            b: 0.0,
+            a: 0.0,
+            f: JointVector::zeros(),
+            df: JointVector::zeros(),
+            ddf: JointVector::zeros(),
+            p: Vector3::zeros(),
+            frame: rows()[0].frame,
+        }; 2];
+        let mut out = std::vec![0u8; table_bytes(2, 200, 8)];
+        assert_eq!(write_table(&mut out, 0, &rows), Err(WriteError::TooLarge));
+    }
+
+    #[test]
+    fn a_moved_row_is_refused() {
+        let good = bytes_of(&rows());
+        let stride = row_bytes(2, 8);
+        let mut b = good.clone();
+        let (r1, r2) = (HEADER_BYTES + stride, HEADER_BYTES + 2 * stride);
+        let row1 = good[r1..r1 + stride].to_vec();
+        b[r1..r1 + stride].copy_from_slice(&good[r2..r2 + stride]);
+        b[r2..r2 + stride].copy_from_slice(&row1);
+        assert_eq!(Table::<f64, 2>::from_bytes(&b).unwrap_err(), TableError::RowCrcMismatch { row: 1 });
+    }
+
+    #[test]
+    fn header_parses_on_its_own() {
+        let good = bytes_of(&rows());
+        let h = Header::parse(&good).unwrap();
+        assert_eq!((h.scalar_bytes, h.joints, h.rows, h.fingerprint), (8, 2, 5, 0xfeed));
+        assert_eq!(h.path_length, 0.4);
+        assert_eq!(h.row_stride as usize, row_bytes(2, 8));
+        assert_eq!(Table::<f64, 2>::from_bytes(&good).unwrap().header(), &h);
     }
 
     #[test]

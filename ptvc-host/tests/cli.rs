@@ -65,7 +65,8 @@ fn plan_then_inspect_then_a_corrupted_copy_is_refused() {
     let o = ptvc(&["inspect", bad.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2));
     let e = stderr(&o);
-    assert!(e.contains("bad.ptvc: CRC mismatch") && e.lines().count() == 1, "{e}");
+    // Byte 5000 lies in row (5000 − 36) / 92 = 53.
+    assert!(e.contains("bad.ptvc: row 53: CRC mismatch") && e.lines().count() == 1, "{e}");
     // A table planned for the planar arm is refused by the anthropomorphic scenario.
     let o = ptvc(&["simulate", &repo("scenarios/s3-3d-arcs.toml"), "--table", table.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2));

@@ -12,6 +12,7 @@ use ptvc_core::tracker::{ConfigError, Mode, Tracker, TrackerConfig};
 use ptvc_host::arm::planar2;
 use ptvc_host::pipeline;
 use ptvc_host::scenario::Scenario;
+use std::collections::HashSet;
 use std::sync::OnceLock;
 
 /// A real table: s1 planned on 200 intervals, f32.
@@ -55,7 +56,7 @@ proptest! {
     fn any_flipped_bits_are_refused(flips in prop::collection::vec((0usize..usize::MAX, 0u8..8), 1..6)) {
         let mut bytes = real_table().to_vec();
         let n = bytes.len();
-        let mut seen = std::collections::HashSet::new();
+        let mut seen = HashSet::new();
         for (at, bit) in flips {
             if seen.insert((at % n, bit)) {
                 bytes[at % n] ^= 1 << bit;
@@ -85,7 +86,7 @@ proptest! {
         let row_b = bytes[HEADER_BYTES + b * ROW..HEADER_BYTES + (b + 1) * ROW].to_vec();
         bytes[HEADER_BYTES + a * ROW..HEADER_BYTES + (a + 1) * ROW].copy_from_slice(&row_b);
         bytes[HEADER_BYTES + b * ROW..HEADER_BYTES + (b + 1) * ROW].copy_from_slice(&row_a);
-        prop_assert!(matches!(Table::<f32, 2>::from_bytes(&bytes).unwrap_err(), TableError::CrcMismatch { .. }), "crc");
+        prop_assert_eq!(Table::<f32, 2>::from_bytes(&bytes).unwrap_err(), TableError::RowCrcMismatch { row: a as u32 });
         reseal(&mut bytes);
         let e = Table::<f32, 2>::from_bytes(&bytes).unwrap_err();
         prop_assert!(
@@ -123,6 +124,68 @@ proptest! {
         bytes[at..at + 4].copy_from_slice(&(prev - back).to_le_bytes());
         reseal(&mut bytes);
         prop_assert_eq!(Table::<f32, 2>::from_bytes(&bytes).unwrap_err(), TableError::NotIncreasing { row: row as u32 });
+    }
+}
+
+/// (row, byte within the row, bit) → byte offset in the table.
+fn at(row: usize, byte: usize) -> usize {
+    HEADER_BYTES + row * ROW + byte
+}
+
+#[test]
+fn the_three_bit_pattern_that_format_1_missed_is_refused() {
+    // In format 1 (one CRC-32/ISO-HDLC over the 17 720-byte table) flipping byte 44 bit 0,
+    // byte 13245 bit 3 and byte 16339 bit 0 of this table went undetected, and row 185's f′
+    // was 4× off. The same bits of the same rows now lie in three rows with CRCs of their own.
+    // Format 1: header 32 bytes, rows of 88 bytes, CRC over bytes 0..20 and 24..end.
+    let v1 = |offset: usize| (offset - 32) / 88;
+    assert_eq!([v1(44), v1(13245), v1(16339)], [0, 150, 185]);
+    // That pattern is a codeword of CRC-32/ISO-HDLC at format 1's length: proof that the old
+    // check could not see it (the CRC is affine: crc(x ⊕ e) = crc(x) ⊕ crc(e) ⊕ crc(0)).
+    let crc32 = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC);
+    let mut e = vec![0u8; 17_720 - 4];
+    for (offset, bit) in [(44usize, 0u8), (13245, 3), (16339, 0)] {
+        e[offset - 4] ^= 1 << bit; // the 4 CRC bytes at 20..24 are not in the CRC input
+    }
+    assert_eq!(crc32.checksum(&e), crc32.checksum(&vec![0u8; e.len()]), "undetected by format 1");
+    let mut bytes = real_table().to_vec();
+    for (row, byte, bit) in [(0, 12, 0), (150, 13, 3), (185, 27, 0)] {
+        bytes[at(row, byte)] ^= 1 << bit;
+    }
+    assert_eq!(Table::<f32, 2>::from_bytes(&bytes).unwrap_err(), TableError::RowCrcMismatch { row: 0 });
+}
+
+#[test]
+fn every_flip_of_one_or_two_bits_in_a_row_is_refused() {
+    // Exhaustive: every single bit of the table, and every pair of bits within rows 0, 100 and
+    // the last row and within the header (the guarantee is per row: up to 5 flipped bits in
+    // any one row or the header, see the format's documentation).
+    let good = real_table();
+    let mut bytes = good.to_vec();
+    for byte in 0..bytes.len() {
+        for bit in 0..8 {
+            bytes[byte] ^= 1 << bit;
+            assert!(Table::<f32, 2>::from_bytes(&bytes).is_err(), "flip of byte {byte} bit {bit} accepted");
+            bytes[byte] ^= 1 << bit;
+        }
+    }
+    let last = rows() - 1;
+    let spans =
+        [(0, HEADER_BYTES), (at(0, 0), at(1, 0)), (at(100, 0), at(101, 0)), (at(last, 0), good.len())];
+    for (lo, hi) in spans {
+        let bits: Vec<(usize, u8)> = (lo..hi).flat_map(|b| (0..8).map(move |k| (b, k))).collect();
+        for (i, &(b1, k1)) in bits.iter().enumerate() {
+            for &(b2, k2) in &bits[i + 1..] {
+                bytes[b1] ^= 1 << k1;
+                bytes[b2] ^= 1 << k2;
+                assert!(
+                    Table::<f32, 2>::from_bytes(&bytes).is_err(),
+                    "flips ({b1},{k1}) ({b2},{k2}) accepted"
+                );
+                bytes[b1] ^= 1 << k1;
+                bytes[b2] ^= 1 << k2;
+            }
+        }
     }
 }
 
