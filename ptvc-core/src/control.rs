@@ -17,20 +17,62 @@ use crate::robot::{Dynamics, JointVector, PositionJacobian};
 use crate::scalar::Real;
 use nalgebra::{SMatrix, SVector, Vector3};
 
-/// Computed-torque control (36): τ = M̂(q)(q̈_r + K_v(q̇_r − q̇) + K_p(q_r − q)) + Ĉq̇ + D̂q̇ + Ĝ.
-/// `kp`, `kv` are the diagonals of K_p, K_v.
-#[allow(clippy::too_many_arguments)]
+/// The gains of the computed-torque law (36): the diagonals of K_p (1/s²) and K_v (1/s).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Gains<T: Real, const N: usize> {
+    /// Diagonal of K_p (1/s²).
+    pub kp: JointVector<T, N>,
+    /// Diagonal of K_v (1/s).
+    pub kv: JointVector<T, N>,
+}
+
+impl<T: Real, const N: usize> Gains<T, N> {
+    /// The paper's choice (Section 7): K_p = ω0² I, K_v = 2ω0 I (critically damped).
+    pub fn critically_damped(omega0: T) -> Self {
+        Gains { kp: JointVector::repeat(omega0 * omega0), kv: JointVector::repeat(T::of(2.0) * omega0) }
+    }
+}
+
+/// The robot's joint state: positions q (rad) and velocities q̇ (rad/s).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct JointState<T: Real, const N: usize> {
+    /// Joint positions q (rad).
+    pub q: JointVector<T, N>,
+    /// Joint velocities q̇ (rad/s).
+    pub qd: JointVector<T, N>,
+}
+
+/// The references of the basic controller: q_r, q̇_r, q̈_r.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Reference<T: Real, const N: usize> {
+    /// q_r (rad).
+    pub q: JointVector<T, N>,
+    /// q̇_r (rad/s).
+    pub qd: JointVector<T, N>,
+    /// q̈_r (rad/s²).
+    pub qdd: JointVector<T, N>,
+}
+
+/// Computed-torque control (36): τ = M̂(q)(q̈_r + K_v(q̇_r − q̇) + K_p(q_r − q)) + Ĉq̇ + D̂q̇ + Ĝ,
+/// with the model's `Dynamics` evaluated at the measured state.
 pub fn computed_torque<T: Real, const N: usize>(
     model: &Dynamics<T, N>,
-    q: &JointVector<T, N>,
-    qd: &JointVector<T, N>,
+    state: &JointState<T, N>,
+    reference: &Reference<T, N>,
+    gains: &Gains<T, N>,
+) -> JointVector<T, N> {
+    model.mass * (reference.qdd + feedback_acceleration(state, &reference.q, &reference.qd, gains))
+        + model.bias
+}
+
+/// The PD part of (36): K_v(q̇_r − q̇) + K_p(q_r − q).
+fn feedback_acceleration<T: Real, const N: usize>(
+    state: &JointState<T, N>,
     q_r: &JointVector<T, N>,
     qd_r: &JointVector<T, N>,
-    qdd_r: &JointVector<T, N>,
-    kp: &JointVector<T, N>,
-    kv: &JointVector<T, N>,
+    gains: &Gains<T, N>,
 ) -> JointVector<T, N> {
-    model.mass * (qdd_r + kv.component_mul(&(qd_r - qd)) + kp.component_mul(&(q_r - q))) + model.bias
+    gains.kv.component_mul(&(qd_r - state.qd)) + gains.kp.component_mul(&(q_r - state.q))
 }
 
 /// τ = β1 σ̈ + β2 (46).
@@ -58,24 +100,31 @@ impl<T: Real, const N: usize> Parametrisation<T, N> {
     }
 }
 
+/// The path at σ as the law needs it: f(σ), f′(σ), f″(σ).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PathPoint<T: Real, const N: usize> {
+    /// f(σ) = q_r (37), (43).
+    pub f: JointVector<T, N>,
+    /// f′(σ).
+    pub df: JointVector<T, N>,
+    /// f″(σ).
+    pub ddf: JointVector<T, N>,
+}
+
 /// Writes (36) as (46). The references are (43)–(45): q_r = f(σ), q̇_r = f′σ̇ + q̇_r,⊥,
 /// q̈_r = f″σ̇² + f′σ̈ (39), so the σ̈-term is M̂ f′ and everything else is β2.
-#[allow(clippy::too_many_arguments)]
 pub fn parametrise<T: Real, const N: usize>(
     model: &Dynamics<T, N>,
-    df: &JointVector<T, N>,
-    ddf: &JointVector<T, N>,
+    state: &JointState<T, N>,
+    path: &PathPoint<T, N>,
     sigma_dot: T,
-    q: &JointVector<T, N>,
-    qd: &JointVector<T, N>,
-    q_r: &JointVector<T, N>,
-    qd_r: &JointVector<T, N>,
-    kp: &JointVector<T, N>,
-    kv: &JointVector<T, N>,
+    qd_perp: &JointVector<T, N>,
+    gains: &Gains<T, N>,
 ) -> Parametrisation<T, N> {
-    let beta1 = model.mass * df;
-    let feedback = model.mass * (kv.component_mul(&(qd_r - qd)) + kp.component_mul(&(q_r - q)));
-    let beta2 = model.mass * (ddf * (sigma_dot * sigma_dot)) + feedback + model.bias;
+    let qd_r = path.df * sigma_dot + qd_perp; // (38), (44)
+    let beta1 = model.mass * path.df;
+    let feedback = model.mass * feedback_acceleration(state, &path.f, &qd_r, gains);
+    let beta2 = model.mass * (path.ddf * (sigma_dot * sigma_dot)) + feedback + model.bias;
     Parametrisation { beta1, beta2, feedback }
 }
 
@@ -112,6 +161,18 @@ fn beta1_floor<T: Real, const N: usize>(beta1: &JointVector<T, N>) -> T {
     beta1.amax() * T::of(BETA1_ZERO)
 }
 
+/// The σ̈ interval [lo, hi] that keeps joint i's torque β1_i σ̈ + β2_i inside
+/// [lower_i, upper_i] (47); `None` when |β1_i| ≤ `floor` (β1_i = 0: σ̈ does not move that
+/// torque, so the joint does not bound σ̈). The one place where (47)'s case split lives.
+pub fn joint_interval<T: Real>(beta1: T, beta2: T, lower: T, upper: T, floor: T) -> Option<(T, T)> {
+    if beta1.abs() <= floor {
+        return None;
+    }
+    let at_min = (lower - beta2) / beta1;
+    let at_max = (upper - beta2) / beta1;
+    Some(if beta1 > T::zero() { (at_min, at_max) } else { (at_max, at_min) })
+}
+
 /// Bounds on σ̈ (47) for per-joint limits `lower ≤ τ ≤ upper` of the current tick.
 pub fn acceleration_bounds<T: Real, const N: usize>(
     p: &Parametrisation<T, N>,
@@ -122,13 +183,9 @@ pub fn acceleration_bounds<T: Real, const N: usize>(
     let floor = beta1_floor(&p.beta1);
     let mut b = AccelerationBounds { lower: -big, upper: big, lower_joint: None, upper_joint: None };
     for i in 0..N {
-        let (b1, b2) = (p.beta1[i], p.beta2[i]);
-        if b1.abs() <= floor {
+        let Some((lo, hi)) = joint_interval(p.beta1[i], p.beta2[i], lower[i], upper[i], floor) else {
             continue; // β1 = 0 in (47): ±∞.
-        }
-        let at_min = (lower[i] - b2) / b1;
-        let at_max = (upper[i] - b2) / b1;
-        let (lo, hi) = if b1 > T::zero() { (at_min, at_max) } else { (at_max, at_min) };
+        };
         if lo > b.lower {
             b.lower = lo;
             b.lower_joint = Some(i as u8);
@@ -157,14 +214,8 @@ pub fn least_violation<T: Real, const N: usize>(
     let tiny = T::default_epsilon();
     // Per joint: (weight, lo, hi) of its admissible σ̈ interval, or None if β1_i = 0.
     let interval = |i: usize| -> Option<(T, T, T)> {
-        let b1 = p.beta1[i];
-        if b1.abs() <= floor {
-            return None;
-        }
-        let at_min = (lower[i] - p.beta2[i]) / b1;
-        let at_max = (upper[i] - p.beta2[i]) / b1;
-        let (lo, hi) = if b1 > T::zero() { (at_min, at_max) } else { (at_max, at_min) };
-        Some((b1.abs() / (upper[i] - lower[i]).max(tiny), lo, hi))
+        let (lo, hi) = joint_interval(p.beta1[i], p.beta2[i], lower[i], upper[i], floor)?;
+        Some((p.beta1[i].abs() / (upper[i] - lower[i]).max(tiny), lo, hi))
     };
     let worst = |u: T| {
         let mut w = T::zero();
@@ -218,14 +269,9 @@ pub fn feasible_feedback_scale<T: Real, const N: usize>(
     let (mut lam_lo, mut lam_hi) = (T::zero(), T::one());
     // Joint i admits σ̈ ∈ [lo_i + lo_slope_i λ, hi_i + hi_slope_i λ] (or constrains λ alone).
     let line = |i: usize| -> Option<(T, T, T, T)> {
-        let b1 = p.beta1[i];
-        if b1.abs() <= floor {
-            return None;
-        }
-        let at_min = (lower[i] - ff[i]) / b1;
-        let at_max = (upper[i] - ff[i]) / b1;
-        let slope = -p.feedback[i] / b1;
-        Some(if b1 > T::zero() { (at_min, slope, at_max, slope) } else { (at_max, slope, at_min, slope) })
+        let (lo, hi) = joint_interval(p.beta1[i], ff[i], lower[i], upper[i], floor)?;
+        let slope = -p.feedback[i] / p.beta1[i];
+        Some((lo, slope, hi, slope))
     };
     let mut restrict = |offset: T, slope: T| -> bool {
         // offset + slope·λ ≤ 0
@@ -355,45 +401,80 @@ pub fn damped_inverse_apply<T: Real, const N: usize>(
     }
 }
 
-/// The Cartesian correction of (41) or (42) before K_⊥ J⁻¹ is applied.
-///
-/// (41), κ ≥ κ_l: (R² − r²) n_op − ((x − x_o)·b) b, with x_o = p + n/κ the center of
-/// curvature, n_op = x^{π,n} − x_o the in-plane offset from it and r = ‖n_op‖ (40).
-/// R² − r² is evaluated as (R − r)(R + r) to keep f32 accurate at large R.
-/// (42), κ < κ_l: −((x − x_r)·n) n − ((x − x_r)·b) b.
-pub fn transversal_direction<T: Real>(
-    x: &Vector3<T>,
-    frame: &NaturalFrame<T>,
-    anchor: &Vector3<T>,
-    x_r: &Vector3<T>,
-    kappa_low: T,
-) -> Vector3<T> {
-    let b = &frame.binormal;
-    if frame.curvature >= kappa_low && frame.curvature > T::zero() {
-        let radius = T::one() / frame.curvature;
-        let x_o = anchor + frame.normal * radius;
-        let off = x - x_o;
-        let along_b = off.dot(b);
-        let n_op = off - b * along_b;
-        let r = n_op.norm();
-        n_op * ((radius - r) * (radius + r)) - b * along_b
-    } else {
-        let e = x - x_r;
-        let n = &frame.normal;
-        -(n * e.dot(n)) - b * e.dot(b)
+/// What the transversal law steers toward, decided once per tick from the curvature of the
+/// interval (Section 5.3): the osculating circle for (41), or the reference point's line for
+/// (42) below κ_l.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum TransversalTarget<T: Real> {
+    /// κ ≥ κ_l (41): the circle of radius R = 1/κ about the center of curvature x_o, in the
+    /// osculating plane ⟂ b.
+    Circle {
+        /// x_o (m).
+        center: Vector3<T>,
+        /// R (m).
+        radius: T,
+        /// b.
+        binormal: Vector3<T>,
+    },
+    /// κ < κ_l (42): the line through the reference point x_r along π.
+    Line {
+        /// x_r (m), the tool point of q_r,∥.
+        point: Vector3<T>,
+        /// n.
+        normal: Vector3<T>,
+        /// b.
+        binormal: Vector3<T>,
+    },
+}
+
+impl<T: Real> TransversalTarget<T> {
+    /// The target for an interval with natural frame `frame` whose first point is `anchor`;
+    /// `reference_point` gives x_r and is only evaluated below κ_l.
+    pub fn of(
+        frame: &NaturalFrame<T>,
+        anchor: &Vector3<T>,
+        kappa_low: T,
+        reference_point: impl FnOnce() -> Vector3<T>,
+    ) -> Self {
+        match frame.radius() {
+            Some(radius) if frame.curvature >= kappa_low => {
+                Self::Circle { center: anchor + frame.normal * radius, radius, binormal: frame.binormal }
+            }
+            _ => Self::Line { point: reference_point(), normal: frame.normal, binormal: frame.binormal },
+        }
+    }
+
+    /// The Cartesian correction of (41) or (42) at the tool point `x`, before K_⊥ J⁻¹.
+    ///
+    /// (41): (R² − r²) n_op − ((x − x_o)·b) b, with n_op = x^{π,n} − x_o the in-plane offset
+    /// from the center and r = ‖n_op‖ (40); R² − r² is evaluated as (R − r)(R + r) to keep f32
+    /// accurate at large R. (42): −((x − x_r)·n) n − ((x − x_r)·b) b.
+    pub fn direction(&self, x: &Vector3<T>) -> Vector3<T> {
+        match self {
+            Self::Circle { center, radius, binormal } => {
+                let off = x - center;
+                let along_b = off.dot(binormal);
+                let n_op = off - binormal * along_b;
+                let r = n_op.norm();
+                n_op * ((*radius - r) * (*radius + r)) - binormal * along_b
+            }
+            Self::Line { point, normal, binormal } => {
+                let e = x - point;
+                -(normal * e.dot(normal)) - binormal * e.dot(binormal)
+            }
+        }
     }
 }
 
-/// Transversal velocity reference q̇_r,⊥ of (41)/(42): K_⊥ J(q)⁻¹ (correction).
+/// Transversal velocity reference q̇_r,⊥ of (41)/(42): K_⊥ J(q)⁻¹ (correction), bounded by
+/// [`TransversalGains::max_correction_rate`].
 pub fn transversal_velocity<T: Real, const N: usize>(
     x: &Vector3<T>,
     jac: &PositionJacobian<T, N>,
-    frame: &NaturalFrame<T>,
-    anchor: &Vector3<T>,
-    x_r: &Vector3<T>,
+    target: &TransversalTarget<T>,
     gains: &TransversalGains<T, N>,
 ) -> JointVector<T, N> {
-    let v = transversal_direction(x, frame, anchor, x_r, gains.kappa_low);
+    let v = target.direction(x);
     let qd =
         gains.k_perp.component_mul(&damped_inverse_apply(jac, &v, gains.dls_threshold, gains.dls_damping));
     let peak = qd.amax();
@@ -401,6 +482,113 @@ pub fn transversal_velocity<T: Real, const N: usize>(
         qd * (gains.max_correction_rate / peak)
     } else {
         qd
+    }
+}
+
+/// Rules beyond the paper for where (47)–(50) break down under model errors (see
+/// [`path_acceleration`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct SigmaPolicy {
+    /// What to do when the σ̈ bounds (47) are empty.
+    pub empty_bounds: EmptyBoundsRule,
+    /// Above the scaled nominal, never let (47) force the path to speed up against ψ; shrink
+    /// the feedback instead (see [`feasible_feedback_scale`]).
+    pub trap_guard: bool,
+}
+
+/// The rule for ticks whose σ̈ bounds (47) are empty (σ̈_min > σ̈_max).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum EmptyBoundsRule {
+    /// σ̈ minimising the worst torque violation, then every joint's torque clipped on its own
+    /// (the plain rule; [`least_violation`]).
+    LeastViolation,
+    /// Shrink the whole feedback until the torque fits ([`feasible_feedback_scale`]), so
+    /// that the correction keeps its direction.
+    ScaleFeedback,
+}
+
+/// The path acceleration chosen for a tick by [`path_acceleration`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PathAcceleration<T> {
+    /// σ̈ (m/s²).
+    pub sigma_ddot: T,
+    /// σ̈ was limited by (47) (or chosen by a rule because (47) left no choice): the
+    /// condition of (48).
+    pub saturated: bool,
+    /// Scale λ ∈ [0, 1] applied to the feedback part of the law.
+    pub feedback_scale: T,
+    /// (47) was empty.
+    pub bounds_empty: bool,
+    /// (47) was empty or trapped the path and the feedback-scaling rule decided σ̈.
+    pub feedback_rule: bool,
+}
+
+/// σ̈ for PVC and PTVC: u_r (49) saturated by (47) as in (50), with the rules of
+/// [`SigmaPolicy`] where (47) is empty, or forces the path to speed up while σ̇ is above the
+/// scaled nominal (`too_fast`). May scale the feedback part of `law`. O(N²) work.
+pub fn path_acceleration<T: Real, const N: usize>(
+    law: &mut Parametrisation<T, N>,
+    bounds: &AccelerationBounds<T>,
+    u_r: T,
+    too_fast: bool,
+    lower: &JointVector<T, N>,
+    upper: &JointVector<T, N>,
+    policy: &SigmaPolicy,
+) -> PathAcceleration<T> {
+    // Above the scaled nominal the path must slow down at least as ψ asks (the trap guard);
+    // below it, a forced acceleration only catches up and is allowed.
+    let cap = if policy.trap_guard && too_fast { u_r } else { unbounded::<T>() };
+    let empty = bounds.is_empty();
+    let trapped = !empty && bounds.lower > cap;
+    if !(trapped || empty) {
+        let s = saturate(u_r, bounds.lower, bounds.upper);
+        return PathAcceleration {
+            sigma_ddot: s,
+            saturated: s != u_r,
+            feedback_scale: T::one(),
+            bounds_empty: false,
+            feedback_rule: false,
+        };
+    }
+    if empty && policy.empty_bounds == EmptyBoundsRule::LeastViolation {
+        // The plain rule: least worst violation, every joint clipped on its own.
+        let s = least_violation(law, lower, upper).min(cap);
+        return PathAcceleration {
+            sigma_ddot: s,
+            saturated: true,
+            feedback_scale: T::one(),
+            bounds_empty: true,
+            feedback_rule: false,
+        };
+    }
+    match feasible_feedback_scale(law, lower, upper, cap) {
+        Some(lambda) => {
+            *law = law.with_feedback_scale(lambda);
+            let b = acceleration_bounds(law, lower, upper);
+            let hi = b.upper.min(cap).max(b.lower.min(cap));
+            PathAcceleration {
+                sigma_ddot: saturate(u_r, b.lower.min(hi), hi),
+                saturated: true,
+                feedback_scale: lambda,
+                bounds_empty: empty,
+                feedback_rule: true,
+            }
+        }
+        None => {
+            // Even the feedforward does not fit: no feedback, the σ̈ of least violation,
+            // never faster than the cap; τ is clipped by the caller.
+            *law = law.with_feedback_scale(T::zero());
+            let s = least_violation(law, lower, upper).min(cap);
+            PathAcceleration {
+                sigma_ddot: s,
+                saturated: true,
+                feedback_scale: T::zero(),
+                bounds_empty: empty,
+                feedback_rule: true,
+            }
+        }
     }
 }
 
@@ -426,8 +614,12 @@ mod tests {
             let (kp, kv) = (V3::repeat(64.0), V3::repeat(16.0));
             let qd_r = df * sigma_dot + V3::from(perp); // (44)
             let qdd_r = ddf * sigma_dot * sigma_dot + df * sigma_ddot; // (39), (45)
-            let direct = computed_torque(&model, &q, &qd, &q_r, &qd_r, &qdd_r, &kp, &kv);
-            let p = parametrise(&model, &df, &ddf, sigma_dot, &q, &qd, &q_r, &qd_r, &kp, &kv);
+            let gains = Gains { kp, kv };
+            let state = JointState { q, qd };
+            let reference = Reference { q: q_r, qd: qd_r, qdd: qdd_r };
+            let direct = computed_torque(&model, &state, &reference, &gains);
+            let point = PathPoint { f: q_r, df, ddf };
+            let p = parametrise(&model, &state, &point, sigma_dot, &V3::from(perp), &gains);
             prop_assert!((p.torque(sigma_ddot) - direct).amax() < 1e-9);
         }
 
@@ -556,16 +748,13 @@ mod tests {
         };
         let far = robot.tool_position(&q) + V3::new(0.0, 3.0, 0.0);
         let jac = robot.position_jacobian(&q);
-        let qd = transversal_velocity(&far, &jac, &fr, &anchor, &anchor, &gains);
+        let target = TransversalTarget::of(&fr, &anchor, gains.kappa_low, || anchor);
+        let qd = transversal_velocity(&far, &jac, &target, &gains);
         assert!((qd.amax() - 1.0).abs() < 1e-12, "scaled to the bound: {qd}");
         let near = anchor + V3::new(0.0, 0.01, 0.0);
-        let small = transversal_velocity(&near, &jac, &fr, &anchor, &anchor, &gains);
+        let small = transversal_velocity(&near, &jac, &target, &gains);
         let unbounded = TransversalGains { max_correction_rate: f64::MAX, ..gains };
-        assert_eq!(
-            small,
-            transversal_velocity(&near, &jac, &fr, &anchor, &anchor, &unbounded),
-            "untouched near the path"
-        );
+        assert_eq!(small, transversal_velocity(&near, &jac, &target, &unbounded), "untouched near the path");
     }
 
     #[test]
@@ -596,16 +785,19 @@ mod tests {
         let center = V3::new(0.5, 1.5, 0.0);
         // Outside the circle the correction points inward (sign −1), inside outward (+1).
         for (x, sign) in [(V3::new(0.9, 0.3, 0.0), -1.0), (V3::new(0.9, 0.9, 0.0), 1.0)] {
-            let v = transversal_direction(&x, &fr, &anchor, &anchor, 0.05);
+            let v = TransversalTarget::of(&fr, &anchor, 0.05, || anchor).direction(&x);
             let outward = (x - center).normalize();
             assert!(sign * v.dot(&outward) > 0.0, "toward the circle from {x}");
             let r = (x - center).norm();
             assert!((v.norm() - (1.0 - r * r).abs() * r).abs() < 1e-12, "(R² − r²) n_op");
         }
         let on = V3::new(0.5 + 0.6, 1.5 + 0.8, 0.0);
-        assert!(transversal_direction(&on, &fr, &anchor, &anchor, 0.05).norm() < 1e-12, "zero on the path");
+        assert!(
+            TransversalTarget::of(&fr, &anchor, 0.05, || anchor).direction(&on).norm() < 1e-12,
+            "zero on the path"
+        );
         let above = V3::new(0.5, 0.5, 0.2);
-        let v = transversal_direction(&above, &fr, &anchor, &anchor, 0.05);
+        let v = TransversalTarget::of(&fr, &anchor, 0.05, || anchor).direction(&above);
         assert!((v - V3::new(0.0, 0.0, -0.2)).norm() < 1e-12, "binormal term −((x − x_o)·b) b");
     }
 
@@ -613,7 +805,7 @@ mod tests {
     fn transversal_42_on_straight_pieces() {
         let fr = NaturalFrame { tangent: V3::x(), normal: V3::y(), binormal: V3::z(), curvature: 0.0 };
         let x_r = V3::new(1.0, 2.0, 0.0);
-        let v = transversal_direction(&V3::new(1.3, 2.1, -0.05), &fr, &x_r, &x_r, 0.05);
+        let v = TransversalTarget::of(&fr, &x_r, 0.05, || x_r).direction(&V3::new(1.3, 2.1, -0.05));
         assert!((v - V3::new(0.0, -0.1, 0.05)).norm() < 1e-12, "tangential offset ignored");
     }
 

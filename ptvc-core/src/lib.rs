@@ -83,6 +83,7 @@ pub mod linalg;
 pub mod robot;
 pub mod sample;
 pub mod scalar;
+pub mod supervision;
 pub mod table;
 pub mod tracker;
 

@@ -4,19 +4,26 @@
 //! transversal term (41)/(42) in [`Mode::Ptvc`] — writes the computed-torque law (36) as
 //! τ = β1σ̈ + β2 (46), bounds σ̈ by the torque limits of this tick (47), picks σ̈ from the
 //! nominal s̈, the scaling γ (48), the feedback ψ (49) and the saturation (50), and integrates
-//! σ and σ̇ over the tick.
+//! σ and σ̇ over the tick. Sensor supervision is in [`crate::supervision`], the law in
+//! [`crate::control`].
 
 use crate::control::{
-    acceleration_bounds, desired_acceleration, feasible_feedback_scale, least_violation, parametrise,
-    saturate, scaling_rate, transversal_velocity, AccelerationBounds, Parametrisation, TransversalGains,
+    acceleration_bounds, computed_torque, desired_acceleration, parametrise, path_acceleration, scaling_rate,
+    transversal_velocity, AccelerationBounds, EmptyBoundsRule, Gains, JointState, PathAcceleration,
+    PathPoint, Reference, SigmaPolicy, TransversalGains, TransversalTarget,
 };
 use crate::limits::TorqueLimits;
-use crate::robot::{JointVector, PositionJacobian, Robot};
+use crate::robot::{JointVector, Robot};
 use crate::sample::{Cursor, PathSample};
 use crate::scalar::Real;
+use crate::supervision::{SupervisionConfig, Supervisor};
 use crate::table::Table;
 use core::fmt;
-use nalgebra::Vector3;
+
+pub use crate::supervision::TickFault;
+
+/// One sample of the robot's joint sensors: q (rad) and q̇ (rad/s).
+pub type Measurement<T, const N: usize> = JointState<T, N>;
 
 /// How σ is driven: the paper's PTVC and its two baselines, on the same machinery.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -34,6 +41,7 @@ pub enum Mode {
 /// Where the tracker is along the path.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[non_exhaustive]
 pub enum Status {
     /// Moving along the path.
     Tracking,
@@ -44,77 +52,68 @@ pub enum Status {
     /// Stopped short of s_f at [`Tracker::stop_point`], because the limits set by
     /// [`Tracker::set_limits`] cannot hold the robot on the path further on; holding there.
     Stopped,
+    /// A latched fault ([`Tracker::latched_fault`]): the robot is held where the fault was
+    /// caught until [`Tracker::clear_fault`].
+    Faulted,
 }
 
-/// Controller parameters. All gains are diagonals of the paper's matrices.
+/// The path-velocity part of the law: (48) and (49).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct TrackerConfig<T: Real, const N: usize> {
-    /// Which controller.
-    pub mode: Mode,
-    /// Diagonal of K_p in (36) (1/s²).
-    pub kp: JointVector<T, N>,
-    /// Diagonal of K_v in (36) (1/s).
-    pub kv: JointVector<T, N>,
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct PathVelocityGains<T> {
     /// ξ_sc of the scaling law (48).
     pub xi_sc: T,
     /// ξ_fb of the velocity feedback (49) (1/m).
     pub xi_fb: T,
+    /// Lower bound on γ, so that the scaled nominal never vanishes (not in the paper).
+    pub gamma_min: T,
+}
+
+/// Rules of this implementation beyond the paper's law (each documented where it acts).
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Extensions<T> {
+    /// How σ̈ is chosen where (47) is empty or traps the path ([`crate::control::path_acceleration`]).
+    pub sigma: SigmaPolicy,
+    /// σ within this distance of s_f counts as the end (m).
+    pub end_tolerance: T,
+    /// Deceleration of the nominal profile towards a stop point (m/s²), see
+    /// [`Tracker::set_limits`].
+    pub stop_deceleration: T,
+}
+
+/// Controller parameters: the paper's gains, this implementation's extensions, and the
+/// sensor supervision.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TrackerConfig<T: Real, const N: usize> {
+    /// Which controller.
+    pub mode: Mode,
+    /// K_p, K_v of (36).
+    pub gains: Gains<T, N>,
+    /// ξ_sc, ξ_fb of (48)–(49).
+    pub path_velocity: PathVelocityGains<T>,
     /// Transversal control (41)–(42).
     pub transversal: TransversalGains<T, N>,
     /// The actuators' torque limits, evaluated each tick for (47).
     pub limits: TorqueLimits<T, N>,
-    /// Lower bound on γ, so that the scaled nominal never vanishes.
-    pub gamma_min: T,
-    /// σ within this distance of s_f counts as the end (m).
-    pub end_tolerance: T,
-    /// Plausibility bound on joint speed (rad/s): a measured |q̇_i| above it, or a jump of q_i
-    /// since the previous sample larger than twice what it allows, is refused.
-    pub max_joint_speed: T,
-    /// What to do when the σ̈ bounds (47) are empty.
-    pub empty_bounds: EmptyBoundsRule,
-    /// Above the scaled nominal, never let (47) force the path to speed up against ψ; shrink
-    /// the feedback instead (see [`feasible_feedback_scale`]).
-    pub trap_guard: bool,
-    /// Sensor consistency check: positions must move as the measured velocities say. The
-    /// residual r ← 0.9 r + Δq − ½(q̇_prev + q̇) dt over consecutive accepted samples is
-    /// compared with this bound (rad); `None` turns the check off. A stuck encoder on a
-    /// joint moving at v rad/s drives |r| towards 10 v dt.
-    pub consistency_tolerance: Option<T>,
-    /// Consecutive ticks with the residual over its bound before the tracker latches
-    /// [`TickFault::InconsistentSensors`].
-    pub consistency_ticks: u32,
-    /// Deceleration of the nominal profile towards a stop point (m/s²), see
-    /// [`Tracker::set_limits`].
-    pub stop_deceleration: T,
-    /// Following-error limit: when some |q_i − f_i(σ)| exceeds it (rad) the robot has lost
-    /// the path and the tracker latches [`TickFault::FollowingError`], then holds where it
-    /// is. `None` turns it off.
-    pub max_following_error: Option<T>,
-}
-
-/// The rule for ticks whose σ̈ bounds (47) are empty (σ̈_min > σ̈_max).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-#[cfg_attr(feature = "defmt", derive(defmt::Format))]
-pub enum EmptyBoundsRule {
-    /// σ̈ minimising the worst torque violation, then every joint's torque clipped on its own
-    /// (the plain rule; [`least_violation`]).
-    LeastViolation,
-    /// Shrink the whole feedback until the torque fits ([`feasible_feedback_scale`]), so
-    /// that the correction keeps its direction.
-    ScaleFeedback,
+    /// Rules beyond the paper.
+    pub extensions: Extensions<T>,
+    /// Sensor supervision thresholds.
+    pub supervision: SupervisionConfig<T>,
 }
 
 impl<T: Real, const N: usize> TrackerConfig<T, N> {
     /// The paper's basic controller (Section 7): ω0 = 8 rad/s, K_v = 2ω0 I, K_p = ω0² I,
     /// ξ_sc = 2, ξ_fb = 10, with K_⊥ = `k_perp` I and torque limits `limits`.
     pub fn paper(mode: Mode, k_perp: T, limits: TorqueLimits<T, N>) -> Self {
-        let omega0 = T::of(8.0);
         TrackerConfig {
             mode,
-            kp: JointVector::repeat(omega0 * omega0),
-            kv: JointVector::repeat(T::of(2.0) * omega0),
-            xi_sc: T::of(2.0),
-            xi_fb: T::of(10.0),
+            gains: Gains::critically_damped(T::of(8.0)),
+            path_velocity: PathVelocityGains {
+                xi_sc: T::of(2.0),
+                xi_fb: T::of(10.0),
+                gamma_min: T::of(0.05),
+            },
             transversal: TransversalGains {
                 k_perp: JointVector::repeat(k_perp),
                 kappa_low: T::of(0.05),
@@ -123,26 +122,44 @@ impl<T: Real, const N: usize> TrackerConfig<T, N> {
                 max_correction_rate: T::of(1.0),
             },
             limits,
-            gamma_min: T::of(0.05),
-            end_tolerance: T::of(1e-6),
-            empty_bounds: EmptyBoundsRule::ScaleFeedback,
-            max_joint_speed: T::of(20.0),
-            trap_guard: true,
-            consistency_tolerance: Some(T::of(2e-3)),
-            consistency_ticks: 3,
-            stop_deceleration: T::of(5.0),
-            max_following_error: Some(T::of(0.25)),
+            extensions: Extensions {
+                sigma: SigmaPolicy { empty_bounds: EmptyBoundsRule::ScaleFeedback, trap_guard: true },
+                end_tolerance: T::of(1e-6),
+                stop_deceleration: T::of(5.0),
+            },
+            supervision: SupervisionConfig::standard(),
         }
     }
-}
 
-/// One sample of the robot's joint sensors.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Measurement<T: Real, const N: usize> {
-    /// Joint positions q (rad).
-    pub q: JointVector<T, N>,
-    /// Joint velocities q̇ (rad/s).
-    pub qd: JointVector<T, N>,
+    /// True when every gain and threshold is usable (finite, and positive or non-negative as
+    /// each requires).
+    pub fn is_valid(&self) -> bool {
+        let tg = &self.transversal;
+        let nonneg = |v: &JointVector<T, N>| v.iter().all(|x| x.finite() && *x >= T::zero());
+        let ok_scalar = |x: T| x.finite() && x >= T::zero();
+        let pv = &self.path_velocity;
+        let ext = &self.extensions;
+        nonneg(&self.gains.kp)
+            && nonneg(&self.gains.kv)
+            && nonneg(&tg.k_perp)
+            && [
+                pv.xi_sc,
+                pv.xi_fb,
+                tg.kappa_low,
+                tg.dls_threshold,
+                tg.dls_damping,
+                tg.max_correction_rate,
+                ext.end_tolerance,
+            ]
+            .into_iter()
+            .all(ok_scalar)
+            && pv.gamma_min > T::zero()
+            && pv.gamma_min <= T::one()
+            && self.limits.is_valid()
+            && ext.stop_deceleration.finite()
+            && ext.stop_deceleration > T::zero()
+            && self.supervision.is_valid()
+    }
 }
 
 /// What the tick computed, for logs and plots.
@@ -160,7 +177,7 @@ pub struct Diagnostics<T: Real, const N: usize> {
     pub s_dot_nominal: T,
     /// Bounds of (47) at this tick.
     pub bounds: AccelerationBounds<T>,
-    /// (47) had no admissible σ̈: σ̈ minimised the worst violation and τ was clipped.
+    /// (47) had no admissible σ̈ this tick.
     pub bounds_empty: bool,
     /// Some joint's torque was clipped to its limit.
     pub torque_clipped: bool,
@@ -168,7 +185,7 @@ pub struct Diagnostics<T: Real, const N: usize> {
     pub transversal: JointVector<T, N>,
     /// Scale λ ∈ [0, 1] applied to the feedback part of the law this tick (1 unless the
     /// bounds were empty or forced the path to speed up; see
-    /// [`feasible_feedback_scale`]).
+    /// [`crate::control::feasible_feedback_scale`]).
     pub feedback_scale: T,
     /// Ticks so far whose (47) bounds were empty.
     pub empty_bound_ticks: u32,
@@ -187,47 +204,9 @@ pub struct Command<T: Real, const N: usize> {
     pub diagnostics: Diagnostics<T, N>,
 }
 
-/// What was wrong with a tick's input.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-#[cfg_attr(feature = "defmt", derive(defmt::Format))]
-pub enum TickFault {
-    /// q or q̇ contains NaN or ±∞.
-    NonFiniteMeasurement,
-    /// dt ≤ 0 or not finite.
-    BadTimeStep,
-    /// A joint speed above the plausibility bound, or a position jump no joint can make in one
-    /// tick (a glitch, a dropped encoder count).
-    ImplausibleMeasurement,
-    /// A table row could not be read (cannot happen for a table that passed validation).
-    TableUnreadable,
-    /// Positions and velocities disagree for [`TrackerConfig::consistency_ticks`] ticks (a
-    /// stuck or slipping encoder). Latched: every later tick refuses with this fault and the
-    /// safe command until [`Tracker::clear_fault`].
-    InconsistentSensors,
-    /// The robot is further from the path than [`TrackerConfig::max_following_error`]: it has
-    /// lost the path (a torque deficit, a collision). Latched like
-    /// [`TickFault::InconsistentSensors`]; the tracker holds the position where it was caught.
-    FollowingError,
-}
-
-impl fmt::Display for TickFault {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
-            TickFault::NonFiniteMeasurement => "measurement is not finite",
-            TickFault::BadTimeStep => "time step is not positive and finite",
-            TickFault::ImplausibleMeasurement => "measurement is not physically plausible",
-            TickFault::TableUnreadable => "a table row could not be read",
-            TickFault::InconsistentSensors => {
-                "joint positions and velocities disagree (stuck or slipping encoder); latched"
-            }
-            TickFault::FollowingError => "the robot is further from the path than allowed; latched",
-        })
-    }
-}
-
 /// A tick that could not run the law, with the safe command to apply instead: σ is held, the
-/// reference stops (σ̇ = 0), and the torque is gravity compensation with velocity damping at
-/// the last good measurement, inside the limits.
+/// reference stops (σ̇ = 0), and the torque holds the robot (see [`Tracker::tick`]), inside
+/// the limits.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TickError<T: Real, const N: usize> {
     /// What was wrong.
@@ -242,16 +221,12 @@ impl<T: Real, const N: usize> fmt::Display for TickError<T, N> {
     }
 }
 
-/// The path acceleration chosen for a tick.
-struct PathAcceleration<T> {
-    sigma_ddot: T,
-    saturated: bool,
-    feedback_scale: T,
-}
+impl<T: Real, const N: usize> core::error::Error for TickError<T, N> {}
 
 /// Why a tracker could not be built.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[non_exhaustive]
 pub enum ConfigError {
     /// The table was planned for another robot model (fingerprints differ).
     RobotMismatch {
@@ -275,6 +250,51 @@ impl fmt::Display for ConfigError {
     }
 }
 
+impl core::error::Error for ConfigError {}
+
+#[cfg(feature = "defmt")]
+mod log_formats {
+    //! `defmt::Format` for the types a firmware logs (nalgebra's vectors have no derive).
+    use super::*;
+
+    impl<T: Real + defmt::Format, const N: usize> defmt::Format for JointState<T, N> {
+        fn format(&self, f: defmt::Formatter<'_>) {
+            defmt::write!(f, "q={=[?]} qd={=[?]}", self.q.as_slice(), self.qd.as_slice())
+        }
+    }
+
+    impl<T: Real + defmt::Format, const N: usize> defmt::Format for Diagnostics<T, N> {
+        fn format(&self, f: defmt::Formatter<'_>) {
+            defmt::write!(
+                f,
+                "σ={} σ̇={} σ̈={} γ={} ṡ={} bounds={} empty={} clipped={} q̇⊥={=[?]} λ={}",
+                self.sigma,
+                self.sigma_dot,
+                self.sigma_ddot,
+                self.gamma,
+                self.s_dot_nominal,
+                self.bounds,
+                self.bounds_empty,
+                self.torque_clipped,
+                self.transversal.as_slice(),
+                self.feedback_scale
+            )
+        }
+    }
+
+    impl<T: Real + defmt::Format, const N: usize> defmt::Format for Command<T, N> {
+        fn format(&self, f: defmt::Formatter<'_>) {
+            defmt::write!(f, "τ={=[?]} {} {}", self.torque.as_slice(), self.status, self.diagnostics)
+        }
+    }
+
+    impl<T: Real + defmt::Format, const N: usize> defmt::Format for TickError<T, N> {
+        fn format(&self, f: defmt::Formatter<'_>) {
+            defmt::write!(f, "refused: {}; safe {}", self.fault, self.safe)
+        }
+    }
+}
+
 /// The tracker: a validated table, the model, the gains and the state (σ, σ̇, γ).
 ///
 /// Its size is fixed by `T`, `N` and `R`; it never allocates. Cloning it snapshots the state.
@@ -288,21 +308,7 @@ pub struct Tracker<'a, T: Real, R: Robot<T, N>, const N: usize> {
     gamma: T,
     cursor: Cursor<T, N>,
     finished: bool,
-    last_good: Measurement<T, N>,
-    /// The previous raw sample, for the jump test (accepted or not).
-    previous: Option<JointVector<T, N>>,
-    /// The previous tick's sample was accepted (it is `last_good`).
-    previous_accepted: bool,
-    /// Leaky residual of the consistency check.
-    residual: JointVector<T, N>,
-    /// Consecutive ticks with the residual over its bound.
-    inconsistent_ticks: u32,
-    /// A latched fault.
-    latched: Option<TickFault>,
-    /// While latched: q estimated from the last good sample and the measured q̇ since,
-    /// the q̇ of the previous tick, and the position held.
-    estimate: Measurement<T, N>,
-    hold_q: JointVector<T, N>,
+    supervisor: Supervisor<T, N>,
     /// Where the path must end early (see [`Tracker::set_limits`]).
     stop_at: Option<T>,
     empty_bound_ticks: u32,
@@ -320,32 +326,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
                 table: table.fingerprint(),
             });
         }
-        let tg = &config.transversal;
-        let nonneg = |v: &JointVector<T, N>| v.iter().all(|x| x.finite() && *x >= T::zero());
-        let ok_scalar = |x: T| x.finite() && x >= T::zero();
-        let valid = nonneg(&config.kp)
-            && nonneg(&config.kv)
-            && nonneg(&tg.k_perp)
-            && [
-                config.xi_sc,
-                config.xi_fb,
-                tg.kappa_low,
-                tg.dls_threshold,
-                tg.dls_damping,
-                tg.max_correction_rate,
-                config.end_tolerance,
-                config.max_joint_speed,
-            ]
-            .into_iter()
-            .all(ok_scalar)
-            && config.gamma_min > T::zero()
-            && config.gamma_min <= T::one()
-            && config.limits.is_valid()
-            && config.consistency_tolerance.is_none_or(|t| t.finite() && t > T::zero())
-            && config.stop_deceleration.finite()
-            && config.stop_deceleration > T::zero()
-            && config.max_following_error.is_none_or(|e| e.finite() && e > T::zero());
-        if !valid {
+        if !config.is_valid() {
             return Err(ConfigError::InvalidParameter);
         }
         let start = table.row(0).map_or(JointVector::zeros(), |r| r.f);
@@ -358,14 +339,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
             gamma: T::one(),
             cursor: Cursor::new(),
             finished: false,
-            last_good: Measurement { q: start, qd: JointVector::zeros() },
-            previous: None,
-            previous_accepted: false,
-            residual: JointVector::zeros(),
-            inconsistent_ticks: 0,
-            latched: None,
-            estimate: Measurement { q: start, qd: JointVector::zeros() },
-            hold_q: start,
+            supervisor: Supervisor::new(config.supervision, start),
             stop_at: None,
             empty_bound_ticks: 0,
             feedback_scaled_ticks: 0,
@@ -400,17 +374,14 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
     pub fn is_finished(&self) -> bool {
         self.finished
     }
-    /// The latched fault, if any (see [`TickFault::InconsistentSensors`]).
+    /// The latched fault, if any (see [`TickFault::latches`]).
     pub fn latched_fault(&self) -> Option<TickFault> {
-        self.latched
+        self.supervisor.latched()
     }
     /// Clears a latched fault once its cause is fixed: tracking resumes from the held σ at
     /// rest, and the consistency check starts afresh.
     pub fn clear_fault(&mut self) {
-        self.latched = None;
-        self.residual = JointVector::zeros();
-        self.inconsistent_ticks = 0;
-        self.previous_accepted = false;
+        self.supervisor.clear();
     }
     /// New actuator limits from this tick on (a drive derating, a supply change). Refused,
     /// and the old ones kept, unless every lower bound is below its upper bound.
@@ -418,7 +389,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
     /// The rest of the path is then checked statically: at the first row ahead where the new
     /// limits at rest cannot hold gravity, G(f(s_k)) ∉ [τ_min, τ_max], the path is blocked.
     /// The tracker then ends the path early: its nominal speed is capped by
-    /// √(2 a_stop (s_stop − σ)) ([`TrackerConfig::stop_deceleration`]) towards the last
+    /// √(2 a_stop (s_stop − σ)) ([`Extensions::stop_deceleration`]) towards the last
     /// holdable row before it, s_stop, where it stops and holds ([`Status::Stopped`]).
     /// Returns the blocked s, if any. O(rows) work: call it when the limits change, not
     /// every tick.
@@ -453,8 +424,10 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
     /// Bounded work: one cursor step (≤ 4 rows walked, else a bisection of ⌈log₂ rows⌉ steps),
     /// one evaluation of the model's dynamics, kinematics and Jacobian, one N×N inverse, and
     /// O(N³) arithmetic for (47) and the empty-bounds rule. No allocation, no panic. The
-    /// returned torque is finite and inside this tick's limits; on bad input an error carries
-    /// the safe command (see [`TickError`]).
+    /// returned torque is finite and inside this tick's limits. On bad input an error carries
+    /// the safe command: for a refused sample, gravity compensation at the last good position
+    /// minus K_v q̇; while a fault is latched, (36) holding the position where it was caught
+    /// ([`Status::Faulted`]).
     // Never inlined: it is called once per control period, so inlining gains nothing, and as a
     // function of its own its cost can be measured (`scripts/tick-instructions`).
     #[inline(never)]
@@ -467,28 +440,16 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         if !(dt.finite() && dt > T::zero()) {
             return Err(self.refuse(TickFault::BadTimeStep));
         }
-        if let Some(fault) = self.latched {
+        if let Some(fault) = self.supervisor.latched() {
             return Err(self.latched_hold(fault, m, dt));
         }
-        // Plausibility: speeds within the bound, and no jump larger than twice what that speed
-        // allows since the previous raw sample (so a one-tick glitch is refused on the way in
-        // and on the way back, and a lasting offset is accepted after one tick).
-        let vmax = self.config.max_joint_speed;
-        let jump_bound = vmax * dt * T::of(2.0) + T::of(1e-3);
-        let jumped = self.previous.is_some_and(|p| (m.q - p).amax() > jump_bound);
-        self.previous = Some(m.q);
-        if m.qd.amax() > vmax || jumped {
-            self.previous_accepted = false;
-            return Err(self.refuse(TickFault::ImplausibleMeasurement));
+        match self.supervisor.admit(m, dt) {
+            Ok(()) => {}
+            Err(TickFault::InconsistentSensors) => {
+                return Err(self.latched_hold(TickFault::InconsistentSensors, m, T::zero()))
+            }
+            Err(fault) => return Err(self.refuse(fault)),
         }
-        if self.inconsistent(m, dt) {
-            self.latched = Some(TickFault::InconsistentSensors);
-            self.estimate = self.last_good;
-            self.hold_q = self.last_good.q;
-            return Err(self.latched_hold(TickFault::InconsistentSensors, m, T::zero()));
-        }
-        self.previous_accepted = true;
-        self.last_good = *m;
         let (lower, upper) = self.config.limits.at(&m.qd);
         if self.finished {
             return Ok(self.hold(m, &lower, &upper));
@@ -497,15 +458,12 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         let Some(mut path) = self.cursor.sample(&self.table, self.sigma) else {
             return Err(self.refuse(TickFault::TableUnreadable));
         };
-        if cfg.max_following_error.is_some_and(|limit| (m.q - path.f).amax() > limit) {
-            self.latched = Some(TickFault::FollowingError);
-            self.estimate = *m;
-            self.hold_q = m.q;
+        if self.supervisor.check_following(m, &path.f).is_err() {
             return Err(self.latched_hold(TickFault::FollowingError, m, T::zero()));
         }
         if let Some(stop) = self.stop_at {
             // Ending early: the nominal brakes at a_stop to rest at the stop point.
-            let a_stop = cfg.stop_deceleration;
+            let a_stop = cfg.extensions.stop_deceleration;
             let cap = (T::of(2.0) * a_stop * (stop - self.sigma).max(T::zero())).sqrt();
             if cap < path.s_dot {
                 path.s_dot = cap;
@@ -515,146 +473,65 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         // References (43)–(45), with the transversal term (41)/(42) in PTVC.
         let (model, transversal) = if cfg.mode == Mode::Ptvc {
             let (model, x, jac) = self.robot.dynamics_and_kinematics(&m.q, &m.qd);
-            (model, self.transversal_term(&x, &jac, &path))
+            let target = self.transversal_target(&path);
+            (model, transversal_velocity(&x, &jac, &target, &cfg.transversal))
         } else {
             (self.robot.dynamics(&m.q, &m.qd), JointVector::zeros())
         };
-        let qd_r = path.df * self.sigma_dot + transversal;
-        let mut law = parametrise(
-            &model,
-            &path.df,
-            &path.ddf,
-            self.sigma_dot,
-            &m.q,
-            &m.qd,
-            &path.f,
-            &qd_r,
-            &cfg.kp,
-            &cfg.kv,
-        );
+        let point = PathPoint { f: path.f, df: path.df, ddf: path.ddf };
+        let mut law = parametrise(&model, m, &point, self.sigma_dot, &transversal, &cfg.gains);
 
         // σ̈ from (47)–(50).
         let bounds = acceleration_bounds(&law, &lower, &upper);
         let choice = match cfg.mode {
-            Mode::TrajectoryTracking => {
-                PathAcceleration { sigma_ddot: path.s_ddot, saturated: false, feedback_scale: T::one() }
+            Mode::TrajectoryTracking => PathAcceleration {
+                sigma_ddot: path.s_ddot,
+                saturated: false,
+                feedback_scale: T::one(),
+                bounds_empty: false,
+                feedback_rule: false,
+            },
+            Mode::Ptvc | Mode::Pvc => {
+                let pv = &cfg.path_velocity;
+                let u_r = desired_acceleration(self.gamma, path.s_dot, path.s_ddot, self.sigma_dot, pv.xi_fb);
+                let too_fast = self.sigma_dot > self.gamma * path.s_dot;
+                path_acceleration(&mut law, &bounds, u_r, too_fast, &lower, &upper, &cfg.extensions.sigma)
             }
-            Mode::Ptvc | Mode::Pvc => self.path_acceleration(&mut law, &path, &bounds, &lower, &upper),
         };
-        let (sigma_ddot, saturated, feedback_scale) =
-            (choice.sigma_ddot, choice.saturated, choice.feedback_scale);
-        let bounds_empty = cfg.mode != Mode::TrajectoryTracking && bounds.is_empty();
-        let (torque, torque_clipped) = clip(&law.torque(sigma_ddot), &lower, &upper);
+        if choice.bounds_empty {
+            self.empty_bound_ticks = self.empty_bound_ticks.saturating_add(1);
+        }
+        if choice.feedback_rule {
+            self.feedback_scaled_ticks = self.feedback_scaled_ticks.saturating_add(1);
+        }
+        let (torque, torque_clipped) = clip(&law.torque(choice.sigma_ddot), &lower, &upper);
 
         // γ (48), then σ̇, σ over the tick (σ̈ held, σ̇ ≥ 0).
-        let gamma_rate = scaling_rate(self.gamma, path.s_dot, self.sigma_dot, saturated, cfg.xi_sc);
-        self.gamma = (self.gamma + gamma_rate * dt).max(cfg.gamma_min).min(T::one());
+        let pv = &cfg.path_velocity;
+        let gamma_rate = scaling_rate(self.gamma, path.s_dot, self.sigma_dot, choice.saturated, pv.xi_sc);
+        self.gamma = (self.gamma + gamma_rate * dt).max(pv.gamma_min).min(T::one());
         let diagnostics = Diagnostics {
             sigma: self.sigma,
             sigma_dot: self.sigma_dot,
-            sigma_ddot,
+            sigma_ddot: choice.sigma_ddot,
             gamma: self.gamma,
             s_dot_nominal: path.s_dot,
             bounds,
-            bounds_empty,
+            bounds_empty: choice.bounds_empty,
             torque_clipped,
             transversal,
-            feedback_scale,
+            feedback_scale: choice.feedback_scale,
             empty_bound_ticks: self.empty_bound_ticks,
             feedback_scaled_ticks: self.feedback_scaled_ticks,
         };
-        let status = self.advance(sigma_ddot, dt);
+        let status = self.advance(choice.sigma_ddot, dt);
         Ok(Command { torque, status, diagnostics })
     }
 
-    /// The consistency check: updates the leaky residual of Δq against the trapezoidal
-    /// integral of q̇ since the previous accepted sample, and says whether it has been over
-    /// its bound for [`TrackerConfig::consistency_ticks`] ticks in a row.
-    fn inconsistent(&mut self, m: &Measurement<T, N>, dt: T) -> bool {
-        let Some(tolerance) = self.config.consistency_tolerance else { return false };
-        if !self.previous_accepted {
-            self.residual = JointVector::zeros();
-            self.inconsistent_ticks = 0;
-            return false;
-        }
-        let good = &self.last_good;
-        let step = (m.q - good.q) - (m.qd + good.qd) * (T::of(0.5) * dt);
-        self.residual = self.residual * T::of(0.9) + step;
-        if self.residual.amax() > tolerance {
-            self.inconsistent_ticks = self.inconsistent_ticks.saturating_add(1);
-        } else {
-            self.inconsistent_ticks = 0;
-        }
-        self.inconsistent_ticks >= self.config.consistency_ticks.max(1)
-    }
-
-    /// σ̈ for PVC and PTVC: (49) with the nominal s̈, saturated by (47) as in (50), and the
-    /// rules for when (47) is empty or traps the path (see [`EmptyBoundsRule`] and
-    /// [`TrackerConfig::trap_guard`]). May scale the feedback part of `law`. O(N²) work.
-    fn path_acceleration(
-        &mut self,
-        law: &mut Parametrisation<T, N>,
-        path: &PathSample<T, N>,
-        bounds: &AccelerationBounds<T>,
-        lower: &JointVector<T, N>,
-        upper: &JointVector<T, N>,
-    ) -> PathAcceleration<T> {
-        let cfg = &self.config;
-        let u_r = desired_acceleration(self.gamma, path.s_dot, path.s_ddot, self.sigma_dot, cfg.xi_fb);
-        // Above the scaled nominal the path must slow down at least as ψ asks (the trap guard);
-        // below it, a forced acceleration only catches up and is allowed.
-        let too_fast = self.sigma_dot > self.gamma * path.s_dot;
-        let cap = if cfg.trap_guard && too_fast { u_r } else { T::max_value().unwrap_or(T::of(1e30)) };
-        let empty = bounds.is_empty();
-        let trapped = !empty && bounds.lower > cap;
-        if empty {
-            self.empty_bound_ticks = self.empty_bound_ticks.saturating_add(1);
-        }
-        if !(trapped || empty) {
-            let s = saturate(u_r, bounds.lower, bounds.upper);
-            return PathAcceleration { sigma_ddot: s, saturated: s != u_r, feedback_scale: T::one() };
-        }
-        if empty && cfg.empty_bounds == EmptyBoundsRule::LeastViolation {
-            // The plain rule: least worst violation, every joint clipped on its own.
-            let s = least_violation(law, lower, upper).min(cap);
-            return PathAcceleration { sigma_ddot: s, saturated: true, feedback_scale: T::one() };
-        }
-        self.feedback_scaled_ticks = self.feedback_scaled_ticks.saturating_add(1);
-        match feasible_feedback_scale(law, lower, upper, cap) {
-            Some(lambda) => {
-                *law = law.with_feedback_scale(lambda);
-                let b = acceleration_bounds(law, lower, upper);
-                let hi = b.upper.min(cap).max(b.lower.min(cap));
-                PathAcceleration {
-                    sigma_ddot: saturate(u_r, b.lower.min(hi), hi),
-                    saturated: true,
-                    feedback_scale: lambda,
-                }
-            }
-            None => {
-                // Even the feedforward does not fit: no feedback, the σ̈ of least violation,
-                // never faster than the cap; τ is clipped by the caller.
-                *law = law.with_feedback_scale(T::zero());
-                let s = least_violation(law, lower, upper).min(cap);
-                PathAcceleration { sigma_ddot: s, saturated: true, feedback_scale: T::zero() }
-            }
-        }
-    }
-
-    /// q̇_r,⊥ of (41)/(42) for the PTVC tick, from the measured tool point `x` and Jacobian.
-    fn transversal_term(
-        &self,
-        x: &Vector3<T>,
-        jac: &PositionJacobian<T, N>,
-        path: &PathSample<T, N>,
-    ) -> JointVector<T, N> {
-        let gains = &self.config.transversal;
-        let x_r = if path.frame.curvature < gains.kappa_low {
-            self.robot.tool_position(&path.f)
-        } else {
-            path.anchor
-        };
-        transversal_velocity(x, jac, &path.frame, &path.anchor, &x_r, gains)
+    /// What (41)/(42) steers toward on the interval of `path`: decided once, from κ.
+    fn transversal_target(&self, path: &PathSample<T, N>) -> TransversalTarget<T> {
+        let kappa_low = self.config.transversal.kappa_low;
+        TransversalTarget::of(&path.frame, &path.anchor, kappa_low, || self.robot.tool_position(&path.f))
     }
 
     fn advance(&mut self, sigma_ddot: T, dt: T) -> Status {
@@ -662,7 +539,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         let next_dot = (self.sigma_dot + sigma_ddot * dt).max(T::zero());
         let next = self.sigma + half * (self.sigma_dot + next_dot) * dt;
         let s_f = self.table.path_length();
-        if next >= s_f - self.config.end_tolerance {
+        if next >= s_f - self.config.extensions.end_tolerance {
             self.sigma = s_f;
             self.sigma_dot = T::zero();
             self.finished = true;
@@ -670,7 +547,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         }
         if let Some(stop) = self.stop_at {
             // An early end is an emergency stop: within 1 mm counts.
-            if next >= stop - T::of(1e-3).max(self.config.end_tolerance) {
+            if next >= stop - T::of(1e-3).max(self.config.extensions.end_tolerance) {
                 self.sigma = stop;
                 self.sigma_dot = T::zero();
                 self.finished = true;
@@ -705,14 +582,13 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         let (model, qd_r) = match end {
             Some(p) if self.config.mode == Mode::Ptvc => {
                 let (model, x, jac) = self.robot.dynamics_and_kinematics(&m.q, &m.qd);
-                (model, self.transversal_term(&x, &jac, &p))
+                let target = self.transversal_target(&p);
+                (model, transversal_velocity(&x, &jac, &target, &self.config.transversal))
             }
             _ => (self.robot.dynamics(&m.q, &m.qd), JointVector::zeros()),
         };
-        let zero = JointVector::zeros();
-        let cfg = &self.config;
-        let tau =
-            crate::control::computed_torque(&model, &m.q, &m.qd, &q_end, &qd_r, &zero, &cfg.kp, &cfg.kv);
+        let reference = Reference { q: q_end, qd: qd_r, qdd: JointVector::zeros() };
+        let tau = computed_torque(&model, m, &reference, &self.config.gains);
         let (torque, torque_clipped) = clip(&tau, lower, upper);
         let status = if self.stop_at.is_some() { Status::Stopped } else { Status::Holding };
         Command { torque, status, diagnostics: self.idle_diagnostics(torque_clipped) }
@@ -740,60 +616,61 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         }
     }
 
+    /// The status of a command that is not the law's: holding after the end, faulted while
+    /// latched, else still tracking (σ held for this tick).
+    fn idle_status(&self) -> Status {
+        if self.supervisor.latched().is_some() {
+            Status::Faulted
+        } else if self.finished {
+            Status::Holding
+        } else {
+            Status::Tracking
+        }
+    }
+
     /// The safe command on bad input: hold σ, stop the reference, gravity compensation with
     /// velocity damping K_v at the last good measurement, clipped to the limits at rest.
     fn refuse(&mut self, fault: TickFault) -> TickError<T, N> {
-        let qd = self.last_good.qd;
+        let qd = self.supervisor.last_good().qd;
         self.safe_command(fault, &qd)
     }
 
     /// The refusal while a fault is latched: the computed-torque law (36) holds the position
-    /// where the fault was caught, so the arm brakes and stays. After a sensor fault the
-    /// positions cannot be trusted but the velocities can: q is estimated by integrating the
-    /// measured q̇ from the last good sample (trapezoidal). Without a usable q̇, the plain
-    /// safe command.
+    /// where the fault was caught, at the supervisor's state estimate, so the arm brakes and
+    /// stays. Without a usable q̇, the plain safe command.
     fn latched_hold(&mut self, fault: TickFault, m: &Measurement<T, N>, dt: T) -> TickError<T, N> {
-        let live = m.qd.iter().all(|v| v.finite()) && m.qd.amax() <= self.config.max_joint_speed;
-        if !live {
-            let qd = self.last_good.qd;
+        let Some((state, hold_q)) = self.supervisor.hold_estimate(m, dt) else {
+            let qd = self.supervisor.last_good().qd;
             return self.safe_command(fault, &qd);
-        }
+        };
         self.sigma_dot = T::zero();
-        if fault == TickFault::InconsistentSensors {
-            self.estimate.q += (self.estimate.qd + m.qd) * (T::of(0.5) * dt);
-        } else if m.q.iter().all(|x| x.finite()) {
-            // The sensors are fine: the measured position is the estimate.
-            self.estimate.q = m.q;
-        }
-        self.estimate.qd = m.qd;
-        let q = self.estimate.q;
-        let model = self.robot.dynamics(&q, &m.qd);
-        let zero = JointVector::zeros();
-        let cfg = &self.config;
-        let tau =
-            crate::control::computed_torque(&model, &q, &m.qd, &self.hold_q, &zero, &zero, &cfg.kp, &cfg.kv);
-        let (lower, upper) = cfg.limits.at(&m.qd);
+        let model = self.robot.dynamics(&state.q, &state.qd);
+        let reference = Reference { q: hold_q, qd: JointVector::zeros(), qdd: JointVector::zeros() };
+        let tau = computed_torque(&model, &state, &reference, &self.config.gains);
+        let (lower, upper) = self.config.limits.at(&state.qd);
         let (torque, torque_clipped) = clip(&tau, &lower, &upper);
-        let status = if self.finished { Status::Holding } else { Status::Tracking };
-        TickError {
-            fault,
-            safe: Command { torque, status, diagnostics: self.idle_diagnostics(torque_clipped) },
-        }
+        let safe = Command {
+            torque,
+            status: self.idle_status(),
+            diagnostics: self.idle_diagnostics(torque_clipped),
+        };
+        TickError { fault, safe }
     }
 
     /// The safe command: σ held with σ̇ = 0, gravity compensation at the last good position
     /// minus K_v q̇, clipped into the limits.
     fn safe_command(&mut self, fault: TickFault, qd: &JointVector<T, N>) -> TickError<T, N> {
         self.sigma_dot = T::zero();
-        let gravity = self.robot.gravity(&self.last_good.q);
-        let tau = gravity - self.config.kv.component_mul(qd);
+        let gravity = self.robot.gravity(&self.supervisor.last_good().q);
+        let tau = gravity - self.config.gains.kv.component_mul(qd);
         let (lower, upper) = self.config.limits.at(qd);
         let (torque, torque_clipped) = clip(&tau, &lower, &upper);
-        let status = if self.finished { Status::Holding } else { Status::Tracking };
-        TickError {
-            fault,
-            safe: Command { torque, status, diagnostics: self.idle_diagnostics(torque_clipped) },
-        }
+        let safe = Command {
+            torque,
+            status: self.idle_status(),
+            diagnostics: self.idle_diagnostics(torque_clipped),
+        };
+        TickError { fault, safe }
     }
 }
 
@@ -873,7 +750,7 @@ mod tests {
         let table = Table::<f64, 2>::from_bytes(&bytes).unwrap();
         let mut cfg = TrackerConfig::paper(Mode::Pvc, 10.0, TorqueLimits::symmetric(40.0));
         // The measured motion is not the path's: only the consistency check is under test.
-        cfg.max_following_error = None;
+        cfg.supervision.max_following_error = None;
         let mut tracker = Tracker::new(robot, table, cfg).unwrap();
         // A joint swinging at up to 2 rad/s and 40 rad/s², read with Gaussian noise of
         // σ = 1e-4 rad on q and 1e-2 rad/s on q̇ (Box–Muller over a fixed LCG).
@@ -1000,7 +877,7 @@ mod tests {
         let cfg = TrackerConfig::paper(Mode::Ptvc, 10.0, TorqueLimits::symmetric(40.0));
         assert!(matches!(Tracker::new(heavier, table, cfg), Err(ConfigError::RobotMismatch { .. })));
         let mut bad = cfg;
-        bad.xi_fb = f64::NAN;
+        bad.path_velocity.xi_fb = f64::NAN;
         assert!(matches!(Tracker::new(robot, table, bad), Err(ConfigError::InvalidParameter)));
         let mut bad = cfg;
         bad.limits = TorqueLimits::Constant { lower: Vector2::repeat(1.0), upper: Vector2::repeat(-1.0) };

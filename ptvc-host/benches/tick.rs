@@ -4,21 +4,16 @@
 //! the same states. `cargo bench -p ptvc-host --bench tick`.
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
-use embedded_hal::delay::DelayNs;
-use nalgebra::SVector;
-use ptvc_core::control::computed_torque;
+use ptvc_core::control::{computed_torque, Gains, Reference};
 use ptvc_core::robot::Robot;
 use ptvc_core::table::Table;
 use ptvc_core::tracker::{Measurement, Tracker};
 use ptvc_core::Real;
 use ptvc_host::arm::{anthropomorphic3, planar2, Arm};
-use ptvc_host::experiment::{prepare, tracker_config, Controller, Prepared};
+use ptvc_host::experiment::{prepare, run_setup, table_time, tracker_config, Controller, Prepared};
 use ptvc_host::scenario::Scenario;
-use ptvc_sim_target::io::{Encoders, IdealTorque, JointActuators, JointSensors, SimDelay};
-use ptvc_sim_target::Plant;
-use std::cell::RefCell;
+use ptvc_sim_target::runner;
 use std::hint::black_box;
-use std::rc::Rc;
 
 const STATES: usize = 64;
 
@@ -32,24 +27,18 @@ fn states<'a, T: Real, R: Robot<T, N> + Clone, A: Arm<N>, const N: usize>(
 ) -> Vec<(Tracker<'a, T, R, N>, Measurement<T, N>)> {
     let cfg = tracker_config::<T, N>(&prep.scenario, controller);
     let mut tracker = Tracker::new(model, table, cfg).unwrap();
-    let start = table.row(0).map(|r| SVector::<f64, N>::from_fn(|i, _| r.f[i].to_f64())).unwrap();
-    let limits = ptvc_core::limits::TorqueLimits::symmetric(40.0);
-    let plant = Rc::new(RefCell::new(Plant::new(prep.truth, limits, start, 10)));
-    let (mut sensors, mut actuators, mut delay) =
-        (Encoders::new(plant.clone(), false), IdealTorque::new(plant.clone()), SimDelay::new(plant.clone()));
+    let setup = run_setup(&prep.scenario, &prep.truth, controller, &[], table_time(&table));
+    let start = table.row(0).map(|r| r.f.map(|x| x.to_f64())).unwrap();
+    let (mut board, _plant) = runner::assemble::<T, A, N>(&setup, start);
     let every = ((prep.planned.plan.time * 1.3e3) as usize / STATES).max(1);
     let mut out = Vec::new();
-    for tick in 0..20_000 {
-        let m: Measurement<T, N> = sensors.read();
-        if tick % every == 0 && out.len() < STATES {
-            out.push((tracker.clone(), m));
+    for tick in 0..20_000u64 {
+        let before = tracker.clone();
+        let record = board.step(&mut tracker, tick);
+        board.wait();
+        if (tick as usize).is_multiple_of(every) && out.len() < STATES {
+            out.push((before, record.measurement));
         }
-        let cmd = match tracker.tick(&m, T::of(1e-3)) {
-            Ok(c) => c,
-            Err(e) => e.safe,
-        };
-        actuators.apply(&cmd.torque);
-        delay.delay_ns(1_000_000);
         if tracker.is_finished() && out.len() >= STATES {
             break;
         }
@@ -96,22 +85,24 @@ where
             // The floor: (36) at the same states, the references taken as the measured ones.
             let floor32: Vec<Measurement<f32, N>> = s32.iter().map(|(_, m)| *m).collect();
             let model32 = arm.to_f32();
-            let (kp, kv) = (SVector::<f32, N>::repeat(64.0), SVector::<f32, N>::repeat(16.0));
+            let gains = Gains::critically_damped(8.0f32);
             group.bench_function("computed torque (36) f32", |b| {
                 b.iter(|| {
                     for m in &floor32 {
                         let d = model32.dynamics(black_box(&m.q), black_box(&m.qd));
-                        black_box(computed_torque(&d, &m.q, &m.qd, &m.q, &m.qd, &m.qd, &kp, &kv));
+                        let reference = Reference { q: m.q, qd: m.qd, qdd: m.qd };
+                        black_box(computed_torque(&d, m, &reference, &gains));
                     }
                 })
             });
             let floor64: Vec<Measurement<f64, N>> = s64.iter().map(|(_, m)| *m).collect();
-            let (kp, kv) = (SVector::<f64, N>::repeat(64.0), SVector::<f64, N>::repeat(16.0));
+            let gains = Gains::critically_damped(8.0f64);
             group.bench_function("computed torque (36) f64", |b| {
                 b.iter(|| {
                     for m in &floor64 {
                         let d = arm.dynamics(black_box(&m.q), black_box(&m.qd));
-                        black_box(computed_torque(&d, &m.q, &m.qd, &m.q, &m.qd, &m.qd, &kp, &kv));
+                        let reference = Reference { q: m.q, qd: m.qd, qdd: m.qd };
+                        black_box(computed_torque(&d, m, &reference, &gains));
                     }
                 })
             });

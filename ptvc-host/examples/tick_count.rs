@@ -8,20 +8,17 @@
 //! through [`counted_tick`].
 
 use nalgebra::SVector;
-use ptvc_core::control::computed_torque;
+use ptvc_core::control::{computed_torque, Gains, Reference};
 use ptvc_core::robot::Robot;
 use ptvc_core::table::Table;
-use ptvc_core::tracker::{Measurement, Status, Tracker};
+use ptvc_core::tracker::{Measurement, Tracker};
 use ptvc_core::Real;
 use ptvc_host::arm::{anthropomorphic3, planar2, Arm};
-use ptvc_host::experiment::{tracker_config, true_robot, Controller};
+use ptvc_host::experiment::{run_setup, table_time, tracker_config, true_robot, Controller};
 use ptvc_host::pipeline;
 use ptvc_host::scenario::{RobotKind, Scenario};
-use ptvc_sim_target::io::{Encoders, IdealTorque, SimDelay};
-use ptvc_sim_target::{Board, Plant};
-use std::cell::RefCell;
+use ptvc_sim_target::runner::{self, RunSetup};
 use std::path::Path;
-use std::rc::Rc;
 
 fn scenario(name: &str) -> Scenario {
     Scenario::load(Path::new(&format!("{}/../scenarios/{name}.toml", env!("CARGO_MANIFEST_DIR")))).unwrap()
@@ -31,9 +28,9 @@ fn scenario(name: &str) -> Scenario {
 /// ones. Never inlined, so that callgrind can count it on its own.
 #[inline(never)]
 fn floor_law<T: Real, R: Robot<T, N>, const N: usize>(model: &R, m: &Measurement<T, N>) -> SVector<T, N> {
-    let (kp, kv) = (SVector::<T, N>::repeat(T::of(64.0)), SVector::<T, N>::repeat(T::of(16.0)));
+    let gains = Gains::critically_damped(T::of(8.0));
     let d = model.dynamics(&m.q, &m.qd);
-    computed_torque(&d, &m.q, &m.qd, &m.q, &m.qd, &m.qd, &kp, &kv)
+    computed_torque(&d, m, &Reference { q: m.q, qd: m.qd, qdd: m.qd }, &gains)
 }
 
 /// The adversarial states of the worst-case search, each built from a state in the middle of
@@ -56,23 +53,15 @@ enum Case {
     All,
 }
 
-/// The board the runs use: the true robot at the table's start, ideal I/O, 1 kHz.
-type SimBoard<A, const N: usize> = Board<Encoders<A, N>, IdealTorque<A, N>, SimDelay<A, N>>;
-
-fn board<T: Real, A: Arm<N>, const N: usize>(
+/// The board setup of the scenario's own runs (`ptvc simulate`): its true robot, its true
+/// limits (trajectory tracking's margin included), its I/O.
+fn setup<T: Real, A: Arm<N>, const N: usize>(
     sc: &Scenario,
     arm: &A,
     table: &Table<'_, T, N>,
-) -> SimBoard<A, N> {
-    let start = table.row(0).map(|r| SVector::<f64, N>::from_fn(|i, _| r.f[i].to_f64())).unwrap();
-    let limits = ptvc_core::limits::TorqueLimits::symmetric(40.0);
-    let plant = Rc::new(RefCell::new(Plant::new(true_robot(sc, arm), limits, start, 10)));
-    Board {
-        sensors: Encoders::new(plant.clone(), false),
-        actuators: IdealTorque::new(plant.clone()),
-        delay: SimDelay::new(plant),
-        period_ns: 1_000_000,
-    }
+    c: Controller,
+) -> RunSetup<A, N> {
+    run_setup(sc, &true_robot(sc, arm), c, &[], table_time(table))
 }
 
 /// One counted tick (never inlined, so callgrind counts only these calls).
@@ -100,29 +89,26 @@ fn worst<T: Real, R: Robot<T, N> + Clone, A: Arm<N>, const N: usize>(
     let mut cfg = tracker_config::<T, N>(sc, Controller::Ptvc);
     // The sensor consistency check runs (and is counted) but does not latch on the
     // adversarial states, whose q and q̇ are deliberately unrelated.
-    cfg.consistency_ticks = u32::MAX;
+    cfg.supervision.consistency_ticks = u32::MAX;
     // Likewise the following-error check (the singular case moves q far from the path).
-    cfg.max_following_error = Some(T::of(1e9));
+    cfg.supervision.max_following_error = Some(T::of(1e9));
     let mut tracker = Tracker::new(model, table, cfg).unwrap();
-    let mut board = board(sc, &arm, &table);
+    let setup = setup(sc, &arm, &table, Controller::Ptvc);
+    let start = table.row(0).map(|r| r.f.map(|x| x.to_f64())).unwrap();
+    let (mut board, _plant) = runner::assemble::<T, A, N>(&setup, start);
     let half = table.path_length() * T::of(0.4);
     let mut last = None;
-    board.run(&mut tracker, 20_000, |r| {
-        last = Some(r.measurement);
-        false
-    });
+    let mut tick = 0;
     while tracker.sigma() < half {
-        let mut stop = false;
-        board.run(&mut tracker, 1, |r| {
-            last = Some(r.measurement);
-            stop = r.command.status != Status::Tracking;
-            true
-        });
-        assert!(!stop, "the run ended before 40% of the path");
+        let r = board.step(&mut tracker, tick);
+        board.wait();
+        tick += 1;
+        last = Some(r.measurement);
+        assert!(r.fault.is_none() && tick < 20_000, "the run ended before 40% of the path");
     }
     let mut m = last.unwrap();
     let mut dt = T::of(1e-3);
-    let vmax = cfg.max_joint_speed;
+    let vmax = cfg.supervision.max_joint_speed;
     if matches!(case, Case::CursorJump | Case::All) {
         let spacing = table.path_length() / T::of((table.rows() - 1) as f64);
         dt = spacing * T::of(8.0) / tracker.sigma_dot();
@@ -157,6 +143,8 @@ fn worst<T: Real, R: Robot<T, N> + Clone, A: Arm<N>, const N: usize>(
     ticks
 }
 
+/// A whole run of the scenario's setup; returns the ticks counted and whether the robot
+/// finished the path at rest (a run that does not finish is not a figure to budget).
 fn run<T: Real, R: Robot<T, N> + Clone, A: Arm<N>, const N: usize>(
     sc: &Scenario,
     arm: A,
@@ -164,17 +152,16 @@ fn run<T: Real, R: Robot<T, N> + Clone, A: Arm<N>, const N: usize>(
     bytes: &[u8],
     c: Controller,
     floor: bool,
-) -> u64 {
+) -> (u64, bool) {
     let floor_model = model.clone();
     let table = Table::<T, N>::from_bytes(bytes).unwrap();
     let mut tracker = Tracker::new(model, table, tracker_config::<T, N>(sc, c)).unwrap();
-    let mut board = board(sc, &arm, &table);
-    board.run(&mut tracker, 20_000, |r| {
+    let outcome = runner::run(&mut tracker, &setup(sc, &arm, &table, c), |s| {
         if floor {
-            std::hint::black_box(floor_law(&floor_model, std::hint::black_box(&r.measurement)));
+            std::hint::black_box(floor_law(&floor_model, std::hint::black_box(&s.record.measurement)));
         }
-        r.command.status != Status::Holding
-    })
+    });
+    (outcome.ticks, outcome.finished_at.is_some())
 }
 
 fn write_tables<A: Arm<N>, const N: usize>(sc: &Scenario, arm: A, dir: &Path) {
@@ -242,7 +229,7 @@ fn main() {
     };
     let floor = mode == "floor";
     let bytes = std::fs::read(Path::new(&dir).join(format!("{name}.{scalar}.ptvc"))).unwrap();
-    let ticks = match (sc.robot.kind, scalar.as_str()) {
+    let (ticks, finished) = match (sc.robot.kind, scalar.as_str()) {
         (RobotKind::Planar2, "f32") => {
             let a = planar2(&sc.robot).unwrap();
             run::<f32, _, _, 2>(&sc, a, a.to_f32(), &bytes, c, floor)
@@ -261,4 +248,5 @@ fn main() {
         }
     };
     println!("ticks: {ticks}");
+    println!("finished: {finished}");
 }

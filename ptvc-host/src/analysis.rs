@@ -2,8 +2,8 @@
 //! fundamental path-convergence equation ṙ = r(R² − r²) (53), the n-transversal error dynamics
 //! δ̇ = −Ṙ − δ(2R² + 3Rδ + δ²) (56) and its linearisation δ̇ = −Ṙ − 2R²δ (57).
 
-use crate::cli::with_arm;
 use crate::plots::{write_figure, Panel, Series};
+use crate::with_arm;
 use crate::{Error, Result};
 use plotters::style::RGBColor;
 use serde::Serialize;
@@ -128,14 +128,8 @@ pub fn transversal(out: &Path) -> Result<TransversalReport> {
             label: format!("R(t), ω = {omega}"),
             color: light(COLORS[i]),
             points: r.iter().map(|(t, _)| (*t, big_r(*t))).collect(),
-            dashed: true,
         });
-        series.push(Series {
-            label: format!("r(t), ω = {omega}"),
-            color: COLORS[i],
-            points: r,
-            dashed: false,
-        });
+        series.push(Series { label: format!("r(t), ω = {omega}"), color: COLORS[i], points: r });
     }
     let fig3 = Panel {
         title: "Figure 3: ṙ = r(R² − r²) for R(t) = 2 + sin(ωt)".into(),
@@ -176,9 +170,8 @@ pub fn transversal(out: &Path) -> Result<TransversalReport> {
             label: format!("R = {name}"),
             color: light(COLORS[i]),
             points: r.iter().map(|(t, _)| (*t, big_r(*t))).collect(),
-            dashed: true,
         });
-        series.push(Series { label: format!("r, r(0) = {r0}"), color: COLORS[i], points: r, dashed: false });
+        series.push(Series { label: format!("r, r(0) = {r0}"), color: COLORS[i], points: r });
     }
     let fig4 = Panel {
         title: "Figure 4: convergence of r(t) for time-varying R(t)".into(),
@@ -327,7 +320,7 @@ pub fn deviation_tradeoff(scenarios: &[crate::scenario::Scenario], out: &Path) -
             r.rms_path_error_m * 1e3
         );
     }
-    crate::plots::write_report(out, "tradeoff", &md, &rows)?;
+    crate::comparison::write_report(out, "tradeoff", &md, &rows)?;
     // One panel per scenario, max and RMS deviation against T; left to right the plain plan
     // and δmax = 50 … 2 mm.
     let panels: Vec<Panel> = scenarios
@@ -338,7 +331,6 @@ pub fn deviation_tradeoff(scenarios: &[crate::scenario::Scenario], out: &Path) -
                 label: label.into(),
                 color,
                 points: mine.iter().map(|r| (r.planned_time_s, f(r) * 1e3)).collect(),
-                dashed: false,
             };
             Panel {
                 title: format!(

@@ -6,6 +6,25 @@ use crate::Error;
 use nalgebra::{SMatrix, SVector, Vector2, Vector3};
 use ptvc_core::robot::{Anthropomorphic3, Planar2, Robot};
 
+/// Runs `$body` with `$arm` bound to the nominal robot of a scenario, whatever its kind and
+/// joint count: the one dispatcher over robot kinds (`with_arm!(scenario, arm => …)`). The
+/// body's value is the macro's; `?` in it returns from the enclosing function.
+#[macro_export]
+macro_rules! with_arm {
+    ($scenario:expr, $arm:ident => $body:expr) => {
+        match $scenario.robot.kind {
+            $crate::scenario::RobotKind::Planar2 => {
+                let $arm = $crate::arm::planar2(&$scenario.robot)?;
+                $body
+            }
+            $crate::scenario::RobotKind::Anthropomorphic3 => {
+                let $arm = $crate::arm::anthropomorphic3(&$scenario.robot)?;
+                $body
+            }
+        }
+    };
+}
+
 /// A robot the host can plan for.
 pub trait Arm<const N: usize>: Robot<f64, N> + Copy + Send + Sync + 'static {
     /// The same model in f32, as the firmware runs it.
@@ -37,18 +56,7 @@ fn two_link(x: f64, y: f64, a: f64, b: f64, elbow: Elbow) -> Option<(f64, f64)> 
 impl Arm<2> for Planar2<f64> {
     type F32 = Planar2<f32>;
     fn to_f32(&self) -> Planar2<f32> {
-        let c = |x: f64| x as f32;
-        Planar2 {
-            l1: c(self.l1),
-            l2: c(self.l2),
-            m1: c(self.m1),
-            m2: c(self.m2),
-            c1: c(self.c1),
-            c2: c(self.c2),
-            i1: c(self.i1),
-            i2: c(self.i2),
-            g: c(self.g),
-        }
+        self.cast()
     }
     fn inverse_kinematics(&self, p: &Vector3<f64>, config: &IkConfig) -> Option<SVector<f64, 2>> {
         if p.z.abs() > 1e-9 {
@@ -67,20 +75,7 @@ impl Arm<2> for Planar2<f64> {
 impl Arm<3> for Anthropomorphic3<f64> {
     type F32 = Anthropomorphic3<f32>;
     fn to_f32(&self) -> Anthropomorphic3<f32> {
-        let c = |x: f64| x as f32;
-        let i = |v: [f64; 3]| v.map(c);
-        Anthropomorphic3 {
-            a2: c(self.a2),
-            a3: c(self.a3),
-            m2: c(self.m2),
-            m3: c(self.m3),
-            c2: c(self.c2),
-            c3: c(self.c3),
-            inertia1: i(self.inertia1),
-            inertia2: i(self.inertia2),
-            inertia3: i(self.inertia3),
-            g: c(self.g),
-        }
+        self.cast()
     }
     fn inverse_kinematics(&self, p: &Vector3<f64>, config: &IkConfig) -> Option<SVector<f64, 3>> {
         let rho = (p.x * p.x + p.y * p.y).sqrt();

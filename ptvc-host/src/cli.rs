@@ -5,7 +5,7 @@ use crate::arm::Arm;
 use crate::experiment::{self, Controller, RunOptions};
 use crate::pipeline::{self, DENSE_POINTS};
 use crate::scenario::{ScalarKind, Scenario};
-use crate::{Error, Result};
+use crate::{with_arm, Error, Result};
 use clap::{Parser, Subcommand};
 use nalgebra::SVector;
 use ptvc_core::robot::Robot;
@@ -168,23 +168,6 @@ impl From<ScalarArg> for ScalarKind {
     }
 }
 
-/// Runs `f` with the scenario's nominal robot, whatever its joint count.
-macro_rules! with_arm {
-    ($scenario:expr, $arm:ident => $body:expr) => {
-        match $scenario.robot.kind {
-            $crate::scenario::RobotKind::Planar2 => {
-                let $arm = $crate::arm::planar2(&$scenario.robot)?;
-                $body
-            }
-            $crate::scenario::RobotKind::Anthropomorphic3 => {
-                let $arm = $crate::arm::anthropomorphic3(&$scenario.robot)?;
-                $body
-            }
-        }
-    };
-}
-pub(crate) use with_arm;
-
 /// Entry point; returns the process exit status.
 pub fn main() -> i32 {
     let cli = Cli::parse();
@@ -235,14 +218,14 @@ fn run(cli: Cli) -> Result<()> {
             let (report, written) = match faults {
                 Some(list) => {
                     let faults = parse_fault_list(&list)?;
-                    let report = in_file(&scenario, crate::plots::fault_table(&sc, &out, &faults))?;
+                    let report = in_file(&scenario, crate::comparison::fault_table(&sc, &out, &faults))?;
                     (
                         report,
                         format!("fault table written to {}", out.join(&sc.name).join("faults.md").display()),
                     )
                 }
                 None => {
-                    let report = in_file(&scenario, crate::plots::compare(&sc, &out, None))?;
+                    let report = in_file(&scenario, crate::comparison::compare(&sc, &out, None))?;
                     (report, format!("plots and summary written to {}", out.display()))
                 }
             };
@@ -257,7 +240,7 @@ fn run(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
-        Command::Demo { out, json } => crate::plots::demo(&out, json),
+        Command::Demo { out, json } => crate::comparison::demo(&out, json),
         Command::Analyze { what: Analysis::Deviation, out, json, scenario } => {
             let paths = if scenario.is_empty() {
                 vec![PathBuf::from("scenarios/s2-arcs-line.toml"), PathBuf::from("scenarios/s3-3d-arcs.toml")]
@@ -564,14 +547,14 @@ fn simulate_cmd(
         experiment::simulate(&prep, controller, &options)?
     });
     if let Some(l) = log {
-        crate::plots::write_log_csv(l, &run.log)?;
+        crate::experiment::write_log_csv(l, &run.log)?;
     }
     let s = &run.summary;
     if json {
         println!("{}", serde_json::to_string_pretty(s).map_err(|e| Error::Io(e.to_string()))?);
     } else {
         println!(
-            "{} {}: finished {}, traversal {:.3} s (σ at s_f after {:.3} s; T = {:.3} s, t*_true = {:.3} s), path error max {:.2} mm rms {:.2} mm, torque violations {}, empty-bound ticks {}, saturated {:.1}%",
+            "{} {}: finished {}, traversal {:.3} s (σ at s_f after {:.3} s; T = {:.3} s, t*_true = {:.3} s), path error max {:.2} mm rms {:.2} mm, torque violations {}, empty-bound ticks {}, clipped ticks {}, saturated {:.1}%",
             s.scenario,
             controller.label(),
             s.finished,
@@ -582,6 +565,7 @@ fn simulate_cmd(
             s.max_path_error_m * 1e3,
             s.rms_path_error_m * 1e3,
             s.torque_violations,
+            s.empty_bound_ticks,
             s.clipped_ticks,
             s.saturated_share * 100.0
         );

@@ -9,18 +9,17 @@ use crate::planner::travel_time;
 use crate::scenario::{EmptyBounds, LimitLaw, ScalarKind, Scenario};
 use crate::{Error, Result};
 use nalgebra::SVector;
-use ptvc_core::control::TransversalGains;
+use ptvc_core::control::{EmptyBoundsRule, Gains, SigmaPolicy, TransversalGains};
 use ptvc_core::limits::TorqueLimits;
 use ptvc_core::robot::Robot;
+use ptvc_core::supervision::SupervisionConfig;
 use ptvc_core::table::Table;
-use ptvc_core::tracker::{EmptyBoundsRule, Mode, Status, Tracker, TrackerConfig};
+use ptvc_core::tracker::{Mode, Tracker, TrackerConfig};
 use ptvc_core::Real;
-use ptvc_sim_target::faults::{Fault, FaultySensors, IMPULSE_DURATION_S};
-use ptvc_sim_target::io::{Encoders, IdealTorque, JointActuators, PwmTorque, SimDelay, SimPwm};
-use ptvc_sim_target::{Board, Plant, TickRecord};
+use ptvc_sim_target::faults::Fault;
+use ptvc_sim_target::RunSetup;
 use serde::Serialize;
-use std::cell::RefCell;
-use std::rc::Rc;
+use std::path::Path;
 
 /// The controller of a run.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, clap::ValueEnum)]
@@ -131,7 +130,9 @@ pub struct RunSummary {
     pub rms_path_error_m: f64,
     /// Ticks whose commanded torque lay outside that tick's true limits.
     pub torque_violations: u64,
-    /// Ticks whose σ̈ bounds (47) were empty, so τ was clipped.
+    /// Ticks whose σ̈ bounds (47) were empty (PVC and PTVC only).
+    pub empty_bound_ticks: u64,
+    /// Ticks whose commanded torque was clipped to a limit.
     pub clipped_ticks: u64,
     /// Share of ticks with some joint at ≥ 95% of its limit.
     pub saturated_share: f64,
@@ -211,17 +212,24 @@ pub fn tracker_config<T: Real, const N: usize>(
         T::of(c.k_perp),
         limit_law(&scenario.limits.actuator, margin),
     );
-    cfg.kp = SVector::repeat(T::of(c.omega0 * c.omega0));
-    cfg.kv = SVector::repeat(T::of(2.0 * c.omega0));
-    cfg.xi_sc = T::of(c.xi_sc);
-    cfg.xi_fb = T::of(c.xi_fb);
-    cfg.empty_bounds = match c.empty_bounds {
-        EmptyBounds::LeastViolation => EmptyBoundsRule::LeastViolation,
-        EmptyBounds::ScaleFeedback => EmptyBoundsRule::ScaleFeedback,
+    cfg.gains = Gains::critically_damped(T::of(c.omega0));
+    cfg.path_velocity.xi_sc = T::of(c.xi_sc);
+    cfg.path_velocity.xi_fb = T::of(c.xi_fb);
+    cfg.extensions.sigma = SigmaPolicy {
+        empty_bounds: match c.empty_bounds {
+            EmptyBounds::LeastViolation => EmptyBoundsRule::LeastViolation,
+            EmptyBounds::ScaleFeedback => EmptyBoundsRule::ScaleFeedback,
+        },
+        trap_guard: c.trap_guard,
     };
-    cfg.trap_guard = c.trap_guard;
-    cfg.max_joint_speed = T::of(c.max_joint_speed);
-
+    let sup = &scenario.supervision;
+    let off_if_zero = |x: f64| (x > 0.0).then(|| T::of(x));
+    cfg.supervision = SupervisionConfig {
+        max_joint_speed: T::of(sup.max_joint_speed),
+        consistency_tolerance: off_if_zero(sup.consistency_tolerance),
+        consistency_ticks: sup.consistency_ticks,
+        max_following_error: off_if_zero(sup.max_following_error),
+    };
     cfg.transversal = TransversalGains {
         k_perp: SVector::repeat(T::of(c.k_perp)),
         kappa_low: T::of(c.kappa_low),
@@ -260,6 +268,42 @@ where
     }
 }
 
+/// The board setup of a scenario's run: the true robot (with a payload fault applied), the
+/// true limits (with trajectory tracking's margin), the scenario's rates, I/O and faults.
+pub fn run_setup<A: Arm<N>, const N: usize>(
+    scenario: &Scenario,
+    truth: &A,
+    controller: Controller,
+    faults: &[Fault],
+    planned_time: f64,
+) -> RunSetup<A, N> {
+    let sim = &scenario.simulation;
+    let margin = if controller == Controller::Tt { scenario.limits.trajectory_tracking_margin } else { 1.0 };
+    let mut truth = *truth;
+    for f in faults {
+        if let Fault::Payload { factor } = *f {
+            let mut m = truth.masses();
+            if let Some(last) = m.last_mut() {
+                *last *= factor;
+            }
+            truth = truth.with_masses(&m);
+        }
+    }
+    let period_ns = (1e9 / sim.control_rate_hz).round() as u32;
+    RunSetup {
+        truth,
+        limits: limit_law::<f64, N>(&scenario.limits.actuator, margin),
+        substeps: sim.substeps,
+        period_ns,
+        max_ticks: (sim.max_time_s / (f64::from(period_ns) * 1e-9)).ceil() as u64,
+        quantised_io: sim.quantised_io,
+        rest_tolerance: sim.rest_tolerance,
+        faults: faults.to_vec(),
+        // Timed faults strike at half the planned time.
+        fault_time: 0.5 * planned_time,
+    }
+}
+
 fn run_with<T: Real, R: Robot<T, N>, A: Arm<N>, const N: usize>(
     prep: &Prepared<A, N>,
     model: R,
@@ -274,72 +318,15 @@ fn run_with<T: Real, R: Robot<T, N>, A: Arm<N>, const N: usize>(
     };
     let table = Table::<T, N>::from_bytes(&bytes).map_err(|e| Error::Table(format!("table refused: {e}")))?;
     let planned_time = table_time(&table);
-    let start = table
-        .row(0)
-        .map(|r| SVector::<f64, N>::from_fn(|i, _| r.f[i].to_f64()))
-        .unwrap_or_else(SVector::zeros);
     let cfg = tracker_config::<T, N>(sc, controller);
     let mut tracker = Tracker::new(model, table, cfg).map_err(|e| Error::Table(e.to_string()))?;
-
     let faults: Vec<Fault> = sc.simulation.faults.iter().chain(&options.faults).copied().collect();
-    let margin = if controller == Controller::Tt { sc.limits.trajectory_tracking_margin } else { 1.0 };
-    let true_limits = limit_law::<f64, N>(&sc.limits.actuator, margin);
-    let mut truth = prep.truth;
-    for f in &faults {
-        if let Fault::Payload { factor } = *f {
-            let mut m = truth.masses();
-            if let Some(last) = m.last_mut() {
-                *last *= factor;
-            }
-            truth = truth.with_masses(&m);
-        }
-    }
-    let plant = Rc::new(RefCell::new(Plant::new(truth, true_limits, start, sc.simulation.substeps)));
-    let period_ns = (1e9 / sc.simulation.control_rate_hz).round() as u32;
-    let quantised = sc.simulation.quantised_io;
-    let actuators: Box<dyn JointActuators<T, N>> = if quantised {
-        let (_, hi) = true_limits.at(&SVector::zeros());
-        let channels: [SimPwm<A, N>; N] = std::array::from_fn(|i| SimPwm::new(plant.clone(), i, hi[i]));
-        Box::new(PwmTorque::new(channels, std::array::from_fn(|i| hi[i])))
-    } else {
-        Box::new(IdealTorque::new(plant.clone()))
-    };
-    let mut board = Board {
-        sensors: FaultySensors::new(Encoders::new(plant.clone(), quantised), &faults),
-        actuators: BoxedActuators(actuators),
-        delay: SimDelay::new(plant.clone()),
-        period_ns,
-    };
-    let dt = f64::from(period_ns) * 1e-9;
-    let max_ticks = (sc.simulation.max_time_s / dt).ceil() as u64;
+    let setup = run_setup(sc, &prep.truth, controller, &faults, planned_time);
     let mut log = Vec::new();
-    let mut violations = 0u64;
-    let mut saturated = 0u64;
-    let mut tick_ns = Vec::new();
-    let mut finished_at: Option<f64> = None;
-    let mut path_done_at: Option<f64> = None;
-    let rest = sc.simulation.rest_tolerance;
-    // Faults strike at half the planned time.
-    let fault_time = 0.5 * planned_time;
-    let mut stopped = None;
-    let blocked = std::cell::Cell::new(None::<f64>);
-    let mut observe = |rec: &TickRecord<T, N>, tracker: &Tracker<'_, T, R, N>| -> bool {
-        let p = plant.borrow();
-        let t = rec.tick as f64 * dt;
-        let tau: Vec<f64> = rec.command.torque.iter().map(|x| x.to_f64()).collect();
-        // Against the limits the actuators have now (a limit drop changes them).
-        let (lo, hi) = p.limits.at(&p.qd);
-        let slack = 1e-5;
-        let violated = (0..N).any(|i| {
-            tau[i] > hi[i] + slack * hi[i].abs().max(1.0) || tau[i] < lo[i] - slack * lo[i].abs().max(1.0)
-        });
-        violations += u64::from(violated);
-        saturated += u64::from((0..N).any(|i| tau[i].abs() >= 0.95 * hi[i].abs().max(lo[i].abs())));
-        tick_ns.push(rec.tick_ns);
-        let x = prep.truth.tool_position(&p.q);
-        let d = rec.command.diagnostics;
+    let outcome = ptvc_sim_target::run(&mut tracker, &setup, |s| {
+        let d = s.record.command.diagnostics;
         log.push(LogRow {
-            t,
+            t: s.t,
             sigma: d.sigma.to_f64(),
             sigma_dot: d.sigma_dot.to_f64(),
             sigma_ddot: d.sigma_ddot.to_f64(),
@@ -347,127 +334,41 @@ fn run_with<T: Real, R: Robot<T, N>, A: Arm<N>, const N: usize>(
             sigma_ddot_max: d.bounds.upper.to_f64().min(1e9),
             s_dot_nominal: d.s_dot_nominal.to_f64(),
             gamma: d.gamma.to_f64(),
-            q: p.q.iter().copied().collect(),
-            qd: p.qd.iter().copied().collect(),
-            tau,
-            tau_limit: hi.iter().copied().collect(),
-            x: [x.x, x.y, x.z],
-            path_error: prep.curve.distance(&x),
+            q: s.q.iter().copied().collect(),
+            qd: s.qd.iter().copied().collect(),
+            tau: s.record.command.torque.iter().map(|x| x.to_f64()).collect(),
+            tau_limit: s.upper_limit.iter().copied().collect(),
+            x: [s.x.x, s.x.y, s.x.z],
+            path_error: prep.curve.distance(&s.x),
             bounds_empty: d.bounds_empty,
         });
-        if rec.command.status == Status::Finished {
-            path_done_at = Some(t + dt);
-        }
-        let at_rest = p.qd.iter().all(|v| v.abs() < rest);
-        if matches!(rec.command.status, Status::Finished | Status::Holding) && at_rest {
-            finished_at = Some(t);
-            return false;
-        }
-        if rec.command.status == Status::Stopped && at_rest {
-            stopped = Some(format!(
-                "stopped at rest at t = {t:.3} s, σ = {:.3} m: the new limits cannot hold the robot at s = {:.3} m",
-                d.sigma.to_f64(),
-                blocked.get().unwrap_or(f64::NAN)
-            ));
-            return false;
-        }
-        if let (Some(fault), true) = (tracker.latched_fault(), at_rest) {
-            stopped =
-                Some(format!("stopped at rest at t = {t:.3} s, σ = {:.3} m: {fault}", d.sigma.to_f64()));
-            return false;
-        }
-        true
-    };
-    let mut limits_dropped = false;
-    let mut ticks = max_ticks;
-    for tick in 0..max_ticks {
-        let t = tick as f64 * dt;
-        let struck = t >= fault_time;
-        for f in &faults {
-            match *f {
-                Fault::LimitDrop { factor } if struck && !limits_dropped => {
-                    // The drive derates and reports it; the firmware passes it on.
-                    plant.borrow_mut().limits = true_limits.scaled(factor);
-                    let stop = tracker
-                        .set_limits(cfg.limits.scaled(T::of(factor)))
-                        .map_err(|e| Error::Input(format!("limit drop refused: {e}")))?;
-                    blocked.set(stop.map(|s| s.to_f64()));
-                    limits_dropped = true;
-                }
-                Fault::Impulse { force } => {
-                    let on = struck && t < fault_time + IMPULSE_DURATION_S;
-                    let external = if on {
-                        tool_force_torque(&*plant.borrow(), &tracker, force)
-                    } else {
-                        SVector::zeros()
-                    };
-                    plant.borrow_mut().external = external;
-                }
-                Fault::StuckEncoder { .. } => board.sensors.stuck_now = struck,
-                _ => {}
-            }
-        }
-        let rec = board.step(&mut tracker, tick);
-        let go_on = observe(&rec, &tracker);
-        board.wait();
-        if !go_on {
-            ticks = tick + 1;
-            break;
-        }
-    }
+    });
     let n = log.len().max(1) as f64;
     let max_err = log.iter().map(|r| r.path_error).fold(0.0, f64::max);
     let rms_err = (log.iter().map(|r| r.path_error * r.path_error).sum::<f64>() / n).sqrt();
-    tick_ns.sort_unstable();
     let summary = RunSummary {
         scenario: sc.name.clone(),
         controller,
         variant: (sc.limits.plan_reserve < 1.0)
             .then(|| format!("plan at {:.0}%", sc.limits.plan_reserve * 100.0)),
-
         scalar: scalar.to_string(),
-        finished: finished_at.is_some(),
-        traversal_time_s: finished_at.unwrap_or(f64::NAN),
-        path_time_s: path_done_at.unwrap_or(f64::NAN),
+        finished: outcome.finished_at.is_some(),
+        traversal_time_s: outcome.finished_at.unwrap_or(f64::NAN),
+        path_time_s: outcome.path_done_at.unwrap_or(f64::NAN),
         planned_time_s: planned_time,
         true_optimal_time_s: prep.true_optimal_time,
         max_path_error_m: max_err,
         rms_path_error_m: rms_err,
-        torque_violations: violations,
-        // (Only PVC and PTVC decide σ̈ from (47); trajectory tracking never reports empty bounds.)
-        clipped_ticks: log.iter().filter(|r| r.bounds_empty).count() as u64,
-        saturated_share: saturated as f64 / n,
-        ticks,
-        tick_median_ns: tick_ns.get(tick_ns.len() / 2).copied().unwrap_or(0),
+        torque_violations: outcome.torque_violations,
+        empty_bound_ticks: outcome.empty_bound_ticks,
+        clipped_ticks: outcome.clipped_ticks,
+        saturated_share: outcome.saturated_ticks as f64 / n,
+        ticks: outcome.ticks,
+        tick_median_ns: outcome.tick_median_ns(),
         faults: faults.iter().map(|f| f.to_string()).collect(),
-        stopped,
+        stopped: outcome.stopped.as_ref().map(|s| s.to_string()),
     };
     Ok(Run { summary, log })
-}
-
-/// Joint torque Jᵀ F of a force `force` (N) on the tool along the path normal at the
-/// tracker's σ (the first row's normal at or before σ).
-fn tool_force_torque<T: Real, R: Robot<T, N>, A: Robot<f64, N>, const N: usize>(
-    plant: &Plant<A, N>,
-    tracker: &Tracker<'_, T, R, N>,
-    force: f64,
-) -> SVector<f64, N> {
-    let table = tracker.table();
-    let sigma = tracker.sigma();
-    let k = (0..table.rows()).take_while(|&k| table.s(k).is_some_and(|s| s <= sigma)).last().unwrap_or(0);
-    let normal = table.row(k).map_or(nalgebra::Vector3::z(), |r| {
-        let n = r.frame.normal;
-        nalgebra::Vector3::new(n.x.to_f64(), n.y.to_f64(), n.z.to_f64())
-    });
-    plant.robot.position_jacobian(&plant.q).transpose() * (normal * force)
-}
-
-struct BoxedActuators<T: Real, const N: usize>(Box<dyn JointActuators<T, N>>);
-
-impl<T: Real, const N: usize> JointActuators<T, N> for BoxedActuators<T, N> {
-    fn apply(&mut self, torque: &SVector<T, N>) {
-        self.0.apply(torque)
-    }
 }
 
 /// The planned time of a table: Σ 2Δs/(√b_k + √b_k+1).
@@ -487,4 +388,35 @@ pub fn nominal_time_law(planned_s: &[f64], b: &[f64]) -> Vec<(f64, f64, f64)> {
         out.push((t, planned_s[k + 1], b[k + 1].max(0.0).sqrt()));
     }
     out
+}
+
+/// Writes a run's log as CSV.
+pub fn write_log_csv(path: &Path, log: &[LogRow]) -> Result<()> {
+    let mut text = String::new();
+    let n = log.first().map_or(0, |r| r.q.len());
+    text += "t,sigma,sigma_dot,sigma_ddot,sigma_ddot_min,sigma_ddot_max,s_dot_nominal,gamma";
+    for name in ["q", "qd", "tau", "tau_limit"] {
+        for i in 0..n {
+            text += &format!(",{name}{}", i + 1);
+        }
+    }
+    text += ",x1,x2,x3,path_error,bounds_empty\n";
+    for r in log {
+        let mut v = vec![
+            r.t,
+            r.sigma,
+            r.sigma_dot,
+            r.sigma_ddot,
+            r.sigma_ddot_min,
+            r.sigma_ddot_max,
+            r.s_dot_nominal,
+            r.gamma,
+        ];
+        v.extend(r.q.iter().chain(&r.qd).chain(&r.tau).chain(&r.tau_limit));
+        v.extend(r.x);
+        v.push(r.path_error);
+        text += &v.iter().map(|x| format!("{x}")).collect::<Vec<_>>().join(",");
+        text += if r.bounds_empty { ",1\n" } else { ",0\n" };
+    }
+    std::fs::write(path, text).map_err(|e| Error::Io(format!("{}: {e}", path.display())))
 }

@@ -7,20 +7,21 @@
 //! | module | concept |
 //! |---|---|
 //! | [`analysis`] | the convergence analysis of Sections 2.1 and 6 (Figures 3, 4) |
-
 //! | [`scenario`] | TOML scenario files |
 //! | [`geometry`] | lines and arcs in 3D, natural coordinates, distance to the curve |
 //! | [`arm`] | robots from scenarios, closed-form IK, differential IK |
 //! | [`joint_path`] | f(s), f′, f″ along a Cartesian path; the planning grid |
 //! | [`planner`] | the SOCP of (32)–(34) |
 //! | [`pipeline`] | scenario → plan → table |
-//! | [`experiment`] | simulated runs of PTVC, PVC and trajectory tracking, and their measures |
+//! | [`experiment`] | one simulated run of PTVC, PVC or trajectory tracking, and its measures |
+//! | [`comparison`] | the experiments: controllers compared, the fault table, the demo |
 //! | [`plots`] | the paper's figures as PNG and SVG |
 //! | [`cli`] | the `ptvc` command |
 
 pub mod analysis;
 pub mod arm;
 pub mod cli;
+pub mod comparison;
 pub mod experiment;
 pub mod geometry;
 pub mod joint_path;

@@ -1,53 +1,22 @@
-//! The paper's figures (PNG and SVG), comparisons of the three controllers, and the demo.
+//! The paper's figures (PNG and SVG): tool path, torques with limits, path velocity against
+//! the nominal, and the deviation over time. The experiments that produce the runs are in
+//! [`crate::comparison`].
 //!
 //! Text is drawn with plotters' pure-Rust `ab_glyph` path from a TrueType font found at run
 //! time in the usual system folders (or `PTVC_FONT`); without one the plots are still written,
 //! without labels.
 
 use crate::arm::Arm;
-use crate::cli::with_arm;
-use crate::experiment::{self, Controller, LogRow, Prepared, Run, RunOptions, RunSummary};
-use crate::scenario::{RobotKind, Scenario};
+use crate::experiment::{self, Controller, LogRow, Prepared, Run};
+use crate::scenario::RobotKind;
 use crate::{Error, Result};
 use plotters::coord::Shift;
 use plotters::prelude::*;
-use ptvc_sim_target::faults::Fault;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
-/// Writes a run's log as CSV.
-pub fn write_log_csv(path: &Path, log: &[LogRow]) -> Result<()> {
-    let mut text = String::new();
-    let n = log.first().map_or(0, |r| r.q.len());
-    text += "t,sigma,sigma_dot,sigma_ddot,sigma_ddot_min,sigma_ddot_max,s_dot_nominal,gamma";
-    for name in ["q", "qd", "tau", "tau_limit"] {
-        for i in 0..n {
-            text += &format!(",{name}{}", i + 1);
-        }
-    }
-    text += ",x1,x2,x3,path_error,bounds_empty\n";
-    for r in log {
-        let mut v = vec![
-            r.t,
-            r.sigma,
-            r.sigma_dot,
-            r.sigma_ddot,
-            r.sigma_ddot_min,
-            r.sigma_ddot_max,
-            r.s_dot_nominal,
-            r.gamma,
-        ];
-        v.extend(r.q.iter().chain(&r.qd).chain(&r.tau).chain(&r.tau_limit));
-        v.extend(r.x);
-        v.push(r.path_error);
-        text += &v.iter().map(|x| format!("{x}")).collect::<Vec<_>>().join(",");
-        text += if r.bounds_empty { ",1\n" } else { ",0\n" };
-    }
-    std::fs::write(path, text).map_err(|e| Error::Io(format!("{}: {e}", path.display())))
-}
-
 /// True once a font is registered for plot text.
-fn fonts_available() -> bool {
+pub(crate) fn fonts_available() -> bool {
     static FONT: OnceLock<bool> = OnceLock::new();
     *FONT.get_or_init(|| {
         let mut candidates: Vec<PathBuf> =
@@ -105,8 +74,6 @@ pub struct Series {
     pub color: RGBColor,
     /// Points.
     pub points: Vec<(f64, f64)>,
-    /// Dashed (for references and limits).
-    pub dashed: bool,
 }
 
 /// One panel: title, axes and lines.
@@ -237,157 +204,12 @@ pub fn write_figure(stem: &Path, panels: &[Panel], width: u32, height_per_panel:
     Ok(())
 }
 
-/// A comparison's output.
-pub struct CompareReport {
-    /// Summaries of the runs.
-    pub summaries: Vec<RunSummary>,
-    /// Markdown table.
-    pub markdown: String,
-}
-
-/// The Markdown table of a set of runs.
-pub fn markdown_table(summaries: &[RunSummary]) -> String {
-    let mut md = String::from(
-        "| scenario | controller | max dev (mm) | RMS dev (mm) | traversal (s) | σ at s_f (s) | T (s) | t*_true (s) | violations | empty-bound ticks | saturated |\n\
-         |---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
-    );
-    for s in summaries {
-        md += &format!(
-            "| {} | {} | {:.1} | {:.1} | {:.3} | {:.3} | {:.3} | {:.3} | {} | {} | {:.0}% |\n",
-            s.scenario,
-            match &s.variant {
-                Some(v) => format!("{}, {v}", s.controller.label()),
-                None => s.controller.label().to_string(),
-            },
-            s.max_path_error_m * 1e3,
-            s.rms_path_error_m * 1e3,
-            s.traversal_time_s,
-            s.path_time_s,
-            s.planned_time_s,
-            s.true_optimal_time_s,
-            s.torque_violations,
-            s.clipped_ticks,
-            s.saturated_share * 100.0
-        );
-    }
-    md
-}
-
-/// The fault table: PTVC and PVC without faults and under each of `faults`, one run each;
-/// writes `out/<scenario>/faults.{md,json}`.
-pub fn fault_table(scenario: &Scenario, out: &Path, faults: &[Fault]) -> Result<CompareReport> {
-    let dir = out.join(&scenario.name);
-    std::fs::create_dir_all(&dir).map_err(|e| Error::Io(format!("{}: {e}", dir.display())))?;
-    let cases: Vec<Option<Fault>> = std::iter::once(None).chain(faults.iter().copied().map(Some)).collect();
-    let summaries = with_arm!(scenario, arm => {
-        let prep = experiment::prepare(scenario, arm)?;
-        let mut summaries = Vec::new();
-        for case in &cases {
-            for c in [Controller::Ptvc, Controller::Pvc] {
-                let options = RunOptions { faults: case.iter().copied().collect(), ..RunOptions::default() };
-                summaries.push(experiment::simulate(&prep, c, &options)?.summary);
-            }
-        }
-        summaries
-    });
-    let mut md = String::from(
-        "| scenario | fault | controller | outcome | max dev (mm) | RMS dev (mm) | time (s) | violations |\n\
-         |---|---|---|---|---:|---:|---:|---:|\n",
-    );
-    for s in &summaries {
-        let outcome = match (&s.stopped, s.finished) {
-            (Some(why), _) => why.clone(),
-            (None, true) => "completed at rest".to_string(),
-            (None, false) => "did not finish in the time allowed".to_string(),
-        };
-        let time = if s.finished {
-            s.traversal_time_s
-        } else {
-            s.ticks as f64 / scenario.simulation.control_rate_hz
-        };
-        md += &format!(
-            "| {} | {} | {} | {} | {:.1} | {:.1} | {:.3} | {} |\n",
-            s.scenario,
-            s.faults.first().map_or("none", String::as_str),
-            s.controller.label(),
-            outcome,
-            s.max_path_error_m * 1e3,
-            s.rms_path_error_m * 1e3,
-            time,
-            s.torque_violations,
-        );
-    }
-    write_report(&dir, "faults", &md, &summaries)?;
-    Ok(CompareReport { summaries, markdown: md })
-}
-
-fn write_text(path: &Path, text: &str) -> Result<()> {
-    std::fs::write(path, text).map_err(|e| Error::Io(format!("{}: {e}", path.display())))
-}
-
-/// Writes a result twice: `dir/stem.md` (the Markdown table) and `dir/stem.json` (the data).
-pub(crate) fn write_report(
-    dir: &Path,
-    stem: &str,
-    markdown: &str,
-    data: &impl serde::Serialize,
-) -> Result<()> {
-    write_text(&dir.join(format!("{stem}.md")), markdown)?;
-    let json = serde_json::to_string_pretty(data).map_err(|e| Error::Io(e.to_string()))?;
-    write_text(&dir.join(format!("{stem}.json")), &json)
-}
-
-/// Runs all controllers on a scenario; writes `summary.json`, `summary.md` and the plots to
-/// `out/<scenario>/`.
-pub fn compare(
-    scenario: &Scenario,
-    out: &Path,
-    progress: Option<&indicatif::ProgressBar>,
-) -> Result<CompareReport> {
-    let dir = out.join(&scenario.name);
-    std::fs::create_dir_all(&dir).map_err(|e| Error::Io(format!("{}: {e}", dir.display())))?;
-    let runs = with_arm!(scenario, arm => {
-        let prep = experiment::prepare(scenario, arm)?;
-        let mut runs = Vec::new();
-        for c in Controller::ALL {
-            if let Some(p) = progress {
-                p.set_message(format!("{} {}", scenario.name, c.label()));
-            }
-            runs.push(experiment::simulate(&prep, c, &RunOptions::default())?);
-            if let Some(p) = progress {
-                p.inc(1);
-            }
-        }
-        figures(&prep, &runs, &dir)?;
-        // What a planning torque reserve buys (standard practice in PVC; the paper plans with
-        // 100%): PTVC on a plan made with 90% of the limits.
-        if scenario.limits.plan_reserve >= 1.0 {
-            let mut reserved = scenario.clone();
-            reserved.limits.plan_reserve = 0.9;
-            let floor = prep.true_optimal_time;
-            let mut prep = experiment::prepare(&reserved, arm)?;
-            prep.true_optimal_time = floor; // the physical floor is with the full limits
-
-            runs.push(experiment::simulate(&prep, Controller::Ptvc, &RunOptions::default())?);
-            if let Some(p) = progress {
-                p.inc(1);
-            }
-        }
-        runs
-    });
-
-    let summaries: Vec<RunSummary> = runs.iter().map(|r| r.summary.clone()).collect();
-    let markdown = markdown_table(&summaries);
-    write_report(&dir, "summary", &markdown, &summaries)?;
-    Ok(CompareReport { summaries, markdown })
-}
-
 fn tool_series(run: &Run, a: usize, b: usize) -> Vec<(f64, f64)> {
     run.log.iter().map(|r| (r.x[a], r.x[b])).collect()
 }
 
 /// The paper's three figures for a scenario, plus the path deviation over time.
-fn figures<A: Arm<N>, const N: usize>(prep: &Prepared<A, N>, runs: &[Run], dir: &Path) -> Result<()> {
+pub fn figures<A: Arm<N>, const N: usize>(prep: &Prepared<A, N>, runs: &[Run], dir: &Path) -> Result<()> {
     let sc = &prep.scenario;
     // The desired Cartesian path, sampled densely.
     let desired: Vec<[f64; 3]> = prep.curve.points(2000).iter().map(|p| [p.x, p.y, p.z]).collect();
@@ -400,14 +222,12 @@ fn figures<A: Arm<N>, const N: usize>(prep: &Prepared<A, N>, runs: &[Run], dir: 
             label: "desired".into(),
             color: REF_COLOR,
             points: desired.iter().map(|p| (p[a], p[b])).collect(),
-            dashed: true,
         }];
         for run in runs {
             series.push(Series {
                 label: run.summary.controller.label().into(),
                 color: color_of(run.summary.controller),
                 points: tool_series(run, a, b),
-                dashed: false,
             });
         }
         panels.push(Panel {
@@ -430,7 +250,6 @@ fn figures<A: Arm<N>, const N: usize>(prep: &Prepared<A, N>, runs: &[Run], dir: 
                 label: format!("τ{} {}", i + 1, c.label()),
                 color: color_of(c),
                 points: run.log.iter().map(|r| (r.t, r.tau[i])).collect(),
-                dashed: false,
             });
         }
         if let Some(run) = runs.iter().find(|r| r.summary.controller == Controller::Ptvc) {
@@ -439,13 +258,11 @@ fn figures<A: Arm<N>, const N: usize>(prep: &Prepared<A, N>, runs: &[Run], dir: 
                 label: "true limit (PTVC run)".into(),
                 color: LIMIT_COLOR,
                 points: lim.clone(),
-                dashed: true,
             });
             series.push(Series {
                 label: String::new(),
                 color: LIMIT_COLOR,
                 points: lim.iter().map(|&(t, l)| (t, -l)).collect(),
-                dashed: true,
             });
         }
         let plan = sc.limits.plan[i] * sc.limits.plan_reserve;
@@ -454,13 +271,11 @@ fn figures<A: Arm<N>, const N: usize>(prep: &Prepared<A, N>, runs: &[Run], dir: 
             label: "planned limit".into(),
             color: RGBColor(120, 120, 120),
             points: vec![(0.0, plan), (t_end, plan)],
-            dashed: true,
         });
         series.push(Series {
             label: String::new(),
             color: RGBColor(120, 120, 120),
             points: vec![(0.0, -plan), (t_end, -plan)],
-            dashed: true,
         });
         panels.push(Panel {
             title: format!("{}: joint {} torque", sc.name, i + 1),
@@ -475,21 +290,12 @@ fn figures<A: Arm<N>, const N: usize>(prep: &Prepared<A, N>, runs: &[Run], dir: 
     // Path velocity against the nominal (Figures 7, 10, 13).
     let law = experiment::nominal_time_law(&prep.planned.plan.s, &prep.planned.plan.b);
     let velocity_panel = |title: &str, x_label: &str, nominal: Vec<(f64, f64)>, x: fn(&LogRow) -> f64| {
-        let mut series = vec![Series {
-            label: "nominal ṡ (time optimal)".into(),
-            color: REF_COLOR,
-            points: nominal,
-            dashed: true,
-        }];
+        let mut series =
+            vec![Series { label: "nominal ṡ (time optimal)".into(), color: REF_COLOR, points: nominal }];
         for run in runs.iter().filter(|r| r.summary.controller != Controller::Tt) {
             let c = run.summary.controller;
             let points = run.log.iter().map(|r| (x(r), r.sigma_dot)).collect();
-            series.push(Series {
-                label: format!("σ̇ {}", c.label()),
-                color: color_of(c),
-                points,
-                dashed: false,
-            });
+            series.push(Series { label: format!("σ̇ {}", c.label()), color: color_of(c), points });
         }
         Panel {
             title: format!("{}: {title}", sc.name),
@@ -518,7 +324,6 @@ fn figures<A: Arm<N>, const N: usize>(prep: &Prepared<A, N>, runs: &[Run], dir: 
             label: c.label().into(),
             color: color_of(c),
             points: run.log.iter().map(|r| (r.t, r.path_error * 1e3)).collect(),
-            dashed: false,
         });
     }
     let deviation = Panel {
@@ -530,51 +335,5 @@ fn figures<A: Arm<N>, const N: usize>(prep: &Prepared<A, N>, runs: &[Run], dir: 
     };
     write_figure(&dir.join("velocity"), &[velocity, along], 900, 380)?;
     write_figure(&dir.join("deviation"), &[deviation], 900, 380)?;
-    Ok(())
-}
-
-/// The paper's scenarios, built into the binary.
-pub const BUILT_IN_SCENARIOS: [(&str, &str); 3] = [
-    ("s1-circle.toml", include_str!("../../scenarios/s1-circle.toml")),
-    ("s2-arcs-line.toml", include_str!("../../scenarios/s2-arcs-line.toml")),
-    ("s3-3d-arcs.toml", include_str!("../../scenarios/s3-3d-arcs.toml")),
-];
-
-/// The demo: every built-in scenario, all controllers, summary and plots in `out`.
-pub fn demo(out: &Path, json: bool) -> Result<()> {
-    let started = std::time::Instant::now();
-    std::fs::create_dir_all(out).map_err(|e| Error::Io(format!("{}: {e}", out.display())))?;
-    let bar = indicatif::ProgressBar::new((BUILT_IN_SCENARIOS.len() * (Controller::ALL.len() + 1)) as u64);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} runs  {msg}",
-        )
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
-    let mut all = Vec::new();
-    for (file, text) in BUILT_IN_SCENARIOS {
-        let sc = Scenario::parse(text, file)?;
-        bar.set_message(format!("planning {}", sc.name));
-        let report = compare(&sc, out, Some(&bar))?;
-        all.extend(report.summaries);
-    }
-    bar.finish_and_clear();
-    let markdown = markdown_table(&all);
-    write_report(out, "summary", &markdown, &all)?;
-    if json {
-        println!("{}", serde_json::to_string_pretty(&all).map_err(|e| Error::Io(e.to_string()))?);
-    } else {
-        print!("{markdown}");
-        println!(
-            "\nplots (PNG, SVG) and summaries written to {}/ in {:.1} s{}",
-            out.display(),
-            started.elapsed().as_secs_f64(),
-            if fonts_available() {
-                ""
-            } else {
-                " (no TrueType font found: plots have no labels; set PTVC_FONT)"
-            }
-        );
-    }
     Ok(())
 }

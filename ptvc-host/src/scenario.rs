@@ -32,6 +32,9 @@ pub struct Scenario {
     /// Controller gains.
     #[serde(default)]
     pub controller: ControllerSpec,
+    /// Sensor supervision thresholds.
+    #[serde(default)]
+    pub supervision: SupervisionSpec,
     /// Simulation settings.
     #[serde(default)]
     pub simulation: SimulationSpec,
@@ -281,10 +284,6 @@ pub struct ControllerSpec {
     /// Bound on the largest joint component of the transversal term q̇_r,⊥ (rad/s).
     #[serde(default = "d_max_correction")]
     pub max_correction_rate: f64,
-    /// Plausibility bound on measured joint speed (rad/s); faster samples, or jumps larger
-    /// than it allows, are refused with a safe command.
-    #[serde(default = "d_max_joint_speed")]
-    pub max_joint_speed: f64,
     /// What PVC/PTVC do when the σ̈ bounds (47) are empty.
     #[serde(default)]
     pub empty_bounds: EmptyBounds,
@@ -293,7 +292,48 @@ pub struct ControllerSpec {
     pub trap_guard: bool,
 }
 
-/// The empty-bounds rule (see `ptvc_core::tracker::EmptyBoundsRule`).
+/// Sensor supervision of the core (see `ptvc_core::supervision`); a bound of 0 turns its
+/// check off.
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct SupervisionSpec {
+    /// Plausibility bound on measured joint speed (rad/s); faster samples, or jumps larger
+    /// than it allows, are refused with a safe command.
+    #[serde(default = "d_max_joint_speed")]
+    pub max_joint_speed: f64,
+    /// Bound on the leaky position/velocity residual (rad); 0 = off.
+    #[serde(default = "d_consistency_tolerance")]
+    pub consistency_tolerance: f64,
+    /// Ticks over the bound before the sensor fault latches.
+    #[serde(default = "d_consistency_ticks")]
+    pub consistency_ticks: u32,
+    /// Following-error limit max_i |q_i − f_i(σ)| (rad); 0 = off.
+    #[serde(default = "d_max_following_error")]
+    pub max_following_error: f64,
+}
+
+fn d_consistency_tolerance() -> f64 {
+    2e-3
+}
+fn d_consistency_ticks() -> u32 {
+    3
+}
+fn d_max_following_error() -> f64 {
+    0.25
+}
+
+impl Default for SupervisionSpec {
+    fn default() -> Self {
+        SupervisionSpec {
+            max_joint_speed: d_max_joint_speed(),
+            consistency_tolerance: d_consistency_tolerance(),
+            consistency_ticks: d_consistency_ticks(),
+            max_following_error: d_max_following_error(),
+        }
+    }
+}
+
+/// The empty-bounds rule (see `ptvc_core::control::EmptyBoundsRule`).
 #[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
 pub enum EmptyBounds {
@@ -346,7 +386,6 @@ impl Default for ControllerSpec {
             dls_threshold: d_dls(),
             dls_damping: d_dls(),
             max_correction_rate: d_max_correction(),
-            max_joint_speed: d_max_joint_speed(),
 
             empty_bounds: EmptyBounds::default(),
             trap_guard: true,
@@ -569,6 +608,12 @@ impl Scenario {
             "controller",
             &[c.omega0, c.xi_sc, c.xi_fb, c.k_perp, c.kappa_low, c.dls_threshold, c.dls_damping],
         )?;
+        let sup = &self.supervision;
+        finite("supervision", &[sup.max_joint_speed, sup.consistency_tolerance, sup.max_following_error])?;
+        if !(sup.max_joint_speed > 0.0 && sup.consistency_tolerance >= 0.0 && sup.max_following_error >= 0.0)
+        {
+            return Err("supervision: max_joint_speed must be > 0, the other bounds ≥ 0 (0 = off)".into());
+        }
         let sim = &self.simulation;
         finite("simulation", &[sim.control_rate_hz, sim.max_time_s, sim.rest_tolerance])?;
         if sim.control_rate_hz <= 0.0 || sim.substeps == 0 || sim.max_time_s <= 0.0 {

@@ -32,6 +32,12 @@ pub trait JointActuators<T: Real, const N: usize> {
     fn apply(&mut self, torque: &SVector<T, N>);
 }
 
+impl<T: Real, const N: usize, A: JointActuators<T, N> + ?Sized> JointActuators<T, N> for Box<A> {
+    fn apply(&mut self, torque: &SVector<T, N>) {
+        (**self).apply(torque)
+    }
+}
+
 /// Encoders of the simulated robot: ideal, or quantised to the resolution of a 16.16
 /// fixed-point register (2⁻¹⁶ rad ≈ 1.5e-5 rad, 2⁻¹⁶ rad/s).
 pub struct Encoders<R, const N: usize> {

@@ -1,18 +1,15 @@
 //! `ptvc-board`: runs a table file (as flashed) on the simulated board against one of the
 //! paper's robots, its link masses scaled to model the true robot, and prints what the
-//! firmware loop saw. For scenario files, plots and comparisons use the host's `ptvc`.
+//! firmware loop saw. The robot is the one the table's fingerprint names. For scenario files,
+//! plots and comparisons use the host's `ptvc`.
 
 use clap::{Parser, ValueEnum};
-use nalgebra::SVector;
+use nalgebra::Vector3;
 use ptvc_core::limits::TorqueLimits;
 use ptvc_core::robot::{Anthropomorphic3, Planar2, Robot};
-use ptvc_core::table::Table;
-use ptvc_core::tracker::{Mode, Status, Tracker, TrackerConfig};
-use ptvc_core::Real;
-use ptvc_sim_target::io::{Encoders, PwmTorque, SimDelay, SimPwm};
-use ptvc_sim_target::{Board, Plant};
-use std::cell::RefCell;
-use std::rc::Rc;
+use ptvc_core::table::{Header, Table};
+use ptvc_core::tracker::{Mode, Tracker, TrackerConfig};
+use ptvc_sim_target::runner::{run, RunSetup};
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
 enum Controller {
@@ -25,7 +22,8 @@ enum Controller {
 #[derive(Parser, Debug)]
 #[command(name = "ptvc-board", version, about)]
 struct Args {
-    /// Table file written by `ptvc plan` for the paper's planar2 or anthropomorphic3 robot.
+    /// Table file written by `ptvc plan --scalar f32` for the paper's planar2 or
+    /// anthropomorphic3 robot.
     table: std::path::PathBuf,
     /// Controller mode.
     #[arg(long, value_enum, default_value = "ptvc")]
@@ -49,30 +47,30 @@ struct Args {
 
 fn main() {
     let args = Args::parse();
-    let bytes = match std::fs::read(&args.table) {
-        Ok(b) => b,
-        Err(e) => fail(&format!("{}: {e}", args.table.display())),
-    };
-    if bytes.get(6) != Some(&4) {
-        fail(&format!("{}: the board runs f32 tables (plan with --scalar f32)", args.table.display()));
+    let name = args.table.display().to_string();
+    let bytes = std::fs::read(&args.table).unwrap_or_else(|e| fail(&format!("{name}: {e}")));
+    let header = Header::parse(&bytes).unwrap_or_else(|e| fail(&format!("{name}: {e}")));
+    if header.scalar_bytes != 4 {
+        fail(&format!("{name}: the board runs f32 tables (plan with --scalar f32)"));
     }
-    match bytes.get(7) {
-        Some(2) => {
-            let model = Planar2::<f32>::paper();
-            let truth = Planar2 {
-                m1: model.m1 * args.mass_scale as f32,
-                m2: model.m2 * args.mass_scale as f32,
-                ..model
-            };
-            run(&args, &bytes, model, widen_planar(&truth));
-        }
-        Some(3) => {
-            let model = Anthropomorphic3::<f32>::paper();
-            let s = args.mass_scale as f32;
-            let truth = Anthropomorphic3 { m2: model.m2 * s, m3: model.m3 * s, ..model };
-            run(&args, &bytes, model, widen_spatial(&truth));
-        }
-        _ => fail(&format!("{}: not a table for 2 or 3 joints", args.table.display())),
+    let planar = Planar2::<f32>::paper();
+    let spatial = Anthropomorphic3::<f32>::paper();
+    let s = args.mass_scale;
+    if header.fingerprint == planar.fingerprint() {
+        let paper = Planar2::<f64>::paper();
+        let truth = Planar2 { m1: paper.m1 * s, m2: paper.m2 * s, ..paper };
+        run_on(&args, &bytes, planar, truth);
+    } else if header.fingerprint == spatial.fingerprint() {
+        let paper = Anthropomorphic3::<f64>::paper();
+        let truth = Anthropomorphic3 { m2: paper.m2 * s, m3: paper.m3 * s, ..paper };
+        run_on(&args, &bytes, spatial, truth);
+    } else {
+        fail(&format!(
+            "{name}: planned for robot {:#010x}, which is neither of the paper's robots (planar2 {:#010x}, anthropomorphic3 {:#010x})",
+            header.fingerprint,
+            planar.fingerprint(),
+            spatial.fingerprint()
+        ));
     }
 }
 
@@ -81,104 +79,61 @@ fn fail(msg: &str) -> ! {
     std::process::exit(2)
 }
 
-fn widen_planar(r: &Planar2<f32>) -> Planar2<f64> {
-    let w = |x: f32| f64::from(x);
-    Planar2 {
-        l1: w(r.l1),
-        l2: w(r.l2),
-        m1: w(r.m1),
-        m2: w(r.m2),
-        c1: w(r.c1),
-        c2: w(r.c2),
-        i1: w(r.i1),
-        i2: w(r.i2),
-        g: w(r.g),
-    }
-}
-
-fn widen_spatial(r: &Anthropomorphic3<f32>) -> Anthropomorphic3<f64> {
-    let w = |x: f32| f64::from(x);
-    let i = |v: [f32; 3]| v.map(w);
-    Anthropomorphic3 {
-        a2: w(r.a2),
-        a3: w(r.a3),
-        m2: w(r.m2),
-        m3: w(r.m3),
-        c2: w(r.c2),
-        c3: w(r.c3),
-        inertia1: i(r.inertia1),
-        inertia2: i(r.inertia2),
-        inertia3: i(r.inertia3),
-        g: w(r.g),
-    }
-}
-
-fn run<R: Robot<f32, N>, P: Robot<f64, N> + Clone, const N: usize>(
+fn run_on<R: Robot<f32, N>, P: Robot<f64, N> + Clone + 'static, const N: usize>(
     args: &Args,
     bytes: &[u8],
     model: R,
     truth: P,
 ) {
-    let table = Table::<f32, N>::from_bytes(bytes)
-        .unwrap_or_else(|e| fail(&format!("{}: {e}", args.table.display())));
+    let name = args.table.display().to_string();
+    let table = Table::<f32, N>::from_bytes(bytes).unwrap_or_else(|e| fail(&format!("{name}: {e}")));
     let mode = match args.controller {
         Controller::Ptvc => Mode::Ptvc,
         Controller::Pvc => Mode::Pvc,
         Controller::Tt => Mode::TrajectoryTracking,
     };
-    let limit = args.limit as f32;
-    let config = TrackerConfig::paper(mode, args.k_perp as f32, TorqueLimits::symmetric(limit));
-    let mut tracker = Tracker::new(model, table, config)
-        .unwrap_or_else(|e| fail(&format!("{}: {e}", args.table.display())));
-    let start = table
-        .row(0)
-        .map(|r| SVector::<f64, N>::from_fn(|i, _| r.f[i].to_f64()))
-        .unwrap_or_else(SVector::zeros);
-    let plant =
-        Rc::new(RefCell::new(Plant::new(truth.clone(), TorqueLimits::symmetric(args.limit), start, 10)));
-    let channels: [SimPwm<P, N>; N] = std::array::from_fn(|i| SimPwm::new(plant.clone(), i, args.limit));
-    let mut board = Board {
-        sensors: Encoders::new(plant.clone(), true),
-        actuators: PwmTorque::new(channels, [args.limit; N]),
-        delay: SimDelay::new(plant.clone()),
+    let config = TrackerConfig::paper(mode, args.k_perp as f32, TorqueLimits::symmetric(args.limit as f32));
+    let mut tracker = Tracker::new(model, table, config).unwrap_or_else(|e| fail(&format!("{name}: {e}")));
+    let points: Vec<Vector3<f64>> =
+        (0..table.rows()).filter_map(|k| table.row(k)).map(|r| r.p.cast::<f64>()).collect();
+    let setup = RunSetup {
+        truth,
+        limits: TorqueLimits::symmetric(args.limit),
+        substeps: 10,
         period_ns: 1_000_000_000 / args.rate_hz.max(1),
+        max_ticks: (args.max_time * f64::from(args.rate_hz)) as u64,
+        quantised_io: true,
+        rest_tolerance: 1e-2,
+        faults: Vec::new(),
+        fault_time: f64::INFINITY,
     };
-    let points: Vec<_> = (0..table.rows()).filter_map(|k| table.row(k)).map(|r| r.p.cast::<f64>()).collect();
     let mut worst = 0.0f64;
-    let mut ticks_ns = Vec::new();
-    let mut faults = 0u64;
-    let mut done_at = None;
-    let max_ticks = (args.max_time * f64::from(args.rate_hz)) as u64;
-    let ticks = board.run(&mut tracker, max_ticks, |rec| {
-        ticks_ns.push(rec.tick_ns);
-        faults += u64::from(rec.fault.is_some());
-        let x = truth.tool_position(&plant.borrow().q);
-        let d = points.windows(2).map(|w| segment_distance(&x, &w[0], &w[1])).fold(f64::INFINITY, f64::min);
+    let outcome = run(&mut tracker, &setup, |s| {
+        let d = points.windows(2).map(|w| segment_distance(&s.x, &w[0], &w[1])).fold(f64::INFINITY, f64::min);
         worst = worst.max(d);
-        if rec.command.status == Status::Finished {
-            done_at = Some(rec.tick as f64 / f64::from(args.rate_hz));
-        }
-        rec.command.status != Status::Holding || plant.borrow().qd.amax() > 1e-2
     });
+    let mut ticks_ns = outcome.tick_ns.clone();
     ticks_ns.sort_unstable();
     let pick = |q: f64| ticks_ns.get(((ticks_ns.len() as f64 - 1.0) * q) as usize).copied().unwrap_or(0);
+    let end = match (&outcome.stopped, outcome.finished_at) {
+        (Some(why), _) => why.to_string(),
+        (None, Some(t)) => format!("finished at rest after {t:.3} s"),
+        (None, None) => format!("not finished after {:.1} s", args.max_time),
+    };
     println!(
-        "{} ticks, path done: {}, max distance to the table's polyline {:.1} mm, refused ticks {}, tick wall time median {} ns, p99 {} ns, max {} ns",
-        ticks,
-        done_at.map_or("no".to_string(), |t| format!("after {t:.3} s")),
+        "{} ticks, {end}, path done: {}, max distance to the table's polyline {:.1} mm, refused ticks {}, clipped ticks {}, tick wall time median {} ns, p99 {} ns, max {} ns",
+        outcome.ticks,
+        outcome.path_done_at.map_or("no".to_string(), |t| format!("after {t:.3} s")),
         worst * 1e3,
-        faults,
+        outcome.refused_ticks,
+        outcome.clipped_ticks,
         pick(0.5),
         pick(0.99),
         ticks_ns.last().copied().unwrap_or(0)
     );
 }
 
-fn segment_distance(
-    x: &nalgebra::Vector3<f64>,
-    a: &nalgebra::Vector3<f64>,
-    b: &nalgebra::Vector3<f64>,
-) -> f64 {
+fn segment_distance(x: &Vector3<f64>, a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
     let ab = b - a;
     let t = ((x - a).dot(&ab) / ab.norm_squared().max(1e-18)).clamp(0.0, 1.0);
     (x - (a + ab * t)).norm()

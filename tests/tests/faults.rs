@@ -2,7 +2,7 @@
 //! every fault, PTVC and PVC either complete the path at rest or stop at rest and say why, and
 //! never command a torque outside the true limits of the moment.
 
-use ptvc_host::plots::fault_table;
+use ptvc_host::comparison::fault_table;
 use ptvc_host::scenario::Scenario;
 use ptvc_sim_target::faults::Fault;
 

@@ -28,7 +28,7 @@ fn runs(name: &str, scalar: ScalarKind) -> [RunSummary; 3] {
         }
     };
     let r = [all(Controller::Ptvc), all(Controller::Pvc), all(Controller::Tt)];
-    print!("{}", ptvc_host::plots::markdown_table(&r));
+    print!("{}", ptvc_host::comparison::markdown_table(&r));
     r
 }
 

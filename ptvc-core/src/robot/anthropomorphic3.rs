@@ -59,6 +59,24 @@ impl<T: Real> Anthropomorphic3<T> {
             g: T::of(9.81),
         }
     }
+
+    /// The same arm in another scalar (e.g. the f32 copy a firmware runs; rounded for f32).
+    pub fn cast<U: Real>(&self) -> Anthropomorphic3<U> {
+        let c = |x: T| U::of(x.to_f64());
+        let i = |v: [T; 3]| v.map(c);
+        Anthropomorphic3 {
+            a2: c(self.a2),
+            a3: c(self.a3),
+            m2: c(self.m2),
+            m3: c(self.m3),
+            c2: c(self.c2),
+            c3: c(self.c3),
+            inertia1: i(self.inertia1),
+            inertia2: i(self.inertia2),
+            inertia3: i(self.inertia3),
+            g: c(self.g),
+        }
+    }
 }
 
 /// The trigonometry of q2, q2 + q3 and q3 that M, C and G share: two `sin_cos` calls, with

@@ -42,6 +42,22 @@ impl<T: Real> Planar2<T> {
         Planar2 { l1: two, l2: two, m1: one, m2: one, c1: one, c2: one, i1: one, i2: one, g: T::of(9.81) }
     }
 
+    /// The same arm in another scalar (e.g. the f32 copy a firmware runs; rounded for f32).
+    pub fn cast<U: Real>(&self) -> Planar2<U> {
+        let c = |x: T| U::of(x.to_f64());
+        Planar2 {
+            l1: c(self.l1),
+            l2: c(self.l2),
+            m1: c(self.m1),
+            m2: c(self.m2),
+            c1: c(self.c1),
+            c2: c(self.c2),
+            i1: c(self.i1),
+            i2: c(self.i2),
+            g: c(self.g),
+        }
+    }
+
     fn terms(&self, q: &Vector2<T>) -> (T, T, T, T) {
         let (s2, c2) = q[1].sin_cos();
         (c2, s2, q[0].cos(), (q[0] + q[1]).cos())
