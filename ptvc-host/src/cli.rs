@@ -320,10 +320,12 @@ fn plan_cmd(
                 "solve_time_ms": p.solve_seconds * 1e3,
                 "iterations": p.iterations,
                 "status": p.status,
-                "max_dense_torque_ratio": planned.dense_torque_ratio,
+                "max_dense_torque_ratio": planned.check.torque.ratio,
+                "check": planned.check,
+                "check_tolerance": pipeline::DENSE_TOLERANCE,
                 "peak_joint_speed_rad_s": peak_joint_speed,
                 "dense_points_per_interval": DENSE_POINTS,
-                "refinements": planned.refinements,
+                "tightenings": planned.tightenings,
                 "variables": p.variables,
                 "constraints": p.constraints,
                 "path_length_m": planned.path.length(),
@@ -342,7 +344,7 @@ fn plan_cmd(
                 p.iterations,
                 p.solve_seconds * 1e3,
                 p.status,
-                planned.dense_torque_ratio
+                planned.check.torque.ratio
             );
             if let Some(o) = output {
                 println!("table written to {} ({} bytes)", o.display(), bytes.len());

@@ -4,7 +4,7 @@
 
 use crate::arm::Arm;
 use crate::joint_path::Curve;
-use crate::pipeline::{plan, Planned};
+use crate::pipeline::{plan, plan_with_law, Planned};
 use crate::planner::travel_time;
 use crate::scenario::{EmptyBounds, LimitLaw, ScalarKind, Scenario};
 use crate::{Error, Result};
@@ -122,7 +122,8 @@ pub struct RunSummary {
     pub path_time_s: f64,
     /// Planned optimal time T with the nominal model (s).
     pub planned_time_s: f64,
-    /// Optimal time with the true model, t*_true (s).
+    /// t*_true (s): the optimal time of the true robot under the true actuators' limit law
+    /// (constant or velocity dependent), planned on the scenario's grid.
     pub true_optimal_time_s: f64,
     /// Largest distance of the tool to the path (m).
     pub max_path_error_m: f64,
@@ -187,7 +188,13 @@ pub fn true_robot<A: Arm<N>, const N: usize>(scenario: &Scenario, model: &A) -> 
 pub fn prepare<A: Arm<N>, const N: usize>(scenario: &Scenario, model: A) -> Result<Prepared<A, N>> {
     let truth = true_robot(scenario, &model);
     let planned = plan(scenario, model, None)?;
-    let true_optimal_time = plan(scenario, truth, None).map(|p| p.plan.time).unwrap_or(f64::NAN);
+    // t*_true: the optimum of the true robot under the true actuators' limit law (velocity
+    // dependent ones by the sequential convex scheme), without a planning reserve.
+    let mut physical = scenario.clone();
+    physical.limits.plan_reserve = 1.0;
+    let true_optimal_time = plan_with_law(&physical, truth, None, &scenario.limits.actuator)
+        .map(|p| p.plan.time)
+        .unwrap_or(f64::NAN);
     let curve = planned.path.curve(4000)?;
     Ok(Prepared { scenario: scenario.clone(), model, truth, planned, true_optimal_time, curve })
 }

@@ -2,18 +2,29 @@
 
 use crate::arm::Arm;
 use crate::joint_path::{grid_with_junctions, JointPath, JointSample};
-use crate::planner::{self, GridPoint, Plan, PlanLimits};
-use crate::scenario::Scenario;
+use crate::planner::{self, Check, GridPoint, PathTerms, Plan, PlanError, PlanLimits};
+use crate::scenario::{LimitLaw, Scenario};
 use crate::{Error, Result};
 use nalgebra::{SVector, Vector3};
 use ptvc_core::frame::NaturalFrame;
 use ptvc_core::table::{table_bytes, write_table, Row};
 use ptvc_core::Real;
 
-/// Points per interval of the dense torque check.
+/// Points per interval of the dense check (plus one).
 pub const DENSE_POINTS: usize = 10;
-/// Largest accepted dense torque ratio.
-pub const DENSE_RATIO_LIMIT: f64 = 1.005;
+/// The guarantee of every written plan: on the dense check no torque, joint velocity or
+/// joint acceleration exceeds its limit by more than this fraction. Where a plan exceeds it
+/// between grid points (the limits are imposed at both ends of every interval, so the excess
+/// is O(Δs²)), the limits at the offending interval's ends are tightened by the excess and
+/// the plan solved again; a plan that still fails after [`MAX_TIGHTENINGS`] is refused.
+pub const DENSE_TOLERANCE: f64 = 1e-6;
+/// Rounds of tightening before a plan that fails its check is refused.
+pub const MAX_TIGHTENINGS: usize = 12;
+/// Rounds of the sequential convex scheme for velocity-dependent limits; it stops earlier
+/// when T changes by less than [`SCP_TOLERANCE`].
+pub const MAX_SCP_ROUNDS: usize = 30;
+/// Relative change of T that ends the sequential convex scheme.
+pub const SCP_TOLERANCE: f64 = 1e-7;
 
 /// A planned scenario: path, samples, plan and its dense check.
 #[derive(Clone, Debug)]
@@ -26,17 +37,19 @@ pub struct Planned<A, const N: usize> {
     pub plan: Plan,
     /// Limits the plan was made for (after the reserve).
     pub limits: PlanLimits<N>,
-    /// Worst |τ|/limit over the dense resampling.
-    pub dense_torque_ratio: f64,
-    /// Grid refinements made to bring the dense ratio under the limit.
-    pub refinements: usize,
+    /// The independent check of the plan that was written.
+    pub check: Check,
+    /// Rounds of tightening the limits where the dense check found an excess.
+    pub tightenings: usize,
+    /// Rounds of the sequential convex scheme (1 for constant limits).
+    pub scp_rounds: usize,
 }
 
 /// The path quantities of (30)–(31) at one sample: m = M f′, c = M f″ + C(f, f′) f′, g = G.
 pub fn grid_point<A: Arm<N>, const N: usize>(arm: &A, p: &JointSample<N>) -> GridPoint<N> {
     let m = arm.mass_matrix(&p.q);
     let c = m * p.ddf + arm.coriolis_matrix(&p.q, &p.df) * p.df;
-    GridPoint { s: p.s, m: m * p.df, c, g: arm.gravity(&p.q), df: p.df, ddf: p.ddf, b_max: f64::INFINITY }
+    GridPoint::new(p.s, m * p.df, c, arm.gravity(&p.q), p.df, p.ddf)
 }
 
 /// Deviation-aware planning (Section 6.4; the bounds are this project's, not the paper's):
@@ -101,47 +114,123 @@ fn vector<const N: usize>(v: &[f64]) -> SVector<f64, N> {
 }
 
 /// Plans a scenario for `arm` (the nominal model, or the true one for t*_true) on `grid`
-/// intervals (the scenario's unless given).
+/// intervals (the scenario's unless given), with the scenario's planning limits.
 pub fn plan<A: Arm<N>, const N: usize>(
     scenario: &Scenario,
     arm: A,
     grid: Option<usize>,
+) -> Result<Planned<A, N>> {
+    let law = LimitLaw::Constant { max: scenario.limits.plan.clone() };
+    plan_with_law(scenario, arm, grid, &law)
+}
+
+/// Plans a scenario with the torque-limit law `law` (times the scenario's planning reserve):
+/// constant limits in one solve, velocity-dependent (back-EMF) ones by the sequential convex
+/// scheme of [`PlanLimits::torque_slope`]. Every plan returned has passed its dense check
+/// within [`DENSE_TOLERANCE`].
+pub fn plan_with_law<A: Arm<N>, const N: usize>(
+    scenario: &Scenario,
+    arm: A,
+    grid: Option<usize>,
+    law: &LimitLaw,
 ) -> Result<Planned<A, N>> {
     let path = JointPath::from_scenario(scenario, arm)?;
     let intervals = grid.unwrap_or(scenario.planner.grid);
     if intervals < 2 {
         return Err(Error::Input("the grid needs at least 2 intervals".into()));
     }
-    let upper: SVector<f64, N> = vector(&scenario.limits.plan) * scenario.limits.plan_reserve;
+    let reserve = scenario.limits.plan_reserve;
+    let (upper, torque_slope): (SVector<f64, N>, _) = match law {
+        LimitLaw::Constant { max } => (vector(max) * reserve, None),
+        LimitLaw::BackEmf { stall, slope } => (vector(stall) * reserve, Some(vector(slope) * reserve)),
+    };
     let limits = PlanLimits {
         lower: -upper,
         upper,
+        torque_slope,
         velocity: scenario.planner.joint_velocity_limit.as_deref().map(vector),
         acceleration: scenario.planner.joint_acceleration_limit.as_deref().map(vector),
     };
-    let mut grid = grid_with_junctions(path.length(), intervals, path.junctions());
-    let mut refinements = 0;
+    let grid = grid_with_junctions(path.length(), intervals, path.junctions());
+    let samples = path.sample_grid(&grid)?;
+    let caps = deviation_caps(scenario, &path, &samples)?;
+    let mut points: Vec<GridPoint<N>> =
+        samples.iter().zip(&caps).map(|(p, &b_max)| GridPoint { b_max, ..grid_point(&arm, p) }).collect();
+    // The exact path quantities at any s, for the check (near the interval's samples, so
+    // that the inverse kinematics stays on the branch).
+    let terms = |s: f64, k: usize| -> PathTerms<N> {
+        let p = path
+            .sample(s, Some(&samples[k].q))
+            .map(|p| grid_point(&arm, &p))
+            .unwrap_or(points_at(&samples, &arm, k));
+        PathTerms { m: p.m, c: p.c, g: p.g, df: p.df, ddf: p.ddf }
+    };
+    let mut scp_rounds = 0;
+    let mut tightenings = 0;
+    let mut previous_time = f64::INFINITY;
     loop {
-        let samples = path.sample_grid(&grid)?;
-        let caps = deviation_caps(scenario, &path, &samples)?;
-        let points: Vec<GridPoint<N>> =
-            samples.iter().zip(&caps).map(|(p, &b_max)| GridPoint { b_max, ..grid_point(&arm, p) }).collect();
-        let plan = planner::solve(&points, &limits)?;
-        let (ratio, worst) = plan.dense_torque_ratio(DENSE_POINTS, &limits, |s, k| {
-            let near = samples[k].q;
-            let p = path.sample(s, Some(&near)).map(|p| grid_point(&arm, &p)).unwrap_or(points[k]);
-            (p.m, p.c, p.g)
-        });
-        if ratio <= DENSE_RATIO_LIMIT || refinements >= 4 {
-            return Ok(Planned { path, samples, plan, limits, dense_torque_ratio: ratio, refinements });
+        scp_rounds += 1;
+        let (plan, check, rounds) = solve_checked(&mut points, &limits, &terms)?;
+        tightenings += rounds;
+        let converged = limits.torque_slope.is_none()
+            || (previous_time - plan.time).abs() <= SCP_TOLERANCE * plan.time
+            || scp_rounds >= MAX_SCP_ROUNDS;
+        if converged {
+            return Ok(Planned { path, samples, plan, limits, check, tightenings, scp_rounds });
         }
-        // Refine around the worst interval and solve again.
-        let lo = worst.saturating_sub(2);
-        let hi = (worst + 3).min(grid.len() - 1);
-        let extra: Vec<f64> = (lo..hi).map(|k| 0.5 * (grid[k] + grid[k + 1])).collect();
-        grid.extend(extra);
-        grid.sort_by(f64::total_cmp);
-        refinements += 1;
+        // Next round: the tangents of √b at this plan (conservative at any tangent point, so
+        // every round's plan holds the true law, and T does not grow from round to round).
+        previous_time = plan.time;
+        for (p, b) in points.iter_mut().zip(&plan.b) {
+            p.sqrt_b_tangent = b.max(0.0).sqrt();
+        }
+    }
+}
+
+fn points_at<A: Arm<N>, const N: usize>(samples: &[JointSample<N>], arm: &A, k: usize) -> GridPoint<N> {
+    grid_point(arm, &samples[k])
+}
+
+/// Solves on `points`, checks the plan densely, and where it exceeds a limit by more than
+/// [`DENSE_TOLERANCE`] tightens the limits at both ends of the offending intervals by the
+/// excess and solves again. Returns the plan, its check and the rounds of tightening.
+fn solve_checked<const N: usize>(
+    points: &mut [GridPoint<N>],
+    limits: &PlanLimits<N>,
+    terms: &impl Fn(f64, usize) -> PathTerms<N>,
+) -> Result<(Plan, Check, usize)> {
+    let mut rounds = 0;
+    loop {
+        let plan = planner::solve(points, limits)?;
+        let check = plan.check(DENSE_POINTS, limits, terms);
+        if check.passes(DENSE_TOLERANCE) {
+            return Ok((plan, check, rounds));
+        }
+        let worst = check.worst();
+        if !check.speed_sane || rounds >= MAX_TIGHTENINGS || !worst.ratio.is_finite() {
+            let what = if !check.speed_sane {
+                "the speed profile (b finite, ≥ 0, 0 at both ends)"
+            } else if worst == check.torque {
+                "torque"
+            } else if worst == check.velocity {
+                "joint velocity"
+            } else {
+                "joint acceleration"
+            };
+            return Err(
+                PlanError::Check { what, ratio: worst.ratio, joint: worst.joint + 1, s: worst.s }.into()
+            );
+        }
+        // Every interval over the tolerance: scale its end points' limits down by its excess.
+        let per_interval = plan.interval_ratios(DENSE_POINTS, limits, terms);
+        for (k, excess) in per_interval.iter().enumerate() {
+            if *excess > 1.0 + DENSE_TOLERANCE {
+                for p in [k, k + 1] {
+                    points[p].limit_scale /= excess;
+                }
+            }
+        }
+        rounds += 1;
     }
 }
 

@@ -13,6 +13,10 @@
 //! at the midpoint, so that the torque between grid points — which varies smoothly with s —
 //! overshoots its limit only by O(Δs²); [`Plan::dense_torque_ratio`] measures it.
 
+// `!(a <= b)` is used on purpose in the check: it is true for NaN, which must count as a
+// violation.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
 use nalgebra::SVector;
@@ -35,15 +39,39 @@ pub struct GridPoint<const N: usize> {
     pub ddf: SVector<f64, N>,
     /// Upper bound on b = ṡ² here (m²/s²), from deviation-aware planning; ∞ for none.
     pub b_max: f64,
+    /// Fraction of the limits usable at this point (1 unless the dense check tightened it).
+    pub limit_scale: f64,
+    /// √b₀ of the tangent √b ≤ (b + b₀)/(2√b₀) that linearises velocity-dependent torque
+    /// limits here ([`PlanLimits::torque_slope`]); ignored without them.
+    pub sqrt_b_tangent: f64,
+}
+
+impl<const N: usize> GridPoint<N> {
+    /// A point with no extra bound, full limits, and the tangent of √b at b₀ = 1.
+    pub fn new(
+        s: f64,
+        m: SVector<f64, N>,
+        c: SVector<f64, N>,
+        g: SVector<f64, N>,
+        df: SVector<f64, N>,
+        ddf: SVector<f64, N>,
+    ) -> Self {
+        GridPoint { s, m, c, g, df, ddf, b_max: f64::INFINITY, limit_scale: 1.0, sqrt_b_tangent: 1.0 }
+    }
 }
 
 /// Limits of the program.
 #[derive(Clone, Debug)]
 pub struct PlanLimits<const N: usize> {
-    /// τ ≥ lower.
+    /// τ ≥ lower (at rest, with [`PlanLimits::torque_slope`]).
     pub lower: SVector<f64, N>,
-    /// τ ≤ upper.
+    /// τ ≤ upper (at rest, with [`PlanLimits::torque_slope`]).
     pub upper: SVector<f64, N>,
+    /// Velocity-dependent torque limits (back-EMF, Section 7.2): the limits shrink by
+    /// slope_i |q̇_i| = slope_i |f′_i| √b. Not convex in b: each solve linearises √b at the
+    /// grid points' tangents (conservative, since √b lies below its tangent), and
+    /// [`crate::pipeline`] iterates the tangents to convergence.
+    pub torque_slope: Option<SVector<f64, N>>,
     /// |q̇_i| ≤ v_i.
     pub velocity: Option<SVector<f64, N>>,
     /// |q̈_i| ≤ a_i.
@@ -103,12 +131,20 @@ pub enum PlanError {
     /// The solver stopped without a solution.
     #[error("the planner did not converge: {0}")]
     Solver(String),
-}
-
-/// Program size for a grid of K intervals and N joints: (variables, constraint rows).
-pub fn program_size(intervals: usize, joints: usize) -> (usize, usize) {
-    let k = intervals;
-    (3 * k - 2, 4 * joints * k + 3 * (k - 1) + 3 * k)
+    /// The plan failed its independent check and could not be brought within the limits.
+    #[error(
+        "the plan fails its check: {what} reaches {ratio:.6} of its limit on joint {joint} at s = {s:.6}"
+    )]
+    Check {
+        /// Which limit: torque, joint velocity, joint acceleration, or the speed profile.
+        what: &'static str,
+        /// Worst ratio.
+        ratio: f64,
+        /// Joint (1-based).
+        joint: usize,
+        /// Where.
+        s: f64,
+    },
 }
 
 /// Solves (32)–(34) on the grid of `points`.
@@ -132,56 +168,8 @@ pub fn solve<const N: usize>(points: &[GridPoint<N>], limits: &PlanLimits<N>) ->
     let n_var = 2 * nb + k_int;
 
     let mut t = Triplets::default();
-
     // Linear inequalities (nonnegative cone: rhs − A x ≥ 0).
-    for k in 0..k_int {
-        let ds = points[k + 1].s - points[k].s;
-        let inv = 1.0 / (2.0 * ds);
-        for (end, p) in [(k, &points[k]), (k + 1, &points[k + 1])] {
-            for i in 0..N {
-                // τ_i = m_i (b_k+1 − b_k)/(2Δs) + c_i b_end + g_i
-                let coef_k = -p.m[i] * inv + if end == k { p.c[i] } else { 0.0 };
-                let coef_k1 = p.m[i] * inv + if end == k + 1 { p.c[i] } else { 0.0 };
-                for sign in [1.0, -1.0] {
-                    t.put(t.row, bi(k), sign * coef_k);
-                    t.put(t.row, bi(k + 1), sign * coef_k1);
-                    t.rhs.push(if sign > 0.0 { limits.upper[i] - p.g[i] } else { p.g[i] - limits.lower[i] });
-                    t.row += 1;
-                }
-                if let Some(amax) = &limits.acceleration {
-                    // q̈_i = f′_i a + f″_i b_end
-                    let ak = -p.df[i] * inv + if end == k { p.ddf[i] } else { 0.0 };
-                    let ak1 = p.df[i] * inv + if end == k + 1 { p.ddf[i] } else { 0.0 };
-                    for sign in [1.0, -1.0] {
-                        t.put(t.row, bi(k), sign * ak);
-                        t.put(t.row, bi(k + 1), sign * ak1);
-                        t.rhs.push(amax[i]);
-                        t.row += 1;
-                    }
-                }
-            }
-        }
-    }
-    if let Some(vmax) = &limits.velocity {
-        for (k, p) in points.iter().enumerate() {
-            if let Some(b) = bi(k) {
-                let f = p.df.amax();
-                let bound = (0..N).map(|i| (vmax[i] / p.df[i].abs()).powi(2)).fold(f64::INFINITY, f64::min);
-                if f > 0.0 && bound.is_finite() {
-                    t.put(t.row, Some(b), 1.0);
-                    t.rhs.push(bound);
-                    t.row += 1;
-                }
-            }
-        }
-    }
-    for (k, p) in points.iter().enumerate() {
-        if let (Some(b), true) = (bi(k), p.b_max.is_finite()) {
-            t.put(t.row, Some(b), 1.0);
-            t.rhs.push(p.b_max.max(0.0));
-            t.row += 1;
-        }
-    }
+    linear_rows(points, limits, bi, &mut t);
     let n_linear = t.row;
     let mut cones: Vec<SupportedConeT<f64>> = vec![SupportedConeT::NonnegativeConeT(n_linear)];
     push_time_cones(1..k_int, k_int, bi, ci, di, &mut t, &mut cones);
@@ -214,6 +202,81 @@ pub fn solve<const N: usize>(points: &[GridPoint<N>], limits: &PlanLimits<N>) ->
     let x = &solver.solution.x;
     let b = (0..=k_int).map(|k| bi(k).map_or(0.0, |i| x[i])).collect();
     Ok(profile(points, b, solver.solution.iterations, status_text, n_var, constraints, started))
+}
+
+/// Every linear constraint of the program, in the b variables (`b` maps a grid point to its
+/// variable; `None` where b is fixed at 0): the torque limits (with the tangent of
+/// velocity-dependent ones) and the joint acceleration limits at both ends of every
+/// interval, the joint velocity limits and the per-point caps on b. Both forms of the
+/// program impose exactly these.
+fn linear_rows<const N: usize>(
+    points: &[GridPoint<N>],
+    limits: &PlanLimits<N>,
+    b: impl Fn(usize) -> Option<usize>,
+    t: &mut Triplets,
+) {
+    let k_int = points.len() - 1;
+    for k in 0..k_int {
+        let ds = points[k + 1].s - points[k].s;
+        let inv = 1.0 / (2.0 * ds);
+        for (end, p) in [(k, &points[k]), (k + 1, &points[k + 1])] {
+            for i in 0..N {
+                // τ_i = m_i (b_k+1 − b_k)/(2Δs) + c_i b_end + g_i
+                let (mut upper, mut lower) =
+                    (limits.upper[i] * p.limit_scale, limits.lower[i] * p.limit_scale);
+                // |τ_i| ≤ U − w√b with w = k|f′_i| (velocity-dependent limits), and
+                // √b ≤ (b + b₀)/(2√b₀): the limits lose w√b₀/2 and each side gains
+                // w/(2√b₀) b_end.
+                if let Some(slope) = &limits.torque_slope {
+                    let w = slope[i] * p.df[i].abs();
+                    upper -= w * p.sqrt_b_tangent.max(1e-9) / 2.0;
+                    lower += w * p.sqrt_b_tangent.max(1e-9) / 2.0;
+                }
+                let coef_k = -p.m[i] * inv + if end == k { p.c[i] } else { 0.0 };
+                let coef_k1 = p.m[i] * inv + if end == k + 1 { p.c[i] } else { 0.0 };
+                let extra = limits
+                    .torque_slope
+                    .as_ref()
+                    .map_or(0.0, |slope| slope[i] * p.df[i].abs() / (2.0 * p.sqrt_b_tangent.max(1e-9)));
+                let (extra_k, extra_k1) = if end == k { (extra, 0.0) } else { (0.0, extra) };
+                for sign in [1.0, -1.0] {
+                    // sign·τ_i + k|f′_i|(b_end)/(2√b₀) ≤ limit − k|f′_i|√b₀/2 − sign·g_i
+                    t.put(t.row, b(k), sign * coef_k + extra_k);
+                    t.put(t.row, b(k + 1), sign * coef_k1 + extra_k1);
+                    t.rhs.push(if sign > 0.0 { upper - p.g[i] } else { p.g[i] - lower });
+                    t.row += 1;
+                }
+                if let Some(amax) = &limits.acceleration {
+                    // q̈_i = f′_i a + f″_i b_end
+                    let ak = -p.df[i] * inv + if end == k { p.ddf[i] } else { 0.0 };
+                    let ak1 = p.df[i] * inv + if end == k + 1 { p.ddf[i] } else { 0.0 };
+                    for sign in [1.0, -1.0] {
+                        t.put(t.row, b(k), sign * ak);
+                        t.put(t.row, b(k + 1), sign * ak1);
+                        t.rhs.push(amax[i] * p.limit_scale);
+                        t.row += 1;
+                    }
+                }
+            }
+        }
+    }
+    for (k, p) in points.iter().enumerate() {
+        let Some(var) = b(k) else { continue };
+        let mut bound = p.b_max.max(0.0);
+        if let Some(vmax) = &limits.velocity {
+            // |f′_i| √b ≤ v_i
+            for i in 0..N {
+                if p.df[i] != 0.0 {
+                    bound = bound.min((vmax[i] * p.limit_scale / p.df[i].abs()).powi(2));
+                }
+            }
+        }
+        if bound.is_finite() {
+            t.put(t.row, Some(var), 1.0);
+            t.rhs.push(bound);
+            t.row += 1;
+        }
+    }
 }
 
 /// Minimises the travel time Σ 2Δs_k d_k (`d` maps interval k to its variable) subject to the
@@ -314,40 +377,179 @@ impl Plan {
         (self.b[k] + 2.0 * self.a[k] * (s - self.s[k])).max(0.0).sqrt()
     }
 
-    /// The worst |τ_i| / limit_i over `per_interval` points in every interval, with τ from the
-    /// exact path quantities `eval(s, near_interval)` → (m, c, g): how far the plan exceeds the
-    /// limits between grid points (≤ 1 means never).
-    pub fn dense_torque_ratio<const N: usize>(
+    /// The independent check of a plan against the exact path: at `per_interval` + 1 evenly
+    /// spaced points of every interval, with b linear and a constant on the interval as the
+    /// tracker samples them and the path quantities `eval(s, near_interval)` → (m, c, g, f′,
+    /// f″) computed afresh at each point, the worst ratio of |τ_i| to its limit (velocity
+    /// dependent ones included), of |q̇_i| and of |q̈_i| to theirs, and the sanity of b (finite,
+    /// ≥ 0, 0 at both ends). Ratios ≤ 1 mean no limit is exceeded anywhere sampled.
+    pub fn check<const N: usize>(
         &self,
         per_interval: usize,
         limits: &PlanLimits<N>,
-        mut eval: impl FnMut(f64, usize) -> (SVector<f64, N>, SVector<f64, N>, SVector<f64, N>),
-    ) -> (f64, usize) {
-        let mut worst = (0.0f64, 0usize);
+        eval: impl FnMut(f64, usize) -> PathTerms<N>,
+    ) -> Check {
+        let mut c = Check {
+            torque: Worst::default(),
+            velocity: Worst::default(),
+            acceleration: Worst::default(),
+            speed_sane: self.b.iter().all(|b| b.is_finite() && *b >= 0.0)
+                && self.b.first() == Some(&0.0)
+                && self.b.last() == Some(&0.0)
+                && self.time.is_finite()
+                && self.time > 0.0,
+            per_interval,
+        };
+        self.scan(per_interval, limits, eval, |kind, ratio, s, k, i| match kind {
+            Limit::Torque => c.torque.update(ratio, s, k, i),
+            Limit::Velocity => c.velocity.update(ratio, s, k, i),
+            Limit::Acceleration => c.acceleration.update(ratio, s, k, i),
+        });
+        c
+    }
+
+    /// The worst limit ratio within each interval, on the points of [`Plan::check`].
+    pub fn interval_ratios<const N: usize>(
+        &self,
+        per_interval: usize,
+        limits: &PlanLimits<N>,
+        eval: impl FnMut(f64, usize) -> PathTerms<N>,
+    ) -> Vec<f64> {
+        let mut worst = vec![0.0f64; self.a.len()];
+        self.scan(per_interval, limits, eval, |_, ratio, _, k, _| {
+            if !(ratio <= worst[k]) {
+                worst[k] = ratio;
+            }
+        });
+        worst
+    }
+
+    /// Every limit ratio at the dense points: `seen(kind, ratio, s, interval, joint)`.
+    fn scan<const N: usize>(
+        &self,
+        per_interval: usize,
+        limits: &PlanLimits<N>,
+        mut eval: impl FnMut(f64, usize) -> PathTerms<N>,
+        mut seen: impl FnMut(Limit, f64, f64, usize, usize),
+    ) {
         for k in 0..self.a.len() {
             for j in 0..=per_interval {
                 let s = self.s[k] + (self.s[k + 1] - self.s[k]) * j as f64 / per_interval as f64;
                 let b = (self.b[k] + 2.0 * self.a[k] * (s - self.s[k])).max(0.0);
-                let (m, c, g) = eval(s, k);
-                let tau = m * self.a[k] + c * b + g;
+                let p = eval(s, k);
+                let tau = p.m * self.a[k] + p.c * b + p.g;
                 for i in 0..N {
-                    let r = if tau[i] >= 0.0 { tau[i] / limits.upper[i] } else { tau[i] / limits.lower[i] };
-                    if r > worst.0 {
-                        worst = (r, k);
+                    let loss = limits.torque_slope.as_ref().map_or(0.0, |w| w[i] * p.df[i].abs() * b.sqrt());
+                    let (hi, lo) = (limits.upper[i] - loss, limits.lower[i] + loss);
+                    let r = if hi < 0.0 || lo > 0.0 {
+                        f64::INFINITY
+                    } else if tau[i] >= 0.0 {
+                        tau[i] / hi.max(1e-300)
+                    } else {
+                        tau[i] / lo.min(-1e-300)
+                    };
+                    seen(Limit::Torque, r, s, k, i);
+                    if let Some(v) = &limits.velocity {
+                        seen(Limit::Velocity, p.df[i].abs() * b.sqrt() / v[i], s, k, i);
+                    }
+                    if let Some(amax) = &limits.acceleration {
+                        seen(
+                            Limit::Acceleration,
+                            (p.df[i] * self.a[k] + p.ddf[i] * b).abs() / amax[i],
+                            s,
+                            k,
+                            i,
+                        );
                     }
                 }
             }
         }
-        worst
     }
 }
 
-/// The same program in the plain form of Verscheure et al., for comparison only: b_0…b_K,
-/// a_0…a_K−1 and the torques at both ends of every interval are all variables, tied by the
-/// equalities b_k+1 − b_k = 2a_kΔs_k and τ = m a + c b + g (a zero cone), with box constraints
-/// on τ. It has the optimum of [`solve`], which falls back to it when the reduced program does
-/// not converge fully; `cargo bench -p ptvc-host --bench planner` shows what eliminating a and
-/// τ buys.
+#[derive(Clone, Copy)]
+enum Limit {
+    Torque,
+    Velocity,
+    Acceleration,
+}
+
+/// The path quantities at one s for [`Plan::check`]: (30)–(31)'s m = M f′, c = M f″ + C f′,
+/// g = G, and f′, f″.
+#[derive(Clone, Copy, Debug)]
+pub struct PathTerms<const N: usize> {
+    /// M f′.
+    pub m: SVector<f64, N>,
+    /// M f″ + C(f, f′) f′.
+    pub c: SVector<f64, N>,
+    /// G.
+    pub g: SVector<f64, N>,
+    /// f′.
+    pub df: SVector<f64, N>,
+    /// f″.
+    pub ddf: SVector<f64, N>,
+}
+
+/// The worst ratio of one kind of limit, and where.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct Worst {
+    /// The ratio (≤ 1: within the limit).
+    pub ratio: f64,
+    /// s where it occurs.
+    pub s: f64,
+    /// Its interval.
+    pub interval: usize,
+    /// The joint (0-based).
+    pub joint: usize,
+}
+
+impl Worst {
+    fn update(&mut self, ratio: f64, s: f64, interval: usize, joint: usize) {
+        if !(ratio <= self.ratio) {
+            *self = Worst { ratio, s, interval, joint };
+        }
+    }
+}
+
+/// The result of [`Plan::check`].
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct Check {
+    /// Worst torque ratio.
+    pub torque: Worst,
+    /// Worst joint velocity ratio (0 without velocity limits).
+    pub velocity: Worst,
+    /// Worst joint acceleration ratio (0 without acceleration limits).
+    pub acceleration: Worst,
+    /// b finite, ≥ 0 and 0 at both ends, T finite and > 0.
+    pub speed_sane: bool,
+    /// Points per interval checked (plus one).
+    pub per_interval: usize,
+}
+
+impl Check {
+    /// The worst of the three ratios.
+    pub fn worst(&self) -> Worst {
+        [self.torque, self.velocity, self.acceleration].into_iter().fold(Worst::default(), |a, b| {
+            if !(b.ratio <= a.ratio) {
+                b
+            } else {
+                a
+            }
+        })
+    }
+
+    /// True when every limit holds within `tolerance` (relative) and the speeds are sane.
+    pub fn passes(&self, tolerance: f64) -> bool {
+        self.speed_sane && self.worst().ratio <= 1.0 + tolerance
+    }
+}
+
+/// The same program in the plain form of Verscheure et al.: b_0…b_K, a_0…a_K−1 and the
+/// torques at both ends of every interval are all variables, tied by the equalities
+/// b_k+1 − b_k = 2a_kΔs_k and τ = m a + c b + g (a zero cone), with box constraints on τ, and
+/// every other row of the reduced form in the b variables. It has the optimum of [`solve`],
+/// which falls back to it when the reduced program does not converge fully;
+/// `cargo bench -p ptvc-host --bench planner` shows what eliminating a and τ buys.
 pub fn solve_unreduced<const N: usize>(
     points: &[GridPoint<N>],
     limits: &PlanLimits<N>,
@@ -400,6 +602,10 @@ pub fn solve_unreduced<const N: usize>(
             }
         }
     }
+    // Every constraint of the reduced form too (joint velocity and acceleration limits, caps
+    // on b, tightened and velocity-dependent limits), in the b variables: both forms impose
+    // exactly the same set.
+    linear_rows(points, limits, |k| Some(b(k)), &mut t);
     let n_nonneg = t.row - n_zero;
     let mut cones = vec![SupportedConeT::ZeroConeT(n_zero), SupportedConeT::NonnegativeConeT(n_nonneg)];
     push_time_cones(0..k_int + 1, k_int, |k| Some(b(k)), |k| Some(c(k)), d, &mut t, &mut cones);

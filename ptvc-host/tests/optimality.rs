@@ -19,26 +19,31 @@ fn one_joint_against_constant_inertia_takes_two_root_l_m_over_tau() {
     let (length, m, tau) = (1.3, 2.5, 4.0);
     let k = 1000;
     let points: Vec<GridPoint<1>> = (0..=k)
-        .map(|i| GridPoint {
-            s: length * i as f64 / k as f64,
-            m: SVector::<f64, 1>::new(m),
-            c: SVector::zeros(),
-            g: SVector::zeros(),
-            df: SVector::repeat(1.0),
-            ddf: SVector::zeros(),
-            b_max: f64::INFINITY,
+        .map(|i| {
+            let s = length * i as f64 / k as f64;
+            GridPoint::new(
+                s,
+                SVector::<f64, 1>::new(m),
+                SVector::zeros(),
+                SVector::zeros(),
+                SVector::repeat(1.0),
+                SVector::zeros(),
+            )
         })
         .collect();
     let limits = PlanLimits {
         lower: SVector::repeat(-tau),
         upper: SVector::repeat(tau),
+        torque_slope: None,
         velocity: None,
         acceleration: None,
     };
     let plan = solve(&points, &limits).unwrap();
     let exact = 2.0 * (length * m / tau).sqrt();
-    println!("analytic T = {exact:.6} s, planned T = {:.6} s", plan.time);
-    assert!((plan.time - exact).abs() / exact < 1e-4, "planned {} vs exact {exact}", plan.time);
+    println!("analytic T = {exact:.9} s, planned T = {:.9} s", plan.time);
+    // The bang-bang profile is linear in b on every interval, so the discretisation is exact
+    // and only the solver's tolerance remains: 1e-6 as the README claims.
+    assert!((plan.time - exact).abs() / exact < 1e-6, "planned {} vs exact {exact}", plan.time);
     // And a joint speed limit caps the cruise: T = L/v + v m/τ.
     let v = 0.5;
     let capped = PlanLimits { velocity: Some(SVector::repeat(v)), ..limits };
@@ -141,17 +146,29 @@ fn socp_matches_the_phase_plane_construction_on_s3() {
 }
 
 #[test]
-fn dense_torque_stays_within_the_limits() {
-    for name in ["s1-circle", "s2-arcs-line", "s3-3d-arcs"] {
+fn every_plan_keeps_its_limits_on_the_dense_check() {
+    // The guarantee of pipeline::DENSE_TOLERANCE, on the paper's paths and on grids so
+    // coarse that the O(Δs²) excess between grid points is large before tightening (s1 at
+    // N = 200 reached 1.0015 of the limits before the check tightened it).
+    for (name, grid) in [("s1-circle", 200), ("s1-circle", 1000), ("s2-arcs-line", 300), ("s3-3d-arcs", 1000)]
+    {
         let sc = scenario(name);
-        let ratio = match sc.robot.kind {
+        let (check, tightenings) = match sc.robot.kind {
             ptvc_host::scenario::RobotKind::Planar2 => {
-                pipeline::plan(&sc, planar2(&sc.robot).unwrap(), None).unwrap().dense_torque_ratio
+                let p = pipeline::plan(&sc, planar2(&sc.robot).unwrap(), Some(grid)).unwrap();
+                (p.check, p.tightenings)
             }
-            _ => pipeline::plan(&sc, anthropomorphic3(&sc.robot).unwrap(), None).unwrap().dense_torque_ratio,
+            _ => {
+                let p = pipeline::plan(&sc, anthropomorphic3(&sc.robot).unwrap(), Some(grid)).unwrap();
+                (p.check, p.tightenings)
+            }
         };
-        println!("{name}: worst dense |τ|/limit = {ratio:.5}");
-        assert!(ratio <= pipeline::DENSE_RATIO_LIMIT, "{name}: {ratio}");
+        println!(
+            "{name} N = {grid}: worst dense |τ|/limit = {:.8} after {tightenings} tightenings",
+            check.torque.ratio
+        );
+        assert!(check.passes(pipeline::DENSE_TOLERANCE), "{name}: {check:?}");
+        assert!(check.torque.ratio <= 1.0 + pipeline::DENSE_TOLERANCE);
     }
 }
 
@@ -186,4 +203,54 @@ fn the_plain_verscheure_form_has_the_same_optimum() {
             }
         }
     }
+}
+
+#[test]
+fn velocity_dependent_limits_give_the_analytic_back_emf_time() {
+    // Joint 1 of the planar arm turns by 1 rad with q2 = 1 fixed and no gravity: τ1 = M11 q̈1
+    // with M11 = 8 + 4 cos 1 (the paper's links), limited by the back-EMF law |τ1| ≤ U − k|q̇1|.
+    // Bang-bang: accelerate with M11 q̈ = U − k q̇ to the middle, brake symmetrically, so
+    // q(t) = (U/k)(t − (M11/k)(1 − e^{−kt/M11})) reaches 0.5 rad at T/2. Joint 2 (which must
+    // hold the centripetal torque) has ample torque.
+    let text = r#"
+name = "back-emf-one-joint"
+[robot]
+kind = "planar2"
+gravity = 0.0
+links = [
+  { length = 2.0, mass = 1.0, com = 1.0, inertia = [1.0] },
+  { length = 2.0, mass = 1.0, com = 1.0, inertia = [1.0] },
+]
+[limits]
+plan = [40.0, 1e6]
+actuator = { law = "back_emf", stall = [40.0, 1e6], slope = [5.0, 0.0] }
+[path]
+joint_waypoints = [[0.0, 1.0], [1.0, 1.0]]
+[planner]
+grid = 2000
+"#;
+    let sc = ptvc_host::scenario::Scenario::parse(text, "back-emf").unwrap();
+    let arm = planar2(&sc.robot).unwrap();
+    let planned = pipeline::plan_with_law(&sc, arm, None, &sc.limits.actuator).unwrap();
+    let (u, k, m) = (40.0, 5.0, 8.0 + 4.0 * 1f64.cos());
+    let reach = |t: f64| (u / k) * (t - (m / k) * (1.0 - (-k * t / m).exp()));
+    let (mut lo, mut hi) = (0.0, 10.0);
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if reach(mid) > 0.5 {
+            hi = mid
+        } else {
+            lo = mid
+        }
+    }
+    let exact = 2.0 * lo;
+    let constant = 2.0 * (m / u).sqrt();
+    println!(
+        "back-EMF: analytic T = {exact:.6} s (constant 40 N m: {constant:.6} s), planned T = {:.6} s after {} rounds, check {:.8}",
+        planned.plan.time, planned.scp_rounds, planned.check.torque.ratio
+    );
+    assert!(planned.check.passes(pipeline::DENSE_TOLERANCE));
+    // Discretisation at N = 2000 (first order, conservative): within 0.2%, never below.
+    assert!(planned.plan.time >= exact * (1.0 - 1e-6), "faster than physics");
+    assert!((planned.plan.time - exact) / exact < 2e-3, "planned {} vs exact {exact}", planned.plan.time);
 }
