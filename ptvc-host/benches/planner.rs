@@ -20,7 +20,7 @@ fn scenario_points<A: Arm<N>, const N: usize>(sc: &Scenario, arm: A, n: usize) -
 
 fn limits<const N: usize>(sc: &Scenario) -> PlanLimits<N> {
     let upper = SVector::<f64, N>::from_column_slice(&sc.limits.plan);
-    PlanLimits { lower: -upper, upper, velocity: None, acceleration: None }
+    PlanLimits { lower: -upper, upper, torque_slope: None, velocity: None, acceleration: None }
 }
 
 fn bench_scenario<A: Arm<N>, const N: usize>(c: &mut Criterion, sc: &Scenario, arm: A) {
