@@ -734,6 +734,7 @@ mod tests {
         let still = Measurement { q: Vector2::new(0.35, 1.2), qd: Vector2::new(0.5, 0.0) };
         let e = tracker.tick(&still, dt).unwrap_err();
         assert_eq!(e.fault, TickFault::InconsistentSensors);
+        assert_eq!(e.safe.status, Status::Faulted, "a latched hold is not tracking");
         let last_good = at(49, false);
         assert!(e.safe.torque.iter().all(|t| t.is_finite() && t.abs() <= 40.0));
         assert!(e.safe.torque[0] < robot.gravity(&last_good.q)[0] - 1.0, "brakes: {}", e.safe.torque);

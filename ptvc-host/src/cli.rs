@@ -15,6 +15,28 @@ use ptvc_sim_target::faults::Fault;
 use serde_json::json;
 use std::path::{Path, PathBuf};
 
+/// Writes to standard output; a closed pipe (`ptvc … | head`) ends the command quietly
+/// instead of panicking, as [`Error::BrokenPipe`].
+pub(crate) fn emit(text: &str) -> Result<()> {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    out.write_all(text.as_bytes()).and_then(|()| out.flush()).map_err(|e| match e.kind() {
+        std::io::ErrorKind::BrokenPipe => Error::BrokenPipe,
+        _ => Error::Io(format!("standard output: {e}")),
+    })
+}
+
+/// `print!` through [`emit`], returning its error with `?`.
+macro_rules! out {
+    ($($arg:tt)*) => { $crate::cli::emit(&format!($($arg)*))? };
+}
+/// `println!` through [`emit`], returning its error with `?`.
+macro_rules! outln {
+    () => { $crate::cli::emit("\n")? };
+    ($($arg:tt)*) => { $crate::cli::emit(&(format!($($arg)*) + "\n"))? };
+}
+pub(crate) use {out, outln};
+
 /// Path-tracking velocity control: plan time-optimal tables, inspect them, and simulate PTVC
 /// against PVC and trajectory tracking on the paper's robots.
 #[derive(Parser, Debug)]
@@ -172,7 +194,7 @@ impl From<ScalarArg> for ScalarKind {
 pub fn main() -> i32 {
     let cli = Cli::parse();
     match run(cli) {
-        Ok(()) => 0,
+        Ok(()) | Err(Error::BrokenPipe) => 0,
         Err(e) => {
             eprintln!("error: {e}");
             2
@@ -230,13 +252,13 @@ fn run(cli: Cli) -> Result<()> {
                 }
             };
             if json {
-                println!(
+                outln!(
                     "{}",
                     serde_json::to_string_pretty(&report.summaries).map_err(|e| Error::Io(e.to_string()))?
                 );
             } else {
-                print!("{}", report.markdown);
-                println!("{written}");
+                out!("{}", report.markdown);
+                outln!("{written}");
             }
             Ok(())
         }
@@ -250,28 +272,28 @@ fn run(cli: Cli) -> Result<()> {
             let scenarios = paths.iter().map(|p| Scenario::load(p)).collect::<Result<Vec<_>>>()?;
             let rows = crate::analysis::deviation_tradeoff(&scenarios, &out)?;
             if json {
-                println!("{}", serde_json::to_string_pretty(&rows).map_err(|e| Error::Io(e.to_string()))?);
+                outln!("{}", serde_json::to_string_pretty(&rows).map_err(|e| Error::Io(e.to_string()))?);
             } else {
-                print!("{}", std::fs::read_to_string(out.join("tradeoff.md")).unwrap_or_default());
-                println!("table and plot written to {}", out.display());
+                out!("{}", std::fs::read_to_string(out.join("tradeoff.md")).unwrap_or_default());
+                outln!("table and plot written to {}", out.display());
             }
             Ok(())
         }
         Command::Analyze { what: Analysis::Transversal, out, json, .. } => {
             let r = crate::analysis::transversal(&out)?;
             if json {
-                println!("{}", serde_json::to_string_pretty(&r).map_err(|e| Error::Io(e.to_string()))?);
+                outln!("{}", serde_json::to_string_pretty(&r).map_err(|e| Error::Io(e.to_string()))?);
             } else {
-                println!("(56) against (53): largest difference {:.2e} m", r.eq56_max_error);
-                println!(
+                outln!("(56) against (53): largest difference {:.2e} m", r.eq56_max_error);
+                outln!(
                     "(57) against (56): {:.2}% of max |δ| for a small deviation, {:.0}% for a large one",
                     r.eq57_small_relative_error * 100.0,
                     r.eq57_large_relative_error * 100.0
                 );
                 for (omega, d) in &r.figure3_late_deviation {
-                    println!("Figure 3, ω = {omega} rad/s: |r − R| ≤ {d:.4} over t ∈ [5, 10] s");
+                    outln!("Figure 3, ω = {omega} rad/s: |r − R| ≤ {d:.4} over t ∈ [5, 10] s");
                 }
-                println!("figure3, figure4 (PNG, SVG) and transversal.json written to {}", out.display());
+                outln!("figure3, figure4 (PNG, SVG) and transversal.json written to {}", out.display());
             }
             Ok(())
         }
@@ -333,9 +355,9 @@ fn plan_cmd(
                 "fingerprint": format!("{:#010x}", arm.fingerprint()),
                 "table": output.map(|o| o.display().to_string()),
             });
-            println!("{v:#}");
+            outln!("{v:#}");
         } else {
-            println!(
+            outln!(
                 "{}: planned time T = {:.4} s over s_f = {:.4} m ({} grid points, {} iterations, {:.1} ms, {}; worst dense |τ|/limit = {:.4})",
                 sc.name,
                 p.time,
@@ -347,7 +369,7 @@ fn plan_cmd(
                 planned.check.torque.ratio
             );
             if let Some(o) = output {
-                println!("table written to {} ({} bytes)", o.display(), bytes.len());
+                outln!("table written to {} ({} bytes)", o.display(), bytes.len());
             }
         }
         Ok(())
@@ -371,9 +393,9 @@ fn inspect_cmd(path: &Path, json: bool, csv: Option<&Path>) -> Result<()> {
         }
     };
     if json {
-        println!("{summary:#}");
+        outln!("{summary:#}");
     } else {
-        println!(
+        outln!(
             "{}: valid PTVC table, {} rows, {} joints, {}-byte scalars, s_f = {:.4} m, planned time {:.4} s, max ṡ {:.4} m/s, robot fingerprint {}",
             path.display(),
             summary["rows"],
@@ -385,7 +407,7 @@ fn inspect_cmd(path: &Path, json: bool, csv: Option<&Path>) -> Result<()> {
             summary["fingerprint"].as_str().unwrap_or("?")
         );
         if let Some(c) = csv {
-            println!("rows written to {}", c.display());
+            outln!("rows written to {}", c.display());
         }
     }
     Ok(())
@@ -479,10 +501,10 @@ fn dynamics_cmd(
         dynamics_json(&arm, q, &qd, &qdd)
     });
     if json {
-        println!("{value:#}");
+        outln!("{value:#}");
     } else {
         for key in ["tau", "mass_matrix", "coriolis_times_qd", "gravity", "position", "jacobian_position"] {
-            println!("{key:>18}: {}", value[key]);
+            outln!("{key:>18}: {}", value[key]);
         }
     }
     Ok(())
@@ -553,9 +575,9 @@ fn simulate_cmd(
     }
     let s = &run.summary;
     if json {
-        println!("{}", serde_json::to_string_pretty(s).map_err(|e| Error::Io(e.to_string()))?);
+        outln!("{}", serde_json::to_string_pretty(s).map_err(|e| Error::Io(e.to_string()))?);
     } else {
-        println!(
+        outln!(
             "{} {}: finished {}, traversal {:.3} s (σ at s_f after {:.3} s; T = {:.3} s, t*_true = {:.3} s), path error max {:.2} mm rms {:.2} mm, torque violations {}, empty-bound ticks {}, clipped ticks {}, saturated {:.1}%",
             s.scenario,
             controller.label(),
@@ -572,10 +594,10 @@ fn simulate_cmd(
             s.saturated_share * 100.0
         );
         if !s.faults.is_empty() {
-            println!("faults: {}", s.faults.join(", "));
+            outln!("faults: {}", s.faults.join(", "));
         }
         if let Some(why) = &s.stopped {
-            println!("{why}");
+            outln!("{why}");
         }
     }
     Ok(())

@@ -1,6 +1,7 @@
 //! The experiments: PTVC, PVC and trajectory tracking compared on a scenario (with the plots
 //! and the summary table), the fault table, and the demo over the paper's scenarios.
 
+use crate::cli::{out, outln};
 use crate::experiment::{self, Controller, RunOptions, RunSummary};
 use crate::scenario::Scenario;
 use crate::{with_arm, Error, Result};
@@ -192,10 +193,10 @@ pub fn demo(out: &Path, json: bool) -> Result<()> {
     let markdown = markdown_table(&all);
     write_report(out, "summary", &markdown, &all)?;
     if json {
-        println!("{}", serde_json::to_string_pretty(&all).map_err(|e| Error::Io(e.to_string()))?);
+        outln!("{}", serde_json::to_string_pretty(&all).map_err(|e| Error::Io(e.to_string()))?);
     } else {
-        print!("{markdown}");
-        println!(
+        out!("{markdown}");
+        outln!(
             "\nplots (PNG, SVG) and summaries written to {}/ in {:.1} s{}",
             out.display(),
             started.elapsed().as_secs_f64(),

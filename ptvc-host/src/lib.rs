@@ -48,6 +48,9 @@ pub enum Error {
     /// Reading or writing files.
     #[error("{0}")]
     Io(String),
+    /// Standard output was closed by its reader (`ptvc … | head`): not a failure.
+    #[error("standard output closed")]
+    BrokenPipe,
 }
 
 /// Result with the host's error.

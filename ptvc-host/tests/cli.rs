@@ -24,7 +24,7 @@ fn stderr(o: &Output) -> String {
 
 #[test]
 fn every_command_has_help() {
-    for cmd in ["plan", "inspect", "dynamics", "simulate", "compare", "demo"] {
+    for cmd in ["plan", "inspect", "dynamics", "simulate", "compare", "analyze", "demo"] {
         let o = ptvc(&[cmd, "--help"]);
         assert!(o.status.success(), "{cmd} --help");
         assert!(String::from_utf8_lossy(&o.stdout).contains("Usage: ptvc"), "{cmd} --help prints usage");

@@ -44,7 +44,7 @@ fn arcs_and_lines_have_analytic_natural_coordinates() {
     let line = path.at(2.5);
     assert_eq!(line.frame.curvature, 0.0);
     assert!((line.frame.binormal - Vector3::z()).norm() < 1e-12, "planar line: b = z");
-    assert!(path.distance(&Vector3::new(0.5, 0.4, 0.0)) - 0.1 < 1e-12);
+    assert!((path.distance(&Vector3::new(0.5, 0.4, 0.0)) - 0.1).abs() < 1e-12);
     assert!((path.distance(&Vector3::new(0.5, 1.5, 0.3)) - (1.0f64 + 0.09).sqrt()).abs() < 1e-12);
 }
 
