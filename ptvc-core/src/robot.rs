@@ -88,8 +88,9 @@ pub trait Robot<T: Real, const N: usize> {
 }
 
 /// C(q, q̇) from the partial derivatives of M: C_ij = Σ_k ½(∂M_ij/∂q_k + ∂M_ik/∂q_j − ∂M_jk/∂q_i) q̇_k
-/// (Christoffel symbols of the first kind). `dm[k]` is ∂M/∂q_k.
-pub(crate) fn christoffel<T: Real, const N: usize>(
+/// (Christoffel symbols of the first kind). `dm[k]` is ∂M/∂q_k. For models defined outside
+/// the core that write M in closed form.
+pub fn christoffel<T: Real, const N: usize>(
     dm: &[JointMatrix<T, N>; N],
     qd: &JointVector<T, N>,
 ) -> JointMatrix<T, N> {
@@ -103,8 +104,10 @@ pub(crate) fn christoffel<T: Real, const N: usize>(
     })
 }
 
-/// CRC-32 fingerprint of a model: a kind tag and its parameters as little-endian `f32`.
-pub(crate) fn fingerprint_of<T: Real>(kind: &[u8], params: &[T]) -> u32 {
+/// CRC-32 fingerprint of a model: a kind tag and its parameters as little-endian `f32`, so
+/// that the f32 and f64 builds of one model agree. For [`Robot::fingerprint`] of models
+/// defined outside the core.
+pub fn fingerprint_of<T: Real>(kind: &[u8], params: &[T]) -> u32 {
     let crc = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC);
     let mut digest = crc.digest();
     digest.update(kind);

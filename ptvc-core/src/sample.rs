@@ -45,15 +45,6 @@ pub struct Knot<T: Real, const N: usize> {
     pub ddf: JointVector<T, N>,
 }
 
-/// Quintic Hermite interpolation of f on [r0.s, r1.s] at σ: returns f, f′, f″. Fixed work.
-pub fn hermite5<T: Real, const N: usize>(
-    r0: &Row<T, N>,
-    r1: &Row<T, N>,
-    sigma: T,
-) -> (JointVector<T, N>, JointVector<T, N>, JointVector<T, N>) {
-    Quintic::new(&r0.knot(), &r1.knot()).eval(sigma)
-}
-
 /// The quintic Hermite interpolant through two knots (f, f′, f″ at both ends), at σ: its
 /// value, first and second derivative. It reproduces polynomials up to degree 5 exactly.
 pub fn hermite5_knots<T: Real, const N: usize>(
@@ -162,17 +153,6 @@ impl<T: Real, const N: usize> Segment<T, N> {
     }
 }
 
-/// Sample on the interval [r0.s, r1.s] (rows `interval` and `interval + 1`) at σ, clamped
-/// into the interval. Fixed work.
-pub fn sample_interval<T: Real, const N: usize>(
-    r0: &Row<T, N>,
-    r1: &Row<T, N>,
-    sigma: T,
-    interval: usize,
-) -> PathSample<T, N> {
-    Segment::new(r0, r1, interval).at(sigma)
-}
-
 /// Finds the interval of σ, starting from the previous one, and keeps that interval decoded.
 ///
 /// σ moves by ṡ·dt per tick, a fraction of an interval at the paper's grids, so the search
@@ -243,6 +223,18 @@ mod tests {
     use crate::table::{table_bytes, write_table};
     use nalgebra::Vector2;
     use proptest::prelude::*;
+
+    fn hermite5(
+        r0: &Row<f64, 2>,
+        r1: &Row<f64, 2>,
+        sigma: f64,
+    ) -> (JointVector<f64, 2>, JointVector<f64, 2>, JointVector<f64, 2>) {
+        hermite5_knots(&r0.knot(), &r1.knot(), sigma)
+    }
+
+    fn sample_interval(r0: &Row<f64, 2>, r1: &Row<f64, 2>, sigma: f64, interval: usize) -> PathSample<f64, 2> {
+        Segment::new(r0, r1, interval).at(sigma)
+    }
 
     fn row(s: f64, b: f64, a: f64, k: f64) -> Row<f64, 2> {
         // f(s) = (sin ks, cos 2s)

@@ -379,8 +379,8 @@ fn plan_cmd(
 fn inspect_cmd(path: &Path, json: bool, csv: Option<&Path>) -> Result<()> {
     let bytes = std::fs::read(path).map_err(|e| Error::Io(format!("{}: {e}", path.display())))?;
     let fail = |e: ptvc_core::table::TableError| Error::Table(format!("{}: {e}", path.display()));
-    let (scalar, joints) = (bytes.get(6).copied().unwrap_or(0), bytes.get(7).copied().unwrap_or(0));
-    let summary = match (scalar, joints) {
+    let header = ptvc_core::table::Header::parse(&bytes).map_err(fail)?;
+    let summary = match (header.scalar_bytes, header.joints) {
         (4, 2) => inspect_as::<f32, 2>(&bytes, csv).map_err(|e| e.map_table(fail))?,
         (8, 2) => inspect_as::<f64, 2>(&bytes, csv).map_err(|e| e.map_table(fail))?,
         (4, 3) => inspect_as::<f32, 3>(&bytes, csv).map_err(|e| e.map_table(fail))?,
@@ -560,10 +560,9 @@ fn simulate_cmd(
     if let Some(bytes) = &options.table {
         // A table fixes the scalar: follow it unless told otherwise.
         if options.scalar.is_none() {
-            options.scalar = match bytes.get(6) {
-                Some(8) => Some(ScalarKind::F64),
-                _ => Some(ScalarKind::F32),
-            };
+            let header = ptvc_core::table::Header::parse(bytes)
+                .map_err(|e| Error::Table(format!("table refused: {e}")))?;
+            options.scalar = Some(if header.scalar_bytes == 8 { ScalarKind::F64 } else { ScalarKind::F32 });
         }
     }
     let run = with_arm!(sc, arm => {

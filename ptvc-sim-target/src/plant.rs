@@ -73,9 +73,4 @@ impl<R: Robot<f64, N>, const N: usize> Plant<R, N> {
         }
         self.time += dt;
     }
-
-    /// Kinetic energy ½ q̇ᵀ M q̇ (J).
-    pub fn kinetic_energy(&self) -> f64 {
-        0.5 * self.qd.dot(&(self.robot.mass_matrix(&self.q) * self.qd))
-    }
 }

@@ -65,7 +65,7 @@ fn the_plant_obeys_its_dynamics_and_limits() {
         let r = &pl.robot;
         let (q1, q12) = (pl.q[0], pl.q[0] + pl.q[1]);
         let potential = r.g * (r.m1 * r.c1 * q1.sin() + r.m2 * (r.l1 * q1.sin() + r.c2 * q12.sin()));
-        pl.kinetic_energy() + potential
+        0.5 * pl.qd.dot(&(r.mass_matrix(&pl.q) * pl.qd)) + potential
     };
     let free = plant();
     free.borrow_mut().command = Vector2::zeros();
