@@ -232,7 +232,12 @@ mod tests {
         hermite5_knots(&r0.knot(), &r1.knot(), sigma)
     }
 
-    fn sample_interval(r0: &Row<f64, 2>, r1: &Row<f64, 2>, sigma: f64, interval: usize) -> PathSample<f64, 2> {
+    fn sample_interval(
+        r0: &Row<f64, 2>,
+        r1: &Row<f64, 2>,
+        sigma: f64,
+        interval: usize,
+    ) -> PathSample<f64, 2> {
         Segment::new(r0, r1, interval).at(sigma)
     }
 

@@ -60,40 +60,86 @@ impl<const N: usize> JointCurve<N> {
     /// Natural cubic spline (C², zero curvature at the ends) through waypoints, with s the
     /// cumulative joint-space chord length (rad).
     pub fn through_waypoints(points: &[SVector<f64, N>]) -> Result<Self, Error> {
-        let n = points.len();
-        let mut s = vec![0.0; n];
-        for i in 1..n {
+        let mut s = vec![0.0; points.len()];
+        for i in 1..points.len() {
             let chord = (points[i] - points[i - 1]).norm();
             if chord < 1e-12 {
                 return Err(Error::Input(format!("joint waypoints {} and {i} coincide", i - 1)));
             }
             s[i] = s[i - 1] + chord;
         }
-        // Second derivatives m_i from the tridiagonal system (Thomas algorithm), m_0 = m_n = 0.
+        Self::spline(points, &s, SplineEnds::Natural)
+    }
+
+    /// The C² cubic spline through `points` at the parameters `s` (strictly increasing, from
+    /// 0), with the given end conditions, as quintic Hermite knots that reproduce it exactly.
+    pub fn spline(points: &[SVector<f64, N>], s: &[f64], ends: SplineEnds) -> Result<Self, Error> {
+        let n = points.len();
+        if n < 2 || s.len() != n {
+            return Err(Error::Input(format!(
+                "a spline needs at least 2 waypoints and one s per waypoint ({n} waypoints, {} s)",
+                s.len()
+            )));
+        }
+        if let Some(i) = (1..n).find(|&i| s[i] <= s[i - 1] || s[i].is_nan()) {
+            return Err(Error::Input(format!("spline parameter s[{i}] = {} does not increase", s[i])));
+        }
         let h: Vec<f64> = (0..n - 1).map(|i| s[i + 1] - s[i]).collect();
+        let slope = |i: usize| (points[i + 1] - points[i]) / h[i];
+        // Second derivatives m_i at the knots from the n×n system of the end conditions and
+        // C² continuity inside; solved per joint.
         let mut m = vec![SVector::<f64, N>::zeros(); n];
-        if n > 2 {
-            let mut diag = vec![0.0; n];
-            let mut rhs = vec![SVector::<f64, N>::zeros(); n];
+        let parabola = ends == SplineEnds::NotAKnot && n == 3;
+        if parabola {
+            // Not-a-knot through three points is the parabola through them.
+            let second = (slope(1) - slope(0)) * (2.0 / (h[0] + h[1]));
+            m.iter_mut().for_each(|x| *x = second);
+        } else if !(n == 2 && ends != SplineEnds::Clamped) {
+            let mut a = nalgebra::DMatrix::<f64>::zeros(n, n);
+            let mut rhs = nalgebra::DMatrix::<f64>::zeros(n, N);
             for i in 1..n - 1 {
-                diag[i] = 2.0 * (h[i - 1] + h[i]);
-                rhs[i] = ((points[i + 1] - points[i]) / h[i] - (points[i] - points[i - 1]) / h[i - 1]) * 6.0;
+                a[(i, i - 1)] = h[i - 1];
+                a[(i, i)] = 2.0 * (h[i - 1] + h[i]);
+                a[(i, i + 1)] = h[i];
+                let r = (slope(i) - slope(i - 1)) * 6.0;
+                rhs.row_mut(i).copy_from(&r.transpose());
             }
-            for i in 2..n - 1 {
-                let w = h[i - 1] / diag[i - 1];
-                diag[i] -= w * h[i - 1];
-                rhs[i] = rhs[i] - rhs[i - 1] * w;
+            match ends {
+                SplineEnds::Natural => {
+                    a[(0, 0)] = 1.0;
+                    a[(n - 1, n - 1)] = 1.0;
+                }
+                SplineEnds::Clamped => {
+                    // f′ = 0 at both ends.
+                    a[(0, 0)] = 2.0 * h[0];
+                    a[(0, 1)] = h[0];
+                    rhs.row_mut(0).copy_from(&(slope(0) * 6.0).transpose());
+                    a[(n - 1, n - 2)] = h[n - 2];
+                    a[(n - 1, n - 1)] = 2.0 * h[n - 2];
+                    rhs.row_mut(n - 1).copy_from(&(slope(n - 2) * -6.0).transpose());
+                }
+                SplineEnds::NotAKnot => {
+                    // f‴ continuous at the second and the second-to-last knot.
+                    a[(0, 0)] = h[1];
+                    a[(0, 1)] = -(h[0] + h[1]);
+                    a[(0, 2)] = h[0];
+                    a[(n - 1, n - 3)] = h[n - 2];
+                    a[(n - 1, n - 2)] = -(h[n - 3] + h[n - 2]);
+                    a[(n - 1, n - 1)] = h[n - 3];
+                }
             }
-            for i in (1..n - 1).rev() {
-                m[i] = (rhs[i] - m[i + 1] * h[i]) / diag[i];
+            let sol =
+                a.lu().solve(&rhs).ok_or_else(|| Error::Input("the spline system is singular".into()))?;
+            for (i, mi) in m.iter_mut().enumerate() {
+                *mi = SVector::from_fn(|j, _| sol[(i, j)]);
             }
         }
         let knots = (0..n)
             .map(|i| {
                 let df = if i < n - 1 {
-                    (points[i + 1] - points[i]) / h[i] - (m[i] * 2.0 + m[i + 1]) * (h[i] / 6.0)
+                    slope(i) - (m[i] * 2.0 + m[i + 1]) * (h[i] / 6.0)
                 } else {
-                    (points[i] - points[i - 1]) / h[i - 1] + (m[i - 1] + m[i] * 2.0) * (h[i - 1] / 6.0)
+                    slope(i - 1) + (m[i - 1] + m[i] * 2.0) * (h[i - 1] / 6.0)
                 };
                 Knot { s: s[i], f: points[i], df, ddf: m[i] }
             })
@@ -144,6 +190,19 @@ impl<const N: usize> JointCurve<N> {
         let k = self.knots.partition_point(|x| x.s <= s).saturating_sub(1).min(self.knots.len() - 2);
         hermite5_knots(&self.knots[k], &self.knots[k + 1], s)
     }
+}
+
+/// End conditions of a cubic spline through waypoints.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SplineEnds {
+    /// Zero second derivative at both ends.
+    #[default]
+    Natural,
+    /// Zero first derivative at both ends (the robot starts and ends at rest whatever ṡ).
+    Clamped,
+    /// Third derivative continuous at the second and second-to-last waypoints.
+    NotAKnot,
 }
 
 /// Where the joint path comes from.

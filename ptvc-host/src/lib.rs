@@ -11,7 +11,8 @@
 //! | [`geometry`] | lines and arcs in 3D, natural coordinates, distance to the curve |
 //! | [`arm`] | robots from scenarios, closed-form IK, differential IK |
 //! | [`joint_path`] | f(s), f′, f″ along a Cartesian path; the planning grid |
-//! | [`planner`] | the SOCP of (32)–(34) |
+//! | [`planner`] | the SOCP of (32)–(34), its constraints and the independent check of a plan |
+//! | [`reachability`] | the same problem by reachability analysis (TOPP-RA) |
 //! | [`pipeline`] | scenario → plan → table |
 //! | [`experiment`] | one simulated run of PTVC, PVC or trajectory tracking, and its measures |
 //! | [`comparison`] | the experiments: controllers compared, the fault table, the demo |
@@ -28,6 +29,7 @@ pub mod joint_path;
 pub mod pipeline;
 pub mod planner;
 pub mod plots;
+pub mod reachability;
 pub mod scenario;
 
 /// Errors of the host. The CLI prints them as one line and exits with status 2.

@@ -3,7 +3,7 @@
 use crate::arm::Arm;
 use crate::joint_path::{grid_with_junctions, JointPath, JointSample};
 use crate::planner::{self, Check, GridPoint, PathTerms, Plan, PlanError, PlanLimits};
-use crate::scenario::{LimitLaw, Scenario};
+use crate::scenario::{LimitLaw, Scenario, Solver};
 use crate::{Error, Result};
 use nalgebra::{SVector, Vector3};
 use ptvc_core::frame::NaturalFrame;
@@ -170,7 +170,7 @@ pub fn plan_with_law<A: Arm<N>, const N: usize>(
     let mut previous_time = f64::INFINITY;
     loop {
         scp_rounds += 1;
-        let (plan, check, rounds) = solve_checked(&mut points, &limits, &terms)?;
+        let (plan, check, rounds) = solve_checked(&mut points, &limits, scenario.planner.solver, &terms)?;
         tightenings += rounds;
         let converged = limits.torque_slope.is_none()
             || (previous_time - plan.time).abs() <= SCP_TOLERANCE * plan.time
@@ -194,14 +194,18 @@ fn points_at<A: Arm<N>, const N: usize>(samples: &[JointSample<N>], arm: &A, k: 
 /// Solves on `points`, checks the plan densely, and where it exceeds a limit by more than
 /// [`DENSE_TOLERANCE`] tightens the limits at both ends of the offending intervals by the
 /// excess and solves again. Returns the plan, its check and the rounds of tightening.
-fn solve_checked<const N: usize>(
+pub fn solve_checked<const N: usize>(
     points: &mut [GridPoint<N>],
     limits: &PlanLimits<N>,
+    solver: Solver,
     terms: &impl Fn(f64, usize) -> PathTerms<N>,
 ) -> Result<(Plan, Check, usize)> {
     let mut rounds = 0;
     loop {
-        let plan = planner::solve(points, limits)?;
+        let plan = match solver {
+            Solver::Reachability => crate::reachability::solve(points, limits)?.plan,
+            Solver::Socp => planner::solve(points, limits)?,
+        };
         let check = plan.check(DENSE_POINTS, limits, terms);
         if check.passes(DENSE_TOLERANCE) {
             return Ok((plan, check, rounds));

@@ -151,15 +151,7 @@ pub enum PlanError {
 pub fn solve<const N: usize>(points: &[GridPoint<N>], limits: &PlanLimits<N>) -> Result<Plan, PlanError> {
     let started = Instant::now();
     let k_int = points.len() - 1;
-    // Static feasibility at the ends: the path starts and ends at rest.
-    for p in [&points[0], &points[k_int]] {
-        for i in 0..N {
-            if p.g[i] > limits.upper[i] || p.g[i] < limits.lower[i] {
-                let limit = if p.g[i] > 0.0 { limits.upper[i] } else { limits.lower[i] };
-                return Err(PlanError::GravityExceedsLimits { joint: i + 1, s: p.s, torque: p.g[i], limit });
-            }
-        }
-    }
+    check_ends(points, limits)?;
     // Variable layout: b_1..b_{K−1}, c_1..c_{K−1}, d_0..d_{K−1}.
     let nb = k_int - 1;
     let bi = |k: usize| -> Option<usize> { (k >= 1 && k < k_int).then(|| k - 1) };
@@ -167,13 +159,15 @@ pub fn solve<const N: usize>(points: &[GridPoint<N>], limits: &PlanLimits<N>) ->
     let di = |k: usize| 2 * nb + k;
     let n_var = 2 * nb + k_int;
 
+    let (rows, caps) = constraints(points, limits);
+    let unit = b_unit(points, &rows, &caps);
     let mut t = Triplets::default();
-    // Linear inequalities (nonnegative cone: rhs − A x ≥ 0).
-    linear_rows(points, limits, bi, &mut t);
+    // Linear inequalities (nonnegative cone: rhs − A x ≥ 0), b in units of `unit`.
+    linear_rows(&rows, &caps, unit, bi, &mut t);
     let n_linear = t.row;
     let mut cones: Vec<SupportedConeT<f64>> = vec![SupportedConeT::NonnegativeConeT(n_linear)];
     push_time_cones(1..k_int, k_int, bi, ci, di, &mut t, &mut cones);
-    let constraints = t.row;
+    let n_rows = t.row;
     // Healthy solves take 18–26 iterations; a stall beyond 80 falls back to the plain form.
     let solver = minimise_time(points, n_var, t, &cones, di, 80)?;
     let status = solver.solution.status;
@@ -200,83 +194,157 @@ pub fn solve<const N: usize>(points: &[GridPoint<N>], limits: &PlanLimits<N>) ->
         _ => return Err(PlanError::Solver(status_text)),
     }
     let x = &solver.solution.x;
-    let b = (0..=k_int).map(|k| bi(k).map_or(0.0, |i| x[i])).collect();
-    Ok(profile(points, b, solver.solution.iterations, status_text, n_var, constraints, started))
+    let b = (0..=k_int).map(|k| bi(k).map_or(0.0, |i| x[i] * unit)).collect();
+    Ok(profile(points, b, solver.solution.iterations, status_text, n_var, n_rows, started))
 }
 
-/// Every linear constraint of the program, in the b variables (`b` maps a grid point to its
-/// variable; `None` where b is fixed at 0): the torque limits (with the tangent of
-/// velocity-dependent ones) and the joint acceleration limits at both ends of every
-/// interval, the joint velocity limits and the per-point caps on b. Both forms of the
-/// program impose exactly these.
-fn linear_rows<const N: usize>(
-    points: &[GridPoint<N>],
-    limits: &PlanLimits<N>,
-    b: impl Fn(usize) -> Option<usize>,
-    t: &mut Triplets,
-) {
+/// One linear constraint of interval k in its end speeds: α b_k + β b_k+1 ≤ γ.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Row {
+    /// The interval.
+    pub k: usize,
+    /// Coefficient of b_k.
+    pub alpha: f64,
+    /// Coefficient of b_k+1.
+    pub beta: f64,
+    /// Right-hand side.
+    pub gamma: f64,
+}
+
+/// Every constraint of the program, in the b variables: the torque limits (with the tangent
+/// of velocity-dependent ones) and the joint acceleration limits at both ends of every
+/// interval as [`Row`]s, and per grid point the cap on b from the joint velocity limits and
+/// [`GridPoint::b_max`] (∞ for none). Both solvers and both forms of the program impose
+/// exactly these. Joints without torque limits (±∞, kinematics-only planning) add no rows.
+pub fn constraints<const N: usize>(points: &[GridPoint<N>], limits: &PlanLimits<N>) -> (Vec<Row>, Vec<f64>) {
     let k_int = points.len() - 1;
+    let mut rows = Vec::with_capacity(k_int * N * 8);
     for k in 0..k_int {
         let ds = points[k + 1].s - points[k].s;
         let inv = 1.0 / (2.0 * ds);
         for (end, p) in [(k, &points[k]), (k + 1, &points[k + 1])] {
+            let at_start = end == k;
             for i in 0..N {
-                // τ_i = m_i (b_k+1 − b_k)/(2Δs) + c_i b_end + g_i
-                let (mut upper, mut lower) =
-                    (limits.upper[i] * p.limit_scale, limits.lower[i] * p.limit_scale);
-                // |τ_i| ≤ U − w√b with w = k|f′_i| (velocity-dependent limits), and
-                // √b ≤ (b + b₀)/(2√b₀): the limits lose w√b₀/2 and each side gains
-                // w/(2√b₀) b_end.
-                if let Some(slope) = &limits.torque_slope {
-                    let w = slope[i] * p.df[i].abs();
-                    upper -= w * p.sqrt_b_tangent.max(1e-9) / 2.0;
-                    lower += w * p.sqrt_b_tangent.max(1e-9) / 2.0;
-                }
-                let coef_k = -p.m[i] * inv + if end == k { p.c[i] } else { 0.0 };
-                let coef_k1 = p.m[i] * inv + if end == k + 1 { p.c[i] } else { 0.0 };
-                let extra = limits
-                    .torque_slope
-                    .as_ref()
-                    .map_or(0.0, |slope| slope[i] * p.df[i].abs() / (2.0 * p.sqrt_b_tangent.max(1e-9)));
-                let (extra_k, extra_k1) = if end == k { (extra, 0.0) } else { (0.0, extra) };
-                for sign in [1.0, -1.0] {
-                    // sign·τ_i + k|f′_i|(b_end)/(2√b₀) ≤ limit − k|f′_i|√b₀/2 − sign·g_i
-                    t.put(t.row, b(k), sign * coef_k + extra_k);
-                    t.put(t.row, b(k + 1), sign * coef_k1 + extra_k1);
-                    t.rhs.push(if sign > 0.0 { upper - p.g[i] } else { p.g[i] - lower });
-                    t.row += 1;
+                let torque_limited = limits.upper[i].is_finite() || limits.lower[i].is_finite();
+                if torque_limited {
+                    // τ_i = m_i (b_k+1 − b_k)/(2Δs) + c_i b_end + g_i within
+                    // [lower, upper] scaled; with velocity-dependent limits |τ_i| ≤ U − w√b
+                    // (w = k|f′_i|) and √b ≤ (b + b₀)/(2√b₀), the limits lose w√b₀/2 and
+                    // each side gains w/(2√b₀) b_end.
+                    let (mut upper, mut lower) =
+                        (limits.upper[i] * p.limit_scale, limits.lower[i] * p.limit_scale);
+                    let mut extra = 0.0;
+                    if let Some(slope) = &limits.torque_slope {
+                        let w = slope[i] * p.df[i].abs();
+                        let r = p.sqrt_b_tangent.max(1e-9);
+                        upper -= w * r / 2.0;
+                        lower += w * r / 2.0;
+                        extra = w / (2.0 * r);
+                    }
+                    let ck = -p.m[i] * inv + if at_start { p.c[i] } else { 0.0 };
+                    let ck1 = p.m[i] * inv + if at_start { 0.0 } else { p.c[i] };
+                    let (ek, ek1) = if at_start { (extra, 0.0) } else { (0.0, extra) };
+                    if upper.is_finite() {
+                        rows.push(Row { k, alpha: ck + ek, beta: ck1 + ek1, gamma: upper - p.g[i] });
+                    }
+                    if lower.is_finite() {
+                        rows.push(Row { k, alpha: -ck + ek, beta: -ck1 + ek1, gamma: p.g[i] - lower });
+                    }
                 }
                 if let Some(amax) = &limits.acceleration {
                     // q̈_i = f′_i a + f″_i b_end
-                    let ak = -p.df[i] * inv + if end == k { p.ddf[i] } else { 0.0 };
-                    let ak1 = p.df[i] * inv + if end == k + 1 { p.ddf[i] } else { 0.0 };
-                    for sign in [1.0, -1.0] {
-                        t.put(t.row, b(k), sign * ak);
-                        t.put(t.row, b(k + 1), sign * ak1);
-                        t.rhs.push(amax[i] * p.limit_scale);
-                        t.row += 1;
+                    let ak = -p.df[i] * inv + if at_start { p.ddf[i] } else { 0.0 };
+                    let ak1 = p.df[i] * inv + if at_start { 0.0 } else { p.ddf[i] };
+                    let bound = amax[i] * p.limit_scale;
+                    rows.push(Row { k, alpha: ak, beta: ak1, gamma: bound });
+                    rows.push(Row { k, alpha: -ak, beta: -ak1, gamma: bound });
+                }
+            }
+        }
+    }
+    let caps = points
+        .iter()
+        .map(|p| {
+            let mut bound = p.b_max.max(0.0);
+            if let Some(vmax) = &limits.velocity {
+                // |f′_i| √b ≤ v_i
+                for i in 0..N {
+                    if p.df[i] != 0.0 {
+                        bound = bound.min((vmax[i] * p.limit_scale / p.df[i].abs()).powi(2));
                     }
                 }
             }
+            bound
+        })
+        .collect();
+    (rows, caps)
+}
+
+/// The constraints of [`constraints`] as rows of the program (`b` maps a grid point to its
+/// variable; `None` where b is fixed at 0), each row scaled to unit largest coefficient, with
+/// b in units of `b_unit`.
+fn linear_rows(
+    rows: &[Row],
+    caps: &[f64],
+    b_unit: f64,
+    b: impl Fn(usize) -> Option<usize>,
+    t: &mut Triplets,
+) {
+    for r in rows {
+        let (alpha, beta) = (r.alpha * b_unit, r.beta * b_unit);
+        let scale = alpha.abs().max(beta.abs());
+        if !(scale > 0.0) {
+            continue; // 0 ≤ γ: checked statically by the callers
         }
+        t.put(t.row, b(r.k), alpha / scale);
+        t.put(t.row, b(r.k + 1), beta / scale);
+        t.rhs.push(r.gamma / scale);
+        t.row += 1;
     }
-    for (k, p) in points.iter().enumerate() {
-        let Some(var) = b(k) else { continue };
-        let mut bound = p.b_max.max(0.0);
-        if let Some(vmax) = &limits.velocity {
-            // |f′_i| √b ≤ v_i
-            for i in 0..N {
-                if p.df[i] != 0.0 {
-                    bound = bound.min((vmax[i] * p.limit_scale / p.df[i].abs()).powi(2));
-                }
-            }
-        }
-        if bound.is_finite() {
+    for (k, cap) in caps.iter().enumerate() {
+        if let (Some(var), true) = (b(k), cap.is_finite()) {
             t.put(t.row, Some(var), 1.0);
-            t.rhs.push(bound);
+            t.rhs.push(cap / b_unit);
             t.row += 1;
         }
     }
+}
+
+/// A unit for b in which the program is well scaled whatever the units of s: the median over
+/// the grid points of the largest b each allows on its own at zero path acceleration (its
+/// caps, and each row with a positive b coefficient); 1 if none is finite.
+pub fn b_unit<const N: usize>(points: &[GridPoint<N>], rows: &[Row], caps: &[f64]) -> f64 {
+    let mut node = caps.to_vec();
+    for r in rows {
+        // At a = 0 both ends have b = x: (α + β) x ≤ γ.
+        let coef = r.alpha + r.beta;
+        if coef > 0.0 && r.gamma > 0.0 {
+            for k in [r.k, r.k + 1] {
+                node[k] = node[k].min(r.gamma / coef);
+            }
+        }
+    }
+    let mut finite: Vec<f64> = node.into_iter().filter(|x| x.is_finite() && *x > 0.0).collect();
+    let _ = points;
+    if finite.is_empty() {
+        return 1.0;
+    }
+    finite.sort_by(f64::total_cmp);
+    finite[finite.len() / 2]
+}
+
+/// Static feasibility at the ends: the path starts and ends at rest, so gravity must be held
+/// there within the torque limits.
+pub fn check_ends<const N: usize>(points: &[GridPoint<N>], limits: &PlanLimits<N>) -> Result<(), PlanError> {
+    for p in [points.first(), points.last()].into_iter().flatten() {
+        for i in 0..N {
+            if p.g[i] > limits.upper[i] || p.g[i] < limits.lower[i] {
+                let limit = if p.g[i] > 0.0 { limits.upper[i] } else { limits.lower[i] };
+                return Err(PlanError::GravityExceedsLimits { joint: i + 1, s: p.s, torque: p.g[i], limit });
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Minimises the travel time Σ 2Δs_k d_k (`d` maps interval k to its variable) subject to the
@@ -289,9 +357,11 @@ fn minimise_time<const N: usize>(
     d: impl Fn(usize) -> usize,
     max_iter: u32,
 ) -> Result<DefaultSolver<f64>, PlanError> {
+    // Σ 2Δs_k d_k, divided by the path length so that the objective is O(1) in any unit.
+    let length = points.last().map_or(1.0, |p| p.s) - points.first().map_or(0.0, |p| p.s);
     let mut q = vec![0.0; n_var];
     for (k, w) in points.windows(2).enumerate() {
-        q[d(k)] = 2.0 * (w[1].s - w[0].s);
+        q[d(k)] = 2.0 * (w[1].s - w[0].s) / length;
     }
     let a = CscMatrix::new_from_triplets(t.row, n_var, t.rows, t.cols, t.vals);
     let p = CscMatrix::zeros((n_var, n_var));
@@ -312,7 +382,7 @@ fn minimise_time<const N: usize>(
 }
 
 /// The plan of solved b values: b ≥ 0 and 0 at both ends, a_k = (b_k+1 − b_k)/(2Δs_k) (34), T (35).
-fn profile<const N: usize>(
+pub(crate) fn profile<const N: usize>(
     points: &[GridPoint<N>],
     mut b: Vec<f64>,
     iterations: u32,
@@ -353,7 +423,7 @@ pub fn travel_time(s: &[f64], b: &[f64]) -> f64 {
         .sum()
 }
 
-fn tightest_static_point<const N: usize>(
+pub(crate) fn tightest_static_point<const N: usize>(
     points: &[GridPoint<N>],
     limits: &PlanLimits<N>,
 ) -> (usize, f64, f64) {
@@ -556,6 +626,8 @@ pub fn solve_unreduced<const N: usize>(
 ) -> Result<Plan, PlanError> {
     let started = Instant::now();
     let k_int = points.len() - 1;
+    let (rows, caps) = constraints(points, limits);
+    let unit = b_unit(points, &rows, &caps);
     // Layout: b_0..b_K, a_0..a_{K−1}, τ_start (K·N), τ_end (K·N), c_0..c_K, d_0..d_{K−1}.
     let b = |k: usize| k;
     let a = |k: usize| k_int + 1 + k;
@@ -582,8 +654,8 @@ pub fn solve_unreduced<const N: usize>(
             for i in 0..N {
                 // τ − m a − c b = g
                 t.put(t.row, Some(tau(end, k, i)), 1.0);
-                t.put(t.row, Some(a(k)), -p.m[i]);
-                t.put(t.row, Some(b(node)), -p.c[i]);
+                t.put(t.row, Some(a(k)), -p.m[i] * unit);
+                t.put(t.row, Some(b(node)), -p.c[i] * unit);
                 t.rhs.push(p.g[i]);
                 t.row += 1;
             }
@@ -593,7 +665,7 @@ pub fn solve_unreduced<const N: usize>(
     // Nonnegative cone: torque boxes.
     for k in 0..k_int {
         for end in 0..2 {
-            for i in 0..N {
+            for i in (0..N).filter(|&i| limits.upper[i].is_finite() && limits.lower[i].is_finite()) {
                 t.put(t.row, Some(tau(end, k, i)), 1.0);
                 t.rhs.push(limits.upper[i]);
                 t.put(t.row + 1, Some(tau(end, k, i)), -1.0);
@@ -605,7 +677,7 @@ pub fn solve_unreduced<const N: usize>(
     // Every constraint of the reduced form too (joint velocity and acceleration limits, caps
     // on b, tightened and velocity-dependent limits), in the b variables: both forms impose
     // exactly the same set.
-    linear_rows(points, limits, |k| Some(b(k)), &mut t);
+    linear_rows(&rows, &caps, unit, |k| Some(b(k)), &mut t);
     let n_nonneg = t.row - n_zero;
     let mut cones = vec![SupportedConeT::ZeroConeT(n_zero), SupportedConeT::NonnegativeConeT(n_nonneg)];
     push_time_cones(0..k_int + 1, k_int, |k| Some(b(k)), |k| Some(c(k)), d, &mut t, &mut cones);
@@ -616,7 +688,7 @@ pub fn solve_unreduced<const N: usize>(
         return Err(PlanError::Solver(format!("{status:?}")));
     }
     let x = &solver.solution.x;
-    let bs = (0..=k_int).map(|k| x[b(k)]).collect();
+    let bs = (0..=k_int).map(|k| x[b(k)] * unit).collect();
     let status = format!("{status:?} (plain form)");
     Ok(profile(points, bs, solver.solution.iterations, status, n_var, constraints, started))
 }

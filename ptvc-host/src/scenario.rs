@@ -234,6 +234,21 @@ pub struct PlannerSpec {
     /// The model error fraction ε assumed by the junction rule of deviation-aware planning.
     #[serde(default = "d_model_error")]
     pub deviation_model_error: f64,
+    /// Which solver: reachability analysis (default, O(N)) or the SOCP (Clarabel).
+    #[serde(default)]
+    pub solver: Solver,
+}
+
+/// The solver of the time-optimal program (both impose the same constraints).
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum Solver {
+    /// Reachability analysis ([`crate::reachability`]): exact where every constraint is a
+    /// lattice row, else feasible and polished by the SOCP when that is faster.
+    #[default]
+    Reachability,
+    /// The SOCP of Verscheure et al. with Clarabel ([`crate::planner::solve`]).
+    Socp,
 }
 
 fn d_model_error() -> f64 {
@@ -252,6 +267,7 @@ impl Default for PlannerSpec {
             joint_acceleration_limit: None,
             deviation_bound: None,
             deviation_model_error: d_model_error(),
+            solver: Solver::default(),
         }
     }
 }

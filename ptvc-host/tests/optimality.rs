@@ -254,3 +254,41 @@ grid = 2000
     assert!(planned.plan.time >= exact * (1.0 - 1e-6), "faster than physics");
     assert!((planned.plan.time - exact) / exact < 2e-3, "planned {} vs exact {exact}", planned.plan.time);
 }
+
+#[test]
+fn reachability_finds_the_socp_optimum() {
+    for (name, grid) in
+        [("s1-circle", 1000), ("s1-circle", 200), ("s2-arcs-line", 1000), ("s3-3d-arcs", 1000)]
+    {
+        let sc = scenario(name);
+        let (socp, reach) = match sc.robot.kind {
+            ptvc_host::scenario::RobotKind::Planar2 => {
+                let arm = planar2(&sc.robot).unwrap();
+                let planned = pipeline::plan(&sc, arm, Some(grid)).unwrap();
+                let pts: Vec<GridPoint<2>> = planned.samples.iter().map(|p| grid_point(&arm, p)).collect();
+                (
+                    solve(&pts, &planned.limits).unwrap(),
+                    ptvc_host::reachability::solve(&pts, &planned.limits).unwrap(),
+                )
+            }
+            _ => {
+                let arm = anthropomorphic3(&sc.robot).unwrap();
+                let planned = pipeline::plan(&sc, arm, Some(grid)).unwrap();
+                let pts: Vec<GridPoint<3>> = planned.samples.iter().map(|p| grid_point(&arm, p)).collect();
+                (
+                    solve(&pts, &planned.limits).unwrap(),
+                    ptvc_host::reachability::solve(&pts, &planned.limits).unwrap(),
+                )
+            }
+        };
+        println!(
+            "{name} N = {grid}: SOCP T = {:.9} s in {:.1} ms, reachability T = {:.9} s in {:.2} ms, lattice {}",
+            socp.time,
+            socp.solve_seconds * 1e3,
+            reach.plan.time,
+            reach.plan.solve_seconds * 1e3,
+            reach.lattice
+        );
+        assert!(reach.plan.time <= socp.time * (1.0 + 1e-6), "{name}: reachability worse than the SOCP");
+    }
+}
