@@ -17,6 +17,9 @@
 //! this; then the profile is feasible but may not be optimal, and [`solve`] says so
 //! ([`Reachability::lattice`]) so that the caller can polish it with the SOCP.
 
+// `!(a > b)` is used on purpose: it is true for NaN, which must fail every check.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 use crate::planner::{self, b_unit, constraints, GridPoint, Plan, PlanError, PlanLimits, Row};
 use std::time::Instant;
 
