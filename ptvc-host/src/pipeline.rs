@@ -1,8 +1,8 @@
 //! Scenario → planned speed profile → table bytes.
 
 use crate::arm::Arm;
-use crate::joint_path::{grid_with_junctions, JointPath, JointSample};
-use crate::planner::{self, Check, GridPoint, PathTerms, Plan, PlanError, PlanLimits};
+use crate::joint_path::{grid_with_junctions, JointCurve, JointPath, JointSample};
+use crate::planner::{self, Check, GridPoint, JointBounds, PathTerms, Plan, PlanError, PlanLimits};
 use crate::scenario::{LimitLaw, Scenario, Solver};
 use crate::{Error, Result};
 use nalgebra::{SVector, Vector3};
@@ -148,8 +148,12 @@ pub fn plan_with_law<A: Arm<N>, const N: usize>(
         lower: -upper,
         upper,
         torque_slope,
-        velocity: scenario.planner.joint_velocity_limit.as_deref().map(vector),
-        acceleration: scenario.planner.joint_acceleration_limit.as_deref().map(vector),
+        velocity: scenario.planner.joint_velocity_limit.as_deref().map(|v| JointBounds::symmetric(vector(v))),
+        acceleration: scenario
+            .planner
+            .joint_acceleration_limit
+            .as_deref()
+            .map(|v| JointBounds::symmetric(vector(v))),
     };
     let grid = grid_with_junctions(path.length(), intervals, path.junctions());
     let samples = path.sample_grid(&grid)?;
@@ -185,6 +189,86 @@ pub fn plan_with_law<A: Arm<N>, const N: usize>(
             p.sqrt_b_tangent = b.max(0.0).sqrt();
         }
     }
+}
+
+/// A kinematics-only plan of a joint-space curve (no robot dynamics).
+#[derive(Clone, Debug)]
+pub struct Retimed {
+    /// The profile (stretched to the desired duration, if one was asked).
+    pub plan: Plan,
+    /// Its independent check.
+    pub check: Check,
+    /// The time-optimal T on this grid (s).
+    pub optimal_time: f64,
+    /// Rounds of tightening.
+    pub tightenings: usize,
+}
+
+/// Retimes the joint-space curve `curve` on the grid `grid` (s values, first 0, last the
+/// curve's length) under joint velocity and acceleration bounds, as toppra does: no
+/// dynamics, any N. With `duration` the profile is the optimum slowed down uniformly to take
+/// exactly that long; a duration below the optimum is refused. Every plan returned has
+/// passed its dense check within [`DENSE_TOLERANCE`].
+pub fn retime<const N: usize>(
+    curve: &JointCurve<N>,
+    grid: &[f64],
+    velocity: Option<JointBounds<N>>,
+    acceleration: Option<JointBounds<N>>,
+    solver: Solver,
+    duration: Option<f64>,
+) -> Result<Retimed> {
+    if velocity.is_none() && acceleration.is_none() {
+        return Err(Error::Input("kinematic planning needs joint velocity or acceleration limits".into()));
+    }
+    for b in velocity.iter().chain(&acceleration) {
+        let ok = (0..N).all(|i| {
+            b.lower[i] < 0.0 && b.upper[i] > 0.0 && b.lower[i].is_finite() && b.upper[i].is_finite()
+        });
+        if !ok {
+            return Err(Error::Input("joint limits need lower < 0 < upper, finite".into()));
+        }
+    }
+    if grid.len() < 2
+        || grid[0] != 0.0
+        || (grid[grid.len() - 1] - curve.length()).abs() > 1e-12 * curve.length().max(1.0)
+    {
+        return Err(Error::Input(
+            "the grid must run from 0 to the curve's length in at least one interval".into(),
+        ));
+    }
+    let infinite = SVector::<f64, N>::repeat(f64::INFINITY);
+    let limits = PlanLimits { lower: -infinite, upper: infinite, torque_slope: None, velocity, acceleration };
+    let zero = SVector::<f64, N>::zeros();
+    let terms = |s: f64, _k: usize| {
+        let (_, df, ddf) = curve.at(s);
+        PathTerms { m: zero, c: zero, g: zero, df, ddf }
+    };
+    let mut points: Vec<GridPoint<N>> = grid
+        .iter()
+        .map(|&s| {
+            let t = terms(s, 0);
+            GridPoint::new(s, zero, zero, zero, t.df, t.ddf)
+        })
+        .collect();
+    let (plan, check, tightenings) = solve_checked(&mut points, &limits, solver, &terms)?;
+    let optimal_time = plan.time;
+    let plan = match duration {
+        None => plan,
+        Some(d) if d.is_finite() && d >= optimal_time => plan.stretched(d),
+        Some(d) => {
+            return Err(Error::Plan(format!(
+                "the desired duration {d} s is shorter than the optimum {optimal_time} s on this grid"
+            )))
+        }
+    };
+    let check = if duration.is_some() { plan.check(DENSE_POINTS, &limits, terms) } else { check };
+    if !check.passes(DENSE_TOLERANCE) {
+        let w = check.worst();
+        return Err(
+            PlanError::Check { what: "a joint limit", ratio: w.ratio, joint: w.joint + 1, s: w.s }.into()
+        );
+    }
+    Ok(Retimed { plan, check, optimal_time, tightenings })
 }
 
 fn points_at<A: Arm<N>, const N: usize>(samples: &[JointSample<N>], arm: &A, k: usize) -> GridPoint<N> {

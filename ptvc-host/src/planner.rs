@@ -60,6 +60,43 @@ impl<const N: usize> GridPoint<N> {
     }
 }
 
+/// Per-joint bounds lower_i ≤ x_i ≤ upper_i (lower ≤ 0 ≤ upper), e.g. on q̇ or q̈.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct JointBounds<const N: usize> {
+    /// Lower bounds (≤ 0).
+    pub lower: SVector<f64, N>,
+    /// Upper bounds (≥ 0).
+    pub upper: SVector<f64, N>,
+}
+
+impl<const N: usize> JointBounds<N> {
+    /// |x_i| ≤ limit_i.
+    pub fn symmetric(limit: SVector<f64, N>) -> Self {
+        JointBounds { lower: -limit, upper: limit }
+    }
+
+    /// The bound that x_i = d_i·y with y ≥ 0 meets first: upper_i/d_i for d_i > 0,
+    /// lower_i/d_i for d_i < 0, ∞ for d_i = 0.
+    pub fn along(&self, i: usize, d: f64) -> f64 {
+        if d > 0.0 {
+            self.upper[i] / d
+        } else if d < 0.0 {
+            self.lower[i] / d
+        } else {
+            f64::INFINITY
+        }
+    }
+
+    /// |x_i| as a fraction of the bound on its side.
+    pub fn ratio(&self, i: usize, x: f64) -> f64 {
+        if x >= 0.0 {
+            x / self.upper[i]
+        } else {
+            x / self.lower[i]
+        }
+    }
+}
+
 /// Limits of the program.
 #[derive(Clone, Debug)]
 pub struct PlanLimits<const N: usize> {
@@ -73,9 +110,9 @@ pub struct PlanLimits<const N: usize> {
     /// [`crate::pipeline`] iterates the tangents to convergence.
     pub torque_slope: Option<SVector<f64, N>>,
     /// |q̇_i| ≤ v_i.
-    pub velocity: Option<SVector<f64, N>>,
+    pub velocity: Option<JointBounds<N>>,
     /// |q̈_i| ≤ a_i.
-    pub acceleration: Option<SVector<f64, N>>,
+    pub acceleration: Option<JointBounds<N>>,
 }
 
 /// A solved speed profile.
@@ -251,13 +288,12 @@ pub fn constraints<const N: usize>(points: &[GridPoint<N>], limits: &PlanLimits<
                         rows.push(Row { k, alpha: -ck + ek, beta: -ck1 + ek1, gamma: p.g[i] - lower });
                     }
                 }
-                if let Some(amax) = &limits.acceleration {
-                    // q̈_i = f′_i a + f″_i b_end
+                if let Some(acc) = &limits.acceleration {
+                    // lower ≤ q̈_i = f′_i a + f″_i b_end ≤ upper
                     let ak = -p.df[i] * inv + if at_start { p.ddf[i] } else { 0.0 };
                     let ak1 = p.df[i] * inv + if at_start { 0.0 } else { p.ddf[i] };
-                    let bound = amax[i] * p.limit_scale;
-                    rows.push(Row { k, alpha: ak, beta: ak1, gamma: bound });
-                    rows.push(Row { k, alpha: -ak, beta: -ak1, gamma: bound });
+                    rows.push(Row { k, alpha: ak, beta: ak1, gamma: acc.upper[i] * p.limit_scale });
+                    rows.push(Row { k, alpha: -ak, beta: -ak1, gamma: -acc.lower[i] * p.limit_scale });
                 }
             }
         }
@@ -266,12 +302,10 @@ pub fn constraints<const N: usize>(points: &[GridPoint<N>], limits: &PlanLimits<
         .iter()
         .map(|p| {
             let mut bound = p.b_max.max(0.0);
-            if let Some(vmax) = &limits.velocity {
-                // |f′_i| √b ≤ v_i
+            if let Some(v) = &limits.velocity {
+                // lower_i ≤ f′_i √b ≤ upper_i
                 for i in 0..N {
-                    if p.df[i] != 0.0 {
-                        bound = bound.min((vmax[i] * p.limit_scale / p.df[i].abs()).powi(2));
-                    }
+                    bound = bound.min((v.along(i, p.df[i]) * p.limit_scale).powi(2));
                 }
             }
             bound
@@ -441,6 +475,23 @@ pub(crate) fn tightest_static_point<const N: usize>(
 }
 
 impl Plan {
+    /// The same profile slowed down uniformly to take `duration` (≥ T): b × (T/duration)²,
+    /// a × (T/duration)². Joint velocities scale by T/duration, accelerations and the dynamic
+    /// part of the torque by its square, so every limit the plan kept it keeps (the torque
+    /// becomes a convex combination of the plan's and the static torque at rest, which the
+    /// planner checked at the ends, and every grid point of a feasible plan can hold).
+    pub fn stretched(&self, duration: f64) -> Plan {
+        let ratio = (self.time / duration).powi(2);
+        let b: Vec<f64> = self.b.iter().map(|x| x * ratio).collect();
+        Plan {
+            time: travel_time(&self.s, &b),
+            b,
+            a: self.a.iter().map(|x| x * ratio).collect(),
+            status: format!("{} (stretched to {duration} s)", self.status),
+            ..self.clone()
+        }
+    }
+
     /// Nominal ṡ at s (b linear per interval).
     pub fn s_dot(&self, s: f64) -> f64 {
         let k = self.s.partition_point(|&x| x <= s).saturating_sub(1).min(self.a.len() - 1);
@@ -520,16 +571,10 @@ impl Plan {
                     };
                     seen(Limit::Torque, r, s, k, i);
                     if let Some(v) = &limits.velocity {
-                        seen(Limit::Velocity, p.df[i].abs() * b.sqrt() / v[i], s, k, i);
+                        seen(Limit::Velocity, v.ratio(i, p.df[i] * b.sqrt()), s, k, i);
                     }
-                    if let Some(amax) = &limits.acceleration {
-                        seen(
-                            Limit::Acceleration,
-                            (p.df[i] * self.a[k] + p.ddf[i] * b).abs() / amax[i],
-                            s,
-                            k,
-                            i,
-                        );
+                    if let Some(acc) = &limits.acceleration {
+                        seen(Limit::Acceleration, acc.ratio(i, p.df[i] * self.a[k] + p.ddf[i] * b), s, k, i);
                     }
                 }
             }

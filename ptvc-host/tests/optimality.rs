@@ -46,7 +46,10 @@ fn one_joint_against_constant_inertia_takes_two_root_l_m_over_tau() {
     assert!((plan.time - exact).abs() / exact < 1e-6, "planned {} vs exact {exact}", plan.time);
     // And a joint speed limit caps the cruise: T = L/v + v m/τ.
     let v = 0.5;
-    let capped = PlanLimits { velocity: Some(SVector::repeat(v)), ..limits };
+    let capped = PlanLimits {
+        velocity: Some(ptvc_host::planner::JointBounds::symmetric(SVector::repeat(v))),
+        ..limits
+    };
     let plan = solve(&points, &capped).unwrap();
     let exact = length / v + v * m / tau;
     assert!((plan.time - exact).abs() / exact < 2e-3, "planned {} vs exact {exact}", plan.time);
