@@ -170,7 +170,7 @@ pub enum PlanError {
     Solver(String),
     /// The plan failed its independent check and could not be brought within the limits.
     #[error(
-        "the plan fails its check: {what} reaches {ratio:.6} of its limit on joint {joint} at s = {s:.6}"
+        "the plan fails its check: {what} reaches {ratio:.6} of its limit on joint {joint} at s = {s:.6e} between grid points, and tightening the limits there did not help: the grid is too coarse for the path there (use more points)"
     )]
     Check {
         /// Which limit: torque, joint velocity, joint acceleration, or the speed profile.
