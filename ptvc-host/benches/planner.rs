@@ -25,17 +25,21 @@ fn limits<const N: usize>(sc: &Scenario) -> PlanLimits<N> {
 
 fn bench_scenario<A: Arm<N>, const N: usize>(c: &mut Criterion, sc: &Scenario, arm: A) {
     let lim = limits::<N>(sc);
-    let mut group = c.benchmark_group(format!("{} SOCP solve", sc.name));
+    let mut group = c.benchmark_group(format!("{} solve", sc.name));
     group.sample_size(10);
     for n in [100usize, 500, 1000, 2000] {
         let points = scenario_points(sc, arm, n);
         let plan = solve(&points, &lim).unwrap();
         let plain = solve_unreduced(&points, &lim).unwrap();
+        let reach = ptvc_host::reachability::solve(&points, &lim).unwrap();
         let (t_plain, vars, rows) = (plain.time, plain.variables, plain.constraints);
         println!(
-            "{} N = {n}: T = {:.6} s ({} iterations, {} variables, {} rows); plain form T = {t_plain:.6} s ({vars} variables, {rows} rows)",
-            sc.name, plan.time, plan.iterations, plan.variables, plan.constraints
+            "{} N = {n}: T = {:.9} s ({} iterations, {} variables, {} rows); plain form T = {t_plain:.9} s ({vars} variables, {rows} rows); reachability T = {:.9} s",
+            sc.name, plan.time, plan.iterations, plan.variables, plan.constraints, reach.plan.time
         );
+        group.bench_with_input(BenchmarkId::new("reachability", n), &points, |b, pts| {
+            b.iter(|| ptvc_host::reachability::solve(black_box(pts), &lim).unwrap())
+        });
         group.bench_with_input(BenchmarkId::new("reduced", n), &points, |b, pts| {
             b.iter(|| solve(black_box(pts), &lim).unwrap())
         });
