@@ -292,9 +292,11 @@ impl<A: Arm<N>, const N: usize> JointPath<A, N> {
             }
             PathSource::Joint(curve) => {
                 let (q, df, ddf) = curve.at(s);
-                if jacobian_conditioning(&self.arm, &q) < SINGULAR_TOLERANCE {
-                    return Err(singular());
-                }
+                // A joint path needs no Jacobian inverse: planning only uses f, f′, f″, and a
+                // stretched elbow or a point where the tool stands still (clamped ends,
+                // turnarounds) is an ordinary point of it. The Cartesian frame (for the
+                // transversal law and the plots) falls back to the direction of p″ where p′ = 0,
+                // and to a fixed frame where the tool does not move at all.
                 let jac = self.arm.position_jacobian(&q);
                 let h = 1e-6;
                 let jdot = (self.arm.position_jacobian(&(q + df * h))
@@ -303,9 +305,14 @@ impl<A: Arm<N>, const N: usize> JointPath<A, N> {
                 let (d1, d2) = (jac * df, jac * ddf + jdot * df);
                 let frame = NaturalFrame::from_derivatives(&d1, &d2, 1e-9, &Vector3::z())
                     .or_else(|| NaturalFrame::from_derivatives(&d1, &d2, 1e-9, &Vector3::x()))
-                    .ok_or_else(|| {
-                        Error::Plan(format!("the tool does not move along the path at s = {s:.4}"))
-                    })?;
+                    .or_else(|| NaturalFrame::from_derivatives(&d2, &Vector3::zeros(), 1e-9, &Vector3::z()))
+                    .or_else(|| NaturalFrame::from_derivatives(&d2, &Vector3::zeros(), 1e-9, &Vector3::x()))
+                    .unwrap_or(NaturalFrame {
+                        tangent: Vector3::x(),
+                        normal: Vector3::y(),
+                        binormal: Vector3::z(),
+                        curvature: 0.0,
+                    });
                 Ok(JointSample {
                     s,
                     q,

@@ -11,7 +11,10 @@
 //!
 //! The torque limits are imposed at *both* ends of every interval (where a jumps), not only
 //! at the midpoint, so that the torque between grid points — which varies smoothly with s —
-//! overshoots its limit only by O(Δs²); [`Plan::dense_torque_ratio`] measures it.
+//! overshoots its limit only by O(Δs²); [`Plan::check`] measures it, and
+//! [`crate::pipeline`] tightens the limits where it exceeds them. The constraints come from
+//! [`constraints`], which [`crate::reachability`] solves too; b is scaled to [`b_unit`] so
+//! that the program is conditioned alike whatever the units of s.
 
 // `!(a <= b)` is used on purpose in the check: it is true for NaN, which must count as a
 // violation.
@@ -197,7 +200,7 @@ pub fn solve<const N: usize>(points: &[GridPoint<N>], limits: &PlanLimits<N>) ->
     let n_var = 2 * nb + k_int;
 
     let (rows, caps) = constraints(points, limits);
-    let unit = b_unit(points, &rows, &caps);
+    let unit = program_unit(points, limits, &rows, &caps);
     let mut t = Triplets::default();
     // Linear inequalities (nonnegative cone: rhs − A x ≥ 0), b in units of `unit`.
     linear_rows(&rows, &caps, unit, bi, &mut t);
@@ -342,6 +345,22 @@ fn linear_rows(
             t.row += 1;
         }
     }
+}
+
+/// The unit of b for the SOCP: the largest b of the reachability profile, which is the
+/// optimum's scale up to the program's precision (a cheap O(N) pass); the static estimate of
+/// [`b_unit`] when that pass finds no profile.
+fn program_unit<const N: usize>(
+    points: &[GridPoint<N>],
+    limits: &PlanLimits<N>,
+    rows: &[Row],
+    caps: &[f64],
+) -> f64 {
+    crate::reachability::solve(points, limits)
+        .ok()
+        .map(|r| r.plan.b.iter().copied().fold(0.0, f64::max))
+        .filter(|b| b.is_finite() && *b > 0.0)
+        .unwrap_or_else(|| b_unit(points, rows, caps))
 }
 
 /// A unit for b in which the program is well scaled whatever the units of s: the median over
@@ -672,7 +691,7 @@ pub fn solve_unreduced<const N: usize>(
     let started = Instant::now();
     let k_int = points.len() - 1;
     let (rows, caps) = constraints(points, limits);
-    let unit = b_unit(points, &rows, &caps);
+    let unit = program_unit(points, limits, &rows, &caps);
     // Layout: b_0..b_K, a_0..a_{K−1}, τ_start (K·N), τ_end (K·N), c_0..c_K, d_0..d_{K−1}.
     let b = |k: usize| k;
     let a = |k: usize| k_int + 1 + k;

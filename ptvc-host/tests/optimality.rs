@@ -295,3 +295,50 @@ fn reachability_finds_the_socp_optimum() {
         assert!(reach.plan.time <= socp.time * (1.0 + 1e-6), "{name}: reachability worse than the SOCP");
     }
 }
+
+#[test]
+fn a_tiny_joint_move_takes_its_physical_time_on_any_grid() {
+    // Regression: joint 2 of the anthropomorphic arm moves 1e-4 rad with joint velocity and
+    // acceleration limits of 100 and torque limits of 1e6 N m. The fallback of an earlier
+    // planner dropped the joint limits and returned T = 8.8e-6 s at N = 1000; the physical
+    // minimum is the bang-bang 2·√(1e-4/100) = 2.0e-3 s (the velocity limit is not reached).
+    let text = r#"
+name = "tiny-move"
+[robot]
+kind = "anthropomorphic3"
+gravity = 9.81
+links = [
+  { length = 0.0, mass = 1.0, com = 0.0, inertia = [1.0, 1.0, 1.0] },
+  { length = 2.0, mass = 1.0, com = 1.0, inertia = [1.0, 1.0, 1.0] },
+  { length = 2.0, mass = 1.0, com = 1.0, inertia = [1.0, 1.0, 1.0] },
+]
+[limits]
+plan = [1e6, 1e6, 1e6]
+actuator = { law = "constant", max = [1e6, 1e6, 1e6] }
+[path]
+joint_waypoints = [[0.0, -0.5, 1.5], [0.0, -0.4999, 1.5]]
+[planner]
+joint_velocity_limit = [100.0, 100.0, 100.0]
+joint_acceleration_limit = [100.0, 100.0, 100.0]
+"#;
+    let sc = ptvc_host::scenario::Scenario::parse(text, "tiny-move").unwrap();
+    let exact = 2.0 * (1e-4f64 / 100.0).sqrt();
+    for solver in [ptvc_host::scenario::Solver::Reachability, ptvc_host::scenario::Solver::Socp] {
+        for grid in [50, 1000] {
+            let mut sc = sc.clone();
+            sc.planner.solver = solver;
+            let planned = pipeline::plan(&sc, anthropomorphic3(&sc.robot).unwrap(), Some(grid)).unwrap();
+            println!(
+                "tiny move, {solver:?}, N = {grid}: T = {:.6e} s (exact {exact:.6e} s)",
+                planned.plan.time
+            );
+            assert!(planned.check.passes(pipeline::DENSE_TOLERANCE));
+            // Bang-bang with b linear in s is exact on any grid: only the solvers' tolerance.
+            assert!(
+                (planned.plan.time - exact).abs() / exact < 1e-4,
+                "{solver:?} N = {grid}: {}",
+                planned.plan.time
+            );
+        }
+    }
+}

@@ -34,6 +34,15 @@ fn toppra_duration(results: &serde_json::Value, name: &str, duration: f64, point
 
 #[test]
 fn toppras_robustness_suite() {
+    suite(Solver::Reachability);
+}
+
+#[test]
+fn toppras_robustness_suite_with_the_socp() {
+    suite(Solver::Socp);
+}
+
+fn suite(solver: Solver) {
     let Some(dir) = suite_dir() else {
         panic!("../shared/peers/toppra-suite is missing beside the checkout");
     };
@@ -42,6 +51,7 @@ fn toppras_robustness_suite() {
     let results: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("toppra_results.json")).unwrap()).unwrap();
     let (mut optimal_rows, mut fixed_rows) = (0, 0);
+    println!("{solver:?}:");
     println!("| problem | points | desired (s) | toppra (s) | ptvc (s) | ratio | worst limit | solve (ms) |");
     println!("|---|---:|---:|---:|---:|---:|---:|---:|");
     for (name, problem) in suite.as_hash().unwrap() {
@@ -70,7 +80,7 @@ fn toppras_robustness_suite() {
                     &grid,
                     Some(JointBounds::symmetric(vlim)),
                     Some(JointBounds::symmetric(alim)),
-                    Solver::Reachability,
+                    solver,
                     desired,
                 )
                 .unwrap_or_else(|e| panic!("{name} ({points} points, duration {duration}): {e}"));
