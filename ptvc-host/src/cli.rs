@@ -3,7 +3,10 @@
 
 use crate::arm::Arm;
 use crate::experiment::{self, Controller, RunOptions};
+use crate::joint_path::{JointCurve, SplineEnds};
 use crate::pipeline::{self, DENSE_POINTS};
+use crate::planner::{self, JointBounds};
+use crate::scenario::Solver;
 use crate::scenario::{ScalarKind, Scenario};
 use crate::{with_arm, Error, Result};
 use clap::{Parser, Subcommand};
@@ -151,6 +154,49 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Retime a joint-space path as toppra does: kinematics only (joint velocity and
+    /// acceleration limits, no robot dynamics), any number of joints up to 7.
+    ///
+    /// The path is a CSV of waypoints, one per line, q1,…,qN (rad); a header line and `#`
+    /// comments are allowed; `-` reads standard input. A cubic spline (--spline) runs through
+    /// them at the path parameters --ss (default evenly spaced on [0, 1]). The output (-o, or
+    /// --json) is the profile at the grid points: s, ṡ, s̈ on the interval, t.
+    Retime {
+        /// Waypoint CSV file, or `-` for standard input.
+        waypoints: PathBuf,
+        /// s of the waypoints: two values (first and last; the rest evenly spaced) or one per
+        /// waypoint.
+        #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+        ss: Option<Vec<f64>>,
+        /// End conditions of the cubic spline.
+        #[arg(long, value_enum, default_value = "clamped")]
+        spline: SplineArg,
+        /// Joint velocity limits (rad/s): one value for every joint, or one per joint; each
+        /// value V means ±V, LO:HI an asymmetric range.
+        #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+        vlim: Option<Vec<String>>,
+        /// Joint acceleration limits (rad/s²), as --vlim.
+        #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+        alim: Option<Vec<String>>,
+        /// Grid points (evenly spaced, the ends included); or give --intervals.
+        #[arg(long, conflicts_with = "intervals")]
+        points: Option<usize>,
+        /// Grid intervals (points − 1).
+        #[arg(long)]
+        intervals: Option<usize>,
+        /// Take exactly this long (s) instead of the time optimum; refused when shorter.
+        #[arg(long)]
+        duration: Option<f64>,
+        /// Solver.
+        #[arg(long, value_enum, default_value = "reachability")]
+        solver: Solver,
+        /// Write the profile here as CSV.
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// The main job: the paper's three scenarios, all controllers, summary and plots.
     Demo {
         /// Output folder.
@@ -172,6 +218,17 @@ pub enum Analysis {
     Deviation,
 }
 
+/// Spline end conditions on the command line.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum SplineArg {
+    /// Zero first derivative at both ends (toppra's choice).
+    Clamped,
+    /// Zero second derivative at both ends.
+    Natural,
+    /// Third derivative continuous at the second and second-to-last waypoints.
+    NotAKnot,
+}
+
 /// Scalar choice on the command line.
 #[derive(Clone, Copy, Debug, clap::ValueEnum)]
 pub enum ScalarArg {
@@ -190,14 +247,37 @@ impl From<ScalarArg> for ScalarKind {
     }
 }
 
-/// Entry point; returns the process exit status.
+/// Entry point; returns the process exit status: 0, or [`Error::exit_status`] (2 bad input,
+/// 3 infeasible, 4 solver failure). With `--json` the error is also printed on stdout as
+/// `{"error": {"kind", "message", "exit_status"}}`.
 pub fn main() -> i32 {
     let cli = Cli::parse();
+    let json = cli.command.json();
     match run(cli) {
         Ok(()) | Err(Error::BrokenPipe) => 0,
         Err(e) => {
             eprintln!("error: {e}");
-            2
+            if json {
+                let v = json!({"error": {"kind": e.kind(), "message": e.to_string(), "exit_status": e.exit_status()}});
+                let _ = emit(&format!("{v:#}\n"));
+            }
+            e.exit_status()
+        }
+    }
+}
+
+impl Command {
+    /// The command's `--json` flag.
+    fn json(&self) -> bool {
+        match self {
+            Command::Plan { json, .. }
+            | Command::Inspect { json, .. }
+            | Command::Dynamics { json, .. }
+            | Command::Simulate { json, .. }
+            | Command::Compare { json, .. }
+            | Command::Analyze { json, .. }
+            | Command::Demo { json, .. }
+            | Command::Retime { json, .. } => *json,
         }
     }
 }
@@ -209,6 +289,9 @@ fn in_file<T>(path: &Path, r: Result<T>) -> Result<T> {
         Error::Input(m) if m.starts_with(&file) => Error::Input(m),
         Error::Input(m) => Error::Input(format!("{file}: {m}")),
         Error::Plan(m) => Error::Plan(format!("{file}: {m}")),
+        Error::Planner(p @ (planner::PlanError::Solver(_) | planner::PlanError::Check { .. })) => {
+            Error::Solver(format!("{file}: {p}"))
+        }
         Error::Planner(p) => Error::Plan(format!("{file}: {p}")),
         other => other,
     })
@@ -263,6 +346,27 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::Demo { out, json } => crate::comparison::demo(&out, json),
+        Command::Retime {
+            waypoints,
+            ss,
+            spline,
+            vlim,
+            alim,
+            points,
+            intervals,
+            duration,
+            solver,
+            output,
+            json,
+        } => {
+            let ends = match spline {
+                SplineArg::Clamped => SplineEnds::Clamped,
+                SplineArg::Natural => SplineEnds::Natural,
+                SplineArg::NotAKnot => SplineEnds::NotAKnot,
+            };
+            let args = RetimeArgs { ss, ends, vlim, alim, points, intervals, duration, solver, output, json };
+            retime_cmd(&waypoints, &args)
+        }
         Command::Analyze { what: Analysis::Deviation, out, json, scenario } => {
             let paths = if scenario.is_empty() {
                 vec![PathBuf::from("scenarios/s2-arcs-line.toml"), PathBuf::from("scenarios/s3-3d-arcs.toml")]
@@ -597,6 +701,186 @@ fn simulate_cmd(
         }
         if let Some(why) = &s.stopped {
             outln!("{why}");
+        }
+    }
+    Ok(())
+}
+
+/// The options of `ptvc retime`.
+struct RetimeArgs {
+    ss: Option<Vec<f64>>,
+    ends: SplineEnds,
+    vlim: Option<Vec<String>>,
+    alim: Option<Vec<String>>,
+    points: Option<usize>,
+    intervals: Option<usize>,
+    duration: Option<f64>,
+    solver: Solver,
+    output: Option<PathBuf>,
+    json: bool,
+}
+
+/// Waypoint rows of a CSV (q1,…,qN per line; a header and `#` comments allowed).
+fn read_waypoints(path: &Path) -> Result<Vec<Vec<f64>>> {
+    let name = path.display().to_string();
+    let text = if name == "-" {
+        let mut t = String::new();
+        std::io::Read::read_to_string(&mut std::io::stdin(), &mut t)
+            .map_err(|e| Error::Io(format!("standard input: {e}")))?;
+        t
+    } else {
+        std::fs::read_to_string(path).map_err(|e| Error::Input(format!("{name}: {e}")))?
+    };
+    let mut rows = Vec::new();
+    let mut header_allowed = true;
+    for (no, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let first = std::mem::replace(&mut header_allowed, false);
+        let values: std::result::Result<Vec<f64>, _> =
+            line.split(',').map(|f| f.trim().parse::<f64>()).collect();
+        match values {
+            Ok(v) if v.iter().all(|x| x.is_finite()) => rows.push(v),
+            Ok(_) => return Err(Error::Input(format!("{name}:{}: a value is not finite", no + 1))),
+            Err(_) if first => {} // a header line
+            Err(_) => return Err(Error::Input(format!("{name}:{}: not a number in `{line}`", no + 1))),
+        }
+    }
+    let n = rows.first().map_or(0, Vec::len);
+    if rows.len() < 2 || n == 0 {
+        return Err(Error::Input(format!("{name}: needs at least 2 waypoints")));
+    }
+    if let Some(i) = rows.iter().position(|r| r.len() != n) {
+        return Err(Error::Input(format!(
+            "{name}: waypoint {} has {} joints, the first has {n}",
+            i + 1,
+            rows[i].len()
+        )));
+    }
+    Ok(rows)
+}
+
+/// `V` → ±V and `LO:HI` → [LO, HI] per joint; one entry applies to every joint.
+fn joint_bounds<const N: usize>(what: &str, spec: &[String]) -> Result<JointBounds<N>> {
+    if spec.len() != 1 && spec.len() != N {
+        return Err(Error::Input(format!("--{what} needs 1 or {N} values, has {}", spec.len())));
+    }
+    let parse = |t: &str| {
+        t.trim().parse::<f64>().map_err(|_| Error::Input(format!("--{what}: `{t}` is not a number")))
+    };
+    let mut b = JointBounds { lower: SVector::zeros(), upper: SVector::zeros() };
+    for i in 0..N {
+        let item = &spec[if spec.len() == 1 { 0 } else { i }];
+        let (lo, hi) = match item.split_once(':') {
+            Some((lo, hi)) => (parse(lo)?, parse(hi)?),
+            None => {
+                let v = parse(item)?;
+                (-v, v)
+            }
+        };
+        if !(lo < 0.0 && hi > 0.0 && lo.is_finite() && hi.is_finite()) {
+            return Err(Error::Input(format!(
+                "--{what}: joint {} needs a range with lower < 0 < upper, got [{lo}, {hi}]",
+                i + 1
+            )));
+        }
+        b.lower[i] = lo;
+        b.upper[i] = hi;
+    }
+    Ok(b)
+}
+
+fn retime_cmd(path: &Path, args: &RetimeArgs) -> Result<()> {
+    let rows = read_waypoints(path)?;
+    match rows[0].len() {
+        1 => retime_n::<1>(path, &rows, args),
+        2 => retime_n::<2>(path, &rows, args),
+        3 => retime_n::<3>(path, &rows, args),
+        4 => retime_n::<4>(path, &rows, args),
+        5 => retime_n::<5>(path, &rows, args),
+        6 => retime_n::<6>(path, &rows, args),
+        7 => retime_n::<7>(path, &rows, args),
+        n => Err(Error::Input(format!("{}: {n} joints; ptvc retimes up to 7", path.display()))),
+    }
+}
+
+fn retime_n<const N: usize>(path: &Path, rows: &[Vec<f64>], args: &RetimeArgs) -> Result<()> {
+    let name = path.display().to_string();
+    let waypoints: Vec<SVector<f64, N>> = rows.iter().map(|r| SVector::from_column_slice(r)).collect();
+    let n = waypoints.len();
+    let ss = args.ss.clone().unwrap_or_else(|| vec![0.0, 1.0]);
+    let s: Vec<f64> = match ss.len() {
+        2 => (0..n).map(|i| ss[0] + (ss[1] - ss[0]) * i as f64 / (n - 1) as f64).collect(),
+        k if k == n => ss.clone(),
+        k => return Err(Error::Input(format!("--ss needs 2 values or one per waypoint ({n}), has {k}"))),
+    };
+    if s[0] != 0.0 {
+        return Err(Error::Input(format!("--ss must start at 0, not {}", s[0])));
+    }
+    let curve =
+        JointCurve::spline(&waypoints, &s, args.ends).map_err(|e| Error::Input(format!("{name}: {e}")))?;
+    let intervals = match (args.points, args.intervals) {
+        (Some(p), None) if p >= 2 => p - 1,
+        (None, Some(k)) if k >= 1 => k,
+        (None, None) => 100,
+        _ => return Err(Error::Input("--points needs at least 2, --intervals at least 1".into())),
+    };
+    let grid: Vec<f64> = (0..=intervals).map(|k| curve.length() * k as f64 / intervals as f64).collect();
+    let vlim = args.vlim.as_deref().map(|v| joint_bounds::<N>("vlim", v)).transpose()?;
+    let alim = args.alim.as_deref().map(|v| joint_bounds::<N>("alim", v)).transpose()?;
+    let r = pipeline::retime(&curve, &grid, vlim, alim, args.solver, args.duration).map_err(|e| match e {
+        Error::Planner(p @ (planner::PlanError::Solver(_) | planner::PlanError::Check { .. })) => {
+            Error::Solver(format!("{name}: {p}"))
+        }
+        Error::Planner(p) => Error::Plan(format!("{name}: {p}")),
+        other => other,
+    })?;
+    let p = &r.plan;
+    let mut t = 0.0;
+    let mut csv = String::from("s,s_dot,s_ddot,t\n");
+    let mut table = Vec::new();
+    for k in 0..p.s.len() {
+        if k > 0 {
+            let v = p.b[k - 1].max(0.0).sqrt() + p.b[k].max(0.0).sqrt();
+            t += if v > 0.0 { 2.0 * (p.s[k] - p.s[k - 1]) / v } else { 0.0 };
+        }
+        let a = p.a.get(k).copied().unwrap_or(0.0);
+        csv += &format!("{:.17e},{:.17e},{:.17e},{:.17e}\n", p.s[k], p.b[k].max(0.0).sqrt(), a, t);
+        table.push([p.s[k], p.b[k].max(0.0).sqrt(), a, t]);
+    }
+    if let Some(o) = &args.output {
+        write_file(o, csv.as_bytes())?;
+    }
+    if args.json {
+        let v = json!({
+            "duration_s": p.time,
+            "optimal_duration_s": r.optimal_time,
+            "joints": N,
+            "grid_points": p.s.len(),
+            "solver": format!("{:?}", args.solver),
+            "status": p.status,
+            "solve_time_ms": p.solve_seconds * 1e3,
+            "check": r.check,
+            "check_tolerance": pipeline::DENSE_TOLERANCE,
+            "tightenings": r.tightenings,
+            "profile": table,
+        });
+        outln!("{v:#}");
+    } else {
+        outln!(
+            "{name}: T = {:.9e} s ({} joints, {} grid points, {}; optimum {:.9e} s; worst limit ratio {:.7} on the dense check, {:.2} ms)",
+            p.time,
+            N,
+            p.s.len(),
+            p.status,
+            r.optimal_time,
+            r.check.worst().ratio,
+            p.solve_seconds * 1e3
+        );
+        if let Some(o) = &args.output {
+            outln!("profile written to {}", o.display());
         }
     }
     Ok(())

@@ -44,6 +44,9 @@ pub enum Error {
     /// The optimisation failed.
     #[error(transparent)]
     Planner(#[from] planner::PlanError),
+    /// The solver failed, or its plan failed the independent check (with context).
+    #[error("{0}")]
+    Solver(String),
     /// A table was refused.
     #[error("{0}")]
     Table(String),
@@ -53,6 +56,30 @@ pub enum Error {
     /// Standard output was closed by its reader (`ptvc … | head`): not a failure.
     #[error("standard output closed")]
     BrokenPipe,
+}
+
+impl Error {
+    /// The CLI's exit status: 2 bad input (files, arguments, scenario values, tables), 3 a
+    /// path that cannot be executed within its limits (or reached), 4 a solver failure or a
+    /// plan that failed its check.
+    pub fn exit_status(&self) -> i32 {
+        use planner::PlanError as P;
+        match self {
+            Error::Plan(_) | Error::Planner(P::GravityExceedsLimits { .. } | P::Infeasible { .. }) => 3,
+            Error::Solver(_) | Error::Planner(_) => 4,
+            Error::BrokenPipe => 0,
+            Error::Input(_) | Error::Table(_) | Error::Io(_) => 2,
+        }
+    }
+
+    /// A short name of the kind of error, for `--json`.
+    pub fn kind(&self) -> &'static str {
+        match self.exit_status() {
+            3 => "infeasible",
+            4 => "solver",
+            _ => "input",
+        }
+    }
 }
 
 /// Result with the host's error.

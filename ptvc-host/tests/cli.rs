@@ -24,7 +24,7 @@ fn stderr(o: &Output) -> String {
 
 #[test]
 fn every_command_has_help() {
-    for cmd in ["plan", "inspect", "dynamics", "simulate", "compare", "analyze", "demo"] {
+    for cmd in ["plan", "inspect", "dynamics", "simulate", "compare", "analyze", "retime", "demo"] {
         let o = ptvc(&[cmd, "--help"]);
         assert!(o.status.success(), "{cmd} --help");
         assert!(String::from_utf8_lossy(&o.stdout).contains("Usage: ptvc"), "{cmd} --help prints usage");
@@ -83,14 +83,17 @@ fn plan_then_inspect_then_a_corrupted_copy_is_refused() {
 }
 
 #[test]
-fn bad_inputs_get_one_clear_line_and_status_2() {
+fn bad_inputs_get_one_clear_line_and_their_status() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/bad");
     let expected: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("expected.json")).unwrap()).unwrap();
     for (file, message) in expected.as_object().unwrap() {
         let o = ptvc(&["plan", dir.join(file).to_str().unwrap()]);
         let e = stderr(&o);
-        assert_eq!(o.status.code(), Some(2), "{file}: {e}");
+        // Status 3: a path that cannot be executed (out of reach, or gravity beyond the
+        // limits); 2: bad input.
+        let status = if ["unreachable.toml", "below-gravity.toml"].contains(&file.as_str()) { 3 } else { 2 };
+        assert_eq!(o.status.code(), Some(status), "{file}: {e}");
         assert_eq!(e.lines().count(), 1, "{file}: one line, got {e}");
         assert!(e.contains(message.as_str().unwrap()), "{file}: {e}");
     }
@@ -152,4 +155,46 @@ fn simulate_reports_the_measures_as_json() {
     }
     assert_eq!(v["controller"], "pvc");
     assert_eq!(v["finished"], true);
+}
+
+#[test]
+fn retime_plans_a_waypoint_csv_and_says_why_it_cannot() {
+    let dir = temp_dir("retime");
+    let csv = dir.join("w.csv");
+    // toppra's two_points_1: joint 2 moves 1 rad, clamped spline, 51 grid points.
+    std::fs::write(&csv, "# q1, q2, q3 (rad)\nq1,q2,q3\n0,0,0\n0,1,0\n").unwrap();
+    let path = csv.to_str().unwrap();
+    let o = ptvc(&["retime", path, "--vlim", "100", "--alim", "100", "--points", "51", "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let t = v["duration_s"].as_f64().unwrap();
+    // toppra gives 0.217951 s on this grid; the bang-bang optimum of the motion is 0.2 s.
+    assert!((t - 0.217951).abs() / 0.217951 < 5e-3 && t > 0.2, "T = {t}");
+    assert!(v["check"]["acceleration"]["ratio"].as_f64().unwrap() <= 1.0 + 1e-6);
+    assert_eq!(v["profile"].as_array().unwrap().len(), 51);
+    // Fixed duration; from standard input; the profile as CSV.
+    let out = dir.join("profile.csv");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_ptvc"))
+        .args(["retime", "-", "--vlim", "100", "--alim", "-50:100", "--intervals", "50", "--duration", "1.5"])
+        .args(["-o", out.to_str().unwrap()])
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    use std::io::Write;
+    child.stdin.take().unwrap().write_all(b"0,0,0\n0,1,0\n").unwrap();
+    let o = child.wait_with_output().unwrap();
+    assert!(o.status.success());
+    let last = std::fs::read_to_string(&out).unwrap().lines().last().unwrap().to_string();
+    let t_end: f64 = last.split(',').nth(3).unwrap().parse().unwrap();
+    assert!((t_end - 1.5).abs() < 1e-9, "{last}");
+    // Exit statuses: 3 for a duration below the optimum, with a JSON error; 2 for bad input.
+    let o = ptvc(&["retime", path, "--vlim", "100", "--alim", "100", "--duration", "0.1", "--json"]);
+    assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["error"]["kind"], "infeasible");
+    assert!(v["error"]["message"].as_str().unwrap().contains("shorter than the optimum"));
+    assert_eq!(ptvc(&["retime", path]).status.code(), Some(2), "no limits");
+    assert_eq!(ptvc(&["retime", path, "--vlim", "1,2"]).status.code(), Some(2), "wrong count");
+    assert_eq!(ptvc(&["retime", path, "--alim", "5:-3"]).status.code(), Some(2), "empty range");
 }
