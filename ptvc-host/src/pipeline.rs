@@ -288,7 +288,23 @@ pub fn solve_checked<const N: usize>(
     loop {
         let plan = match solver {
             Solver::Reachability => crate::reachability::solve(points, limits)?.plan,
-            Solver::Socp => planner::solve(points, limits)?,
+            Solver::Socp => {
+                // The interior-point solve is cross-checked by the reachability profile of the
+                // same constraints, which is feasible: a solve that stopped short of the
+                // optimum (AlmostSolved, an iteration cap) shows as a longer T, and the shorter
+                // of the two is kept.
+                let socp = planner::solve(points, limits)?;
+                match crate::reachability::solve(points, limits) {
+                    Ok(r) if r.plan.time < socp.time * (1.0 - 1e-6) => Plan {
+                        status: format!(
+                            "{} (the SOCP's {} gave T = {} s)",
+                            r.plan.status, socp.status, socp.time
+                        ),
+                        ..r.plan
+                    },
+                    _ => socp,
+                }
+            }
         };
         let check = plan.check(DENSE_POINTS, limits, terms);
         if check.passes(DENSE_TOLERANCE) {
