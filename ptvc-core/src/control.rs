@@ -495,6 +495,12 @@ pub struct SigmaPolicy {
     /// Above the scaled nominal, never let (47) force the path to speed up against ψ; shrink
     /// the feedback instead (see [`feasible_feedback_scale`]).
     pub trap_guard: bool,
+    /// The torque uses the σ̈ the reference actually performs: σ cannot run backwards
+    /// (σ̇ ≥ 0), so σ̈ ≥ −σ̇/Δt. Without it, a σ̈ far below that (as (47) asks when the robot is
+    /// far off the path and the feedback does not fit) commands, through β1 σ̈ = M̂ f′ σ̈, an
+    /// acceleration backwards along the path that the reference never makes, and drives the
+    /// robot away from the point it should hold.
+    pub forward_only: bool,
 }
 
 /// The rule for ticks whose σ̈ bounds (47) are empty (σ̈_min > σ̈_max).

@@ -18,6 +18,8 @@
 //! | [`control`] | the law, one function per equation: (36), (41)–(50) |
 //! | [`limits`] | torque limits, constant or velocity dependent (Section 7.2) |
 //! | [`linalg`] | fixed-work Cholesky for the small SPD systems |
+//! | [`observer`] | the momentum observer of the torque the model misses |
+//! | [`supervision`] | sensor checks and latched faults |
 //! | [`tracker`] | the tick: measurement in, torque out (Figure 2) |
 //! | [`scalar`] | the [`Real`] scalar trait (f32 / f64 and their byte encoding) |
 //!
@@ -80,6 +82,7 @@ pub mod control;
 pub mod frame;
 pub mod limits;
 pub mod linalg;
+pub mod observer;
 pub mod robot;
 pub mod sample;
 pub mod scalar;

@@ -13,6 +13,7 @@ use crate::control::{
     PathPoint, Reference, SigmaPolicy, TransversalGains, TransversalTarget,
 };
 use crate::limits::TorqueLimits;
+use crate::observer::MomentumObserver;
 use crate::robot::{JointVector, Robot};
 use crate::sample::{Cursor, PathSample};
 use crate::scalar::Real;
@@ -80,6 +81,13 @@ pub struct Extensions<T> {
     /// Deceleration of the nominal profile towards a stop point (m/s²), see
     /// [`Tracker::set_limits`].
     pub stop_deceleration: T,
+    /// Bandwidth K_o (1/s) of the momentum disturbance observer ([`crate::observer`]), or
+    /// `None` for the paper's law. With it, PVC and PTVC command (36) minus the torque the
+    /// model misses, and (47) bounds σ̈ with that torque included, so that the admissible set
+    /// the law works with is the true robot's, not the model's: a heavier arm is slowed down
+    /// by (47) and (48) before it saturates, instead of being driven along the model's
+    /// maximum-velocity curve that it cannot hold.
+    pub disturbance_observer: Option<T>,
 }
 
 /// Controller parameters: the paper's gains, this implementation's extensions, and the
@@ -123,9 +131,14 @@ impl<T: Real, const N: usize> TrackerConfig<T, N> {
             },
             limits,
             extensions: Extensions {
-                sigma: SigmaPolicy { empty_bounds: EmptyBoundsRule::ScaleFeedback, trap_guard: true },
+                sigma: SigmaPolicy {
+                    empty_bounds: EmptyBoundsRule::ScaleFeedback,
+                    trap_guard: true,
+                    forward_only: true,
+                },
                 end_tolerance: T::of(1e-6),
                 stop_deceleration: T::of(5.0),
+                disturbance_observer: None,
             },
             supervision: SupervisionConfig::standard(),
         }
@@ -158,6 +171,7 @@ impl<T: Real, const N: usize> TrackerConfig<T, N> {
             && self.limits.is_valid()
             && ext.stop_deceleration.finite()
             && ext.stop_deceleration > T::zero()
+            && ext.disturbance_observer.is_none_or(|k| k.finite() && k > T::zero())
             && self.supervision.is_valid()
     }
 }
@@ -309,6 +323,8 @@ pub struct Tracker<'a, T: Real, R: Robot<T, N>, const N: usize> {
     cursor: Cursor<T, N>,
     finished: bool,
     supervisor: Supervisor<T, N>,
+    /// The momentum observer of [`Extensions::disturbance_observer`].
+    observer: Option<MomentumObserver<T, N>>,
     /// Where the path must end early (see [`Tracker::set_limits`]).
     stop_at: Option<T>,
     empty_bound_ticks: u32,
@@ -340,6 +356,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
             cursor: Cursor::new(),
             finished: false,
             supervisor: Supervisor::new(config.supervision, start),
+            observer: config.extensions.disturbance_observer.map(MomentumObserver::new),
             stop_at: None,
             empty_bound_ticks: 0,
             feedback_scaled_ticks: 0,
@@ -433,6 +450,32 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
     #[inline(never)]
     #[cfg_attr(feature = "no-panic", no_panic::no_panic)]
     pub fn tick(&mut self, m: &Measurement<T, N>, dt: T) -> Result<Command<T, N>, TickError<T, N>> {
+        let result = self.run_tick(m, dt);
+        if let Some(o) = self.observer.as_mut() {
+            match &result {
+                Ok(c) => o.applied(&c.torque),
+                // The sample (or the sensors) are not to be trusted: start afresh.
+                Err(_) => o.reset(),
+            }
+        }
+        result
+    }
+
+    /// The estimate of the torque the model misses at this measurement (zero without the
+    /// observer); see [`crate::observer`].
+    fn model_error(
+        &mut self,
+        m: &Measurement<T, N>,
+        mass: &crate::robot::JointMatrix<T, N>,
+        dt: T,
+    ) -> JointVector<T, N> {
+        match (self.observer.as_mut(), self.config.mode) {
+            (Some(o), Mode::Ptvc | Mode::Pvc) => o.update(&self.robot, &m.q, &m.qd, mass, dt),
+            _ => JointVector::zeros(),
+        }
+    }
+
+    fn run_tick(&mut self, m: &Measurement<T, N>, dt: T) -> Result<Command<T, N>, TickError<T, N>> {
         let finite = m.q.iter().chain(m.qd.iter()).all(|x| x.finite());
         if !finite {
             return Err(self.refuse(TickFault::NonFiniteMeasurement));
@@ -452,7 +495,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         }
         let (lower, upper) = self.config.limits.at(&m.qd);
         if self.finished {
-            return Ok(self.hold(m, &lower, &upper));
+            return Ok(self.hold(m, &lower, &upper, dt));
         }
         let cfg = self.config;
         let Some(mut path) = self.cursor.sample(&self.table, self.sigma) else {
@@ -480,6 +523,8 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         };
         let point = PathPoint { f: path.f, df: path.df, ddf: path.ddf };
         let mut law = parametrise(&model, m, &point, self.sigma_dot, &transversal, &cfg.gains);
+        // τ = (36) − r̂: the torque the model misses enters the law and (47) alike.
+        law.beta2 -= self.model_error(m, &model.mass, dt);
 
         // σ̈ from (47)–(50).
         let bounds = acceleration_bounds(&law, &lower, &upper);
@@ -503,6 +548,10 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         }
         if choice.feedback_rule {
             self.feedback_scaled_ticks = self.feedback_scaled_ticks.saturating_add(1);
+        }
+        let mut choice = choice;
+        if cfg.extensions.sigma.forward_only {
+            choice.sigma_ddot = choice.sigma_ddot.max(-self.sigma_dot / dt);
         }
         let (torque, torque_clipped) = clip(&law.torque(choice.sigma_ddot), &lower, &upper);
 
@@ -574,6 +623,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         m: &Measurement<T, N>,
         lower: &JointVector<T, N>,
         upper: &JointVector<T, N>,
+        dt: T,
     ) -> Command<T, N> {
         let s_hold = self.stop_at.unwrap_or(self.table.path_length());
         let end = self.cursor.sample(&self.table, s_hold);
@@ -588,7 +638,8 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
             _ => (self.robot.dynamics(&m.q, &m.qd), JointVector::zeros()),
         };
         let reference = Reference { q: q_end, qd: qd_r, qdd: JointVector::zeros() };
-        let tau = computed_torque(&model, m, &reference, &self.config.gains);
+        let tau =
+            computed_torque(&model, m, &reference, &self.config.gains) - self.model_error(m, &model.mass, dt);
         let (torque, torque_clipped) = clip(&tau, lower, upper);
         let status = if self.stop_at.is_some() { Status::Stopped } else { Status::Holding };
         Command { torque, status, diagnostics: self.idle_diagnostics(torque_clipped) }

@@ -228,9 +228,11 @@ pub fn tracker_config<T: Real, const N: usize>(
             EmptyBounds::ScaleFeedback => EmptyBoundsRule::ScaleFeedback,
         },
         trap_guard: c.trap_guard,
+        forward_only: c.forward_only,
     };
     let sup = &scenario.supervision;
     let off_if_zero = |x: f64| (x > 0.0).then(|| T::of(x));
+    cfg.extensions.disturbance_observer = off_if_zero(c.disturbance_observer);
     cfg.supervision = SupervisionConfig {
         max_joint_speed: T::of(sup.max_joint_speed),
         consistency_tolerance: off_if_zero(sup.consistency_tolerance),

@@ -306,6 +306,13 @@ pub struct ControllerSpec {
     /// Above the scaled nominal, never let (47) force the path to speed up against ψ.
     #[serde(default = "d_true")]
     pub trap_guard: bool,
+    /// The torque uses the σ̈ the reference performs (σ never runs backwards).
+    #[serde(default = "d_true")]
+    pub forward_only: bool,
+    /// Bandwidth (1/s) of the momentum disturbance observer that corrects (36) and (47) by
+    /// the torque the model misses (`ptvc_core::observer`); 0 = off (the paper's law).
+    #[serde(default)]
+    pub disturbance_observer: f64,
 }
 
 /// Sensor supervision of the core (see `ptvc_core::supervision`); a bound of 0 turns its
@@ -405,6 +412,8 @@ impl Default for ControllerSpec {
 
             empty_bounds: EmptyBounds::default(),
             trap_guard: true,
+            forward_only: true,
+            disturbance_observer: 0.0,
         }
     }
 }
@@ -624,6 +633,9 @@ impl Scenario {
             "controller",
             &[c.omega0, c.xi_sc, c.xi_fb, c.k_perp, c.kappa_low, c.dls_threshold, c.dls_damping],
         )?;
+        if !(c.disturbance_observer >= 0.0 && c.disturbance_observer.is_finite()) {
+            return Err("controller.disturbance_observer must be a bandwidth ≥ 0 (1/s; 0 = off)".into());
+        }
         let sup = &self.supervision;
         finite("supervision", &[sup.max_joint_speed, sup.consistency_tolerance, sup.max_following_error])?;
         if !(sup.max_joint_speed > 0.0 && sup.consistency_tolerance >= 0.0 && sup.max_following_error >= 0.0)
