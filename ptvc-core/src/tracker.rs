@@ -88,6 +88,10 @@ pub struct Extensions<T> {
     /// by (47) and (48) before it saturates, instead of being driven along the model's
     /// maximum-velocity curve that it cannot hold.
     pub disturbance_observer: Option<T>,
+    /// Apply the observer's correction along the path too, not only while holding the end
+    /// point. The estimate runs either way; holding the end point, the correction is the
+    /// integral action the paper's PD law lacks (a heavier arm sags by ≈ ΔG/(M̂ K_p)).
+    pub observer_in_tracking: bool,
 }
 
 /// Controller parameters: the paper's gains, this implementation's extensions, and the
@@ -139,6 +143,7 @@ impl<T: Real, const N: usize> TrackerConfig<T, N> {
                 end_tolerance: T::of(1e-6),
                 stop_deceleration: T::of(5.0),
                 disturbance_observer: None,
+                observer_in_tracking: false,
             },
             supervision: SupervisionConfig::standard(),
         }
@@ -469,9 +474,22 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         mass: &crate::robot::JointMatrix<T, N>,
         dt: T,
     ) -> JointVector<T, N> {
-        match (self.observer.as_mut(), self.config.mode) {
-            (Some(o), Mode::Ptvc | Mode::Pvc) => o.update(&self.robot, &m.q, &m.qd, mass, dt),
-            _ => JointVector::zeros(),
+        // The estimate runs all along; the correction applies while holding the end point (in
+        // every mode: the hold is not part of what the modes compare) and, if configured,
+        // along the path in PVC and PTVC.
+        let along =
+            self.config.extensions.observer_in_tracking && self.config.mode != Mode::TrajectoryTracking;
+        let applied = self.finished || along;
+        match self.observer.as_mut() {
+            Some(o) => {
+                let r = o.update(&self.robot, &m.q, &m.qd, mass, dt);
+                if applied {
+                    r
+                } else {
+                    JointVector::zeros()
+                }
+            }
+            None => JointVector::zeros(),
         }
     }
 

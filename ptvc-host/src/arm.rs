@@ -35,6 +35,8 @@ pub trait Arm<const N: usize>: Robot<f64, N> + Copy + Send + Sync + 'static {
     fn inverse_kinematics(&self, p: &Vector3<f64>, config: &IkConfig) -> Option<SVector<f64, N>>;
     /// The model with other link masses (the "true" robot).
     fn with_masses(&self, masses: &[f64]) -> Self;
+    /// The model of a scenario's robot section.
+    fn from_spec(spec: &RobotSpec) -> Result<Self, Error>;
     /// Link masses.
     fn masses(&self) -> Vec<f64>;
 }
@@ -67,6 +69,9 @@ impl Arm<2> for Planar2<f64> {
     fn with_masses(&self, m: &[f64]) -> Self {
         Planar2 { m1: m[0], m2: m[1], ..*self }
     }
+    fn from_spec(spec: &RobotSpec) -> Result<Self, Error> {
+        planar2(spec)
+    }
     fn masses(&self) -> Vec<f64> {
         vec![self.m1, self.m2]
     }
@@ -90,6 +95,9 @@ impl Arm<3> for Anthropomorphic3<f64> {
     }
     fn with_masses(&self, m: &[f64]) -> Self {
         Anthropomorphic3 { m2: m[1], m3: m[2], ..*self }
+    }
+    fn from_spec(spec: &RobotSpec) -> Result<Self, Error> {
+        anthropomorphic3(spec)
     }
     fn masses(&self) -> Vec<f64> {
         vec![0.0, self.m2, self.m3]

@@ -197,6 +197,31 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Benchmarks on generated cases: `tracking` runs PTVC, PVC and trajectory tracking on
+    /// `--count` random scenarios of `--seed` (paths, model errors, limit laws; see
+    /// `ptvc_host::generate`) in parallel and writes results.json, summary.md, the CDF and
+    /// ratio plots and every scenario as TOML to `--out`.
+    Bench {
+        /// What to benchmark.
+        #[arg(value_enum)]
+        what: BenchKind,
+        /// Seed of the generator.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Scenarios.
+        #[arg(long, default_value_t = 300)]
+        count: usize,
+        /// Output folder.
+        #[arg(long, default_value = "out/bench")]
+        out: PathBuf,
+        /// The disturbance observer in every scenario: off, at the end point only (the
+        /// default), or always.
+        #[arg(long, value_enum, default_value = "end")]
+        observer: crate::batch::Observer,
+        /// Print the figures as JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// The main job: the paper's three scenarios, all controllers, summary and plots.
     Demo {
         /// Output folder.
@@ -216,6 +241,13 @@ pub enum Analysis {
     /// Deviation-aware planning (Section 6.4): PTVC's max deviation and time against δmax
     /// on the board, for `--scenario` (default s2 and s3).
     Deviation,
+}
+
+/// A benchmark.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum BenchKind {
+    /// Path tracking on generated scenarios.
+    Tracking,
 }
 
 /// Spline end conditions on the command line.
@@ -277,7 +309,8 @@ impl Command {
             | Command::Compare { json, .. }
             | Command::Analyze { json, .. }
             | Command::Demo { json, .. }
-            | Command::Retime { json, .. } => *json,
+            | Command::Retime { json, .. }
+            | Command::Bench { json, .. } => *json,
         }
     }
 }
@@ -346,6 +379,16 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::Demo { out, json } => crate::comparison::demo(&out, json),
+        Command::Bench { what: BenchKind::Tracking, seed, count, out, observer, json } => {
+            let (_, figures) = crate::batch::tracking(seed, count, observer, &out, !json)?;
+            if json {
+                outln!("{}", serde_json::to_string_pretty(&figures).map_err(|e| Error::Io(e.to_string()))?);
+            } else {
+                out!("{}", figures.markdown());
+                outln!("results, plots and scenario files written to {}", out.display());
+            }
+            Ok(())
+        }
         Command::Retime {
             waypoints,
             ss,

@@ -127,6 +127,8 @@ pub struct RunSummary {
     pub true_optimal_time_s: f64,
     /// Largest distance of the tool to the path (m).
     pub max_path_error_m: f64,
+    /// Distance of the tool from the path's end point when the run ended (m).
+    pub end_error_m: f64,
     /// RMS distance of the tool to the path (m).
     pub rms_path_error_m: f64,
     /// Ticks whose commanded torque lay outside that tick's true limits.
@@ -178,9 +180,17 @@ pub struct Prepared<A, const N: usize> {
 
 /// The true robot of a scenario (its masses replaced).
 pub fn true_robot<A: Arm<N>, const N: usize>(scenario: &Scenario, model: &A) -> A {
-    match &scenario.true_robot.masses {
-        Some(m) => model.with_masses(m),
+    let tr = &scenario.true_robot;
+    let base = match &tr.links {
+        Some(links) => {
+            let spec = crate::scenario::RobotSpec { links: links.clone(), ..scenario.robot.clone() };
+            A::from_spec(&spec).unwrap_or(*model)
+        }
         None => *model,
+    };
+    match &tr.masses {
+        Some(m) => base.with_masses(m),
+        None => base,
     }
 }
 
@@ -233,6 +243,7 @@ pub fn tracker_config<T: Real, const N: usize>(
     let sup = &scenario.supervision;
     let off_if_zero = |x: f64| (x > 0.0).then(|| T::of(x));
     cfg.extensions.disturbance_observer = off_if_zero(c.disturbance_observer);
+    cfg.extensions.observer_in_tracking = c.observer_in_tracking;
     cfg.supervision = SupervisionConfig {
         max_joint_speed: T::of(sup.max_joint_speed),
         consistency_tolerance: off_if_zero(sup.consistency_tolerance),
@@ -307,6 +318,8 @@ pub fn run_setup<A: Arm<N>, const N: usize>(
         max_ticks: (sim.max_time_s / (f64::from(period_ns) * 1e-9)).ceil() as u64,
         quantised_io: sim.quantised_io,
         rest_tolerance: sim.rest_tolerance,
+        end_tolerance: sim.end_tolerance,
+        settle_time: sim.settle_time,
         faults: faults.to_vec(),
         // Timed faults strike at half the planned time.
         fault_time: 0.5 * planned_time,
@@ -354,6 +367,8 @@ fn run_with<T: Real, R: Robot<T, N>, A: Arm<N>, const N: usize>(
     });
     let n = log.len().max(1) as f64;
     let max_err = log.iter().map(|r| r.path_error).fold(0.0, f64::max);
+    let end_point = prep.curve.points(1).last().copied().unwrap_or_default();
+    let end_error = log.last().map_or(f64::NAN, |r| (nalgebra::Vector3::from(r.x) - end_point).norm());
     let rms_err = (log.iter().map(|r| r.path_error * r.path_error).sum::<f64>() / n).sqrt();
     let summary = RunSummary {
         scenario: sc.name.clone(),
@@ -367,6 +382,7 @@ fn run_with<T: Real, R: Robot<T, N>, A: Arm<N>, const N: usize>(
         planned_time_s: planned_time,
         true_optimal_time_s: prep.true_optimal_time,
         max_path_error_m: max_err,
+        end_error_m: end_error,
         rms_path_error_m: rms_err,
         torque_violations: outcome.torque_violations,
         empty_bound_ticks: outcome.empty_bound_ticks,

@@ -16,14 +16,18 @@
 //! | [`pipeline`] | scenario → plan → table |
 //! | [`experiment`] | one simulated run of PTVC, PVC or trajectory tracking, and its measures |
 //! | [`comparison`] | the experiments: controllers compared, the fault table, the demo |
+//! | [`generate`] | random scenarios for the tracking benchmark |
+//! | [`batch`] | the tracking benchmark: many generated scenarios, run in parallel |
 //! | [`plots`] | the paper's figures as PNG and SVG |
 //! | [`cli`] | the `ptvc` command |
 
 pub mod analysis;
 pub mod arm;
+pub mod batch;
 pub mod cli;
 pub mod comparison;
 pub mod experiment;
+pub mod generate;
 pub mod geometry;
 pub mod joint_path;
 pub mod pipeline;

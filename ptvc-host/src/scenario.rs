@@ -87,6 +87,10 @@ pub struct LinkSpec {
 pub struct TrueRobot {
     /// True link masses (kg), one per link; omitted = as the model.
     pub masses: Option<Vec<f64>>,
+    /// The true links in full (length, mass, CoM, inertia; e.g. with a payload folded into
+    /// the last link); omitted = the model's. `masses`, if given too, then replaces their
+    /// masses.
+    pub links: Option<Vec<LinkSpec>>,
 }
 
 /// A torque-limit law.
@@ -310,9 +314,15 @@ pub struct ControllerSpec {
     #[serde(default = "d_true")]
     pub forward_only: bool,
     /// Bandwidth (1/s) of the momentum disturbance observer that corrects (36) and (47) by
-    /// the torque the model misses (`ptvc_core::observer`); 0 = off (the paper's law).
-    #[serde(default)]
+    /// the torque the model misses (`ptvc_core::observer`); 0 = off (the paper's law). The
+    /// default is the position loop's natural frequency ω0 = 8 rad/s: the estimate settles as
+    /// fast as the loop it corrects, and its noise stays at the loop's bandwidth.
+    #[serde(default = "d_observer")]
     pub disturbance_observer: f64,
+    /// Apply the observer's correction along the path too (by default only while holding the
+    /// end point, as the integral action the paper's law lacks there).
+    #[serde(default)]
+    pub observer_in_tracking: bool,
 }
 
 /// Sensor supervision of the core (see `ptvc_core::supervision`); a bound of 0 turns its
@@ -379,6 +389,10 @@ fn d_true() -> bool {
     true
 }
 
+fn d_observer() -> f64 {
+    8.0
+}
+
 fn d_omega0() -> f64 {
     8.0
 }
@@ -413,7 +427,8 @@ impl Default for ControllerSpec {
             empty_bounds: EmptyBounds::default(),
             trap_guard: true,
             forward_only: true,
-            disturbance_observer: 0.0,
+            disturbance_observer: d_observer(),
+            observer_in_tracking: false,
         }
     }
 }
@@ -448,6 +463,12 @@ pub struct SimulationSpec {
     /// "At rest": every |q̇_i| below this (rad/s).
     #[serde(default = "d_rest")]
     pub rest_tolerance: f64,
+    /// "Finished": at rest and the tool within this distance of the path's end point (m).
+    #[serde(default = "d_end_tolerance")]
+    pub end_tolerance: f64,
+    /// Time allowed after σ reached s_f for the robot to settle at the end point (s).
+    #[serde(default = "d_settle")]
+    pub settle_time: f64,
     /// Quantise encoders and duty cycles like the firmware's fixed-point I/O.
     #[serde(default)]
     pub quantised_io: bool,
@@ -478,6 +499,12 @@ fn d_max_time() -> f64 {
 fn d_rest() -> f64 {
     1e-2
 }
+fn d_end_tolerance() -> f64 {
+    2e-3
+}
+fn d_settle() -> f64 {
+    2.0
+}
 
 impl Default for SimulationSpec {
     fn default() -> Self {
@@ -487,6 +514,8 @@ impl Default for SimulationSpec {
             scalar: ScalarKind::default(),
             max_time_s: d_max_time(),
             rest_tolerance: d_rest(),
+            end_tolerance: d_end_tolerance(),
+            settle_time: d_settle(),
             quantised_io: false,
             faults: Vec::new(),
         }
@@ -582,6 +611,11 @@ impl Scenario {
                 ));
             }
         }
+        if let Some(links) = &self.true_robot.links {
+            if links.len() != n {
+                return Err(format!("true_robot.links needs {n} links, has {}", links.len()));
+            }
+        }
         if let Some(m) = &self.true_robot.masses {
             len("true_robot.masses", m, n)?;
         }
@@ -643,7 +677,10 @@ impl Scenario {
             return Err("supervision: max_joint_speed must be > 0, the other bounds ≥ 0 (0 = off)".into());
         }
         let sim = &self.simulation;
-        finite("simulation", &[sim.control_rate_hz, sim.max_time_s, sim.rest_tolerance])?;
+        finite("simulation", &[sim.control_rate_hz, sim.max_time_s, sim.rest_tolerance, sim.settle_time])?;
+        if !(sim.end_tolerance > 0.0 && sim.settle_time >= 0.0) {
+            return Err("simulation: end_tolerance must be > 0 (m) and settle_time ≥ 0 (s)".into());
+        }
         if sim.control_rate_hz <= 0.0 || sim.substeps == 0 || sim.max_time_s <= 0.0 {
             return Err("simulation: control_rate_hz, substeps and max_time_s must be > 0".into());
         }

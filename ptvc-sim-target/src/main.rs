@@ -104,6 +104,8 @@ fn run_on<R: Robot<f32, N>, P: Robot<f64, N> + Clone + 'static, const N: usize>(
         max_ticks: (args.max_time * f64::from(args.rate_hz)) as u64,
         quantised_io: true,
         rest_tolerance: 1e-2,
+        end_tolerance: f64::INFINITY,
+        settle_time: 2.0,
         faults: Vec::new(),
         fault_time: f64::INFINITY,
     };

@@ -35,6 +35,12 @@ pub struct RunSetup<P, const N: usize> {
     pub quantised_io: bool,
     /// "At rest": every |q̇_i| below this (rad/s).
     pub rest_tolerance: f64,
+    /// "Finished": at rest *and* the tool within this distance of the path's end point (the
+    /// last table row's p) (m); ∞ to ask only for rest.
+    pub end_tolerance: f64,
+    /// How long after σ reached s_f the robot may take to settle there (s); a run that has not
+    /// finished by then ends unfinished.
+    pub settle_time: f64,
     /// Faults to inject. `Payload` is a change of the true robot: apply it to `truth`.
     pub faults: Vec<Fault>,
     /// When the timed faults strike (s).
@@ -185,6 +191,8 @@ where
     };
     let mut limits_dropped = false;
     let mut blocked = None::<f64>;
+    let table = tracker.table();
+    let end_point = table.row(table.rows() - 1).map_or(Vector3::zeros(), |r| r.p.map(|x| x.to_f64()));
     for tick in 0..setup.max_ticks {
         let t = tick as f64 * dt;
         let struck = t >= setup.fault_time;
@@ -241,11 +249,14 @@ where
             }
             let at_rest = p.qd.iter().all(|v| v.abs() < setup.rest_tolerance);
             let sigma = d.sigma.to_f64();
+            let settled = (s_x(&setup.truth, &p.q) - end_point).norm() <= setup.end_tolerance;
+            let late = out.path_done_at.is_some_and(|done| t >= done + setup.settle_time);
             match rec.command.status {
-                Status::Finished | Status::Holding if at_rest => {
+                Status::Finished | Status::Holding if at_rest && settled => {
                     out.finished_at = Some(t);
                     false
                 }
+                Status::Finished | Status::Holding if late => false,
                 Status::Stopped if at_rest => {
                     out.stopped = Some(Stop::Blocked { t, sigma, blocked_at: blocked.unwrap_or(f64::NAN) });
                     false
@@ -266,6 +277,10 @@ where
         }
     }
     out
+}
+
+fn s_x<P: Robot<f64, N>, const N: usize>(robot: &P, q: &SVector<f64, N>) -> Vector3<f64> {
+    robot.tool_position(q)
 }
 
 /// Joint torque Jᵀ F of a force `force` (N) on the tool along the path normal at the

@@ -1,0 +1,313 @@
+//! Generated tracking scenarios: paths nobody tuned the controller for, with model errors and
+//! limit laws drawn at random from a seed, for the batch benchmark ([`crate::batch`]).
+//!
+//! A scenario is one of the paper's two robots (the paper's parameters as the model) with
+//! - a path: a random tangent-continuous chain of lines and arcs (planar for planar2, in 3D
+//!   for anthropomorphic3), its line–line corners blended, kept inside the reachable
+//!   workspace with a margin from the singularities (`WORKSPACE_MARGIN`); or random joint-space
+//!   waypoints through a natural spline;
+//! - a true robot: every link mass × U(0.7, 1.5), every CoM × U(0.9, 1.1), every inertia ×
+//!   U(0.8, 1.25), and with probability ½ an unmodelled payload at the tool of U(0, 50)% of the
+//!   last link's mass;
+//! - true actuator limits: constant (the planning limits), or back-EMF with a loss of
+//!   U(10, 30)% of the stall torque at the nominal plan's peak joint speed.
+//!
+//! The ranges are the issue's; nothing here is chosen by how a controller fares on it. Every
+//! scenario is a [`Scenario`] and can be written as a TOML file and run on its own.
+
+use crate::scenario::{
+    LimitLaw, LinkSpec, PathSpec, PlannerSpec, RobotKind, RobotSpec, Scenario, SegmentSpec, TrueRobot,
+};
+use crate::{with_arm, Result};
+use nalgebra::Vector3;
+
+/// Distance kept from the singular configurations (m): from the workspace's inner and outer
+/// boundaries of the planar arm and from the shoulder and the vertical axis of the
+/// anthropomorphic one.
+pub const WORKSPACE_MARGIN: f64 = 0.5;
+
+/// A small deterministic generator (SplitMix64), so that a seed gives the same scenarios on
+/// every machine.
+#[derive(Clone, Debug)]
+pub struct Rng(u64);
+
+impl Rng {
+    /// A generator for `seed`.
+    pub fn new(seed: u64) -> Self {
+        Rng(seed ^ 0x9E37_79B9_7F4A_7C15)
+    }
+
+    /// The next 64 random bits.
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in [lo, hi).
+    pub fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    /// True with probability p.
+    pub fn chance(&mut self, p: f64) -> bool {
+        self.uniform(0.0, 1.0) < p
+    }
+
+    /// Uniform in 0..n.
+    pub fn below(&mut self, n: usize) -> usize {
+        (self.uniform(0.0, n as f64) as usize).min(n - 1)
+    }
+}
+
+/// What kind of path a generated scenario has.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PathKind {
+    /// Lines and arcs in Cartesian space.
+    Cartesian,
+    /// Joint-space waypoints.
+    Joint,
+}
+
+/// The paper's links of a robot kind (the nominal model of every generated scenario).
+fn paper_robot(kind: RobotKind) -> RobotSpec {
+    let link = |length: f64, mass: f64, com: f64, inertia: Vec<f64>| LinkSpec { length, mass, com, inertia };
+    let links = match kind {
+        RobotKind::Planar2 => vec![link(2.0, 1.0, 1.0, vec![1.0]), link(2.0, 1.0, 1.0, vec![1.0])],
+        RobotKind::Anthropomorphic3 => vec![
+            link(0.0, 0.0, 0.0, vec![1.0; 3]),
+            link(2.0, 1.0, 1.0, vec![1.0; 3]),
+            link(2.0, 1.0, 1.0, vec![1.0; 3]),
+        ],
+    };
+    RobotSpec { kind, gravity: 9.81, links }
+}
+
+/// The true links: masses, CoMs and inertias perturbed, and perhaps a payload at the tool
+/// (a point mass at the end of the last link, folded into its mass, CoM and inertia).
+fn true_links(model: &RobotSpec, rng: &mut Rng) -> (Vec<LinkSpec>, f64) {
+    let mut links: Vec<LinkSpec> = model
+        .links
+        .iter()
+        .map(|l| LinkSpec {
+            length: l.length,
+            mass: l.mass * rng.uniform(0.7, 1.5),
+            com: l.com * rng.uniform(0.9, 1.1),
+            inertia: l.inertia.iter().map(|i| i * rng.uniform(0.8, 1.25)).collect(),
+        })
+        .collect();
+    let payload = if rng.chance(0.5) { rng.uniform(0.0, 0.5) } else { 0.0 };
+    if let Some(last) = links.last_mut() {
+        let mp = payload * last.mass;
+        let total = last.mass + mp;
+        let com = (last.mass * last.com + mp * last.length) / total;
+        // Parallel axes to the new CoM, for the axes perpendicular to the link (all of them for
+        // the planar arm's one inertia; y and z in the DH frame of the anthropomorphic arm).
+        let shift = last.mass * (last.com - com).powi(2) + mp * (last.length - com).powi(2);
+        let n = last.inertia.len();
+        for (axis, i) in last.inertia.iter_mut().enumerate() {
+            if n == 1 || axis > 0 {
+                *i += shift;
+            }
+        }
+        last.mass = total;
+        last.com = com;
+    }
+    (links, payload)
+}
+
+/// A random tangent-continuous Cartesian path inside the workspace of `kind`, or `None` if
+/// the draw left it (the caller draws again).
+fn cartesian_path(kind: RobotKind, rng: &mut Rng) -> Option<PathSpec> {
+    let planar = kind == RobotKind::Planar2;
+    let inside = |p: &Vector3<f64>| {
+        if planar {
+            let r = p.xy().norm();
+            r > WORKSPACE_MARGIN && r < 4.0 - WORKSPACE_MARGIN && p.z.abs() < 1e-12
+        } else {
+            let r = p.norm();
+            p.xy().norm() > WORKSPACE_MARGIN && r > WORKSPACE_MARGIN && r < 4.0 - WORKSPACE_MARGIN
+        }
+    };
+    let start = if planar {
+        let (r, th) = (rng.uniform(1.0, 3.0), rng.uniform(-std::f64::consts::PI, std::f64::consts::PI));
+        Vector3::new(r * th.cos(), r * th.sin(), 0.0)
+    } else {
+        let (r, th, el) = (rng.uniform(1.5, 3.0), rng.uniform(-2.5, 2.5), rng.uniform(-0.6, 0.8));
+        Vector3::new(r * el.cos() * th.cos(), r * el.cos() * th.sin(), r * el.sin())
+    };
+    let random_unit = |rng: &mut Rng| loop {
+        let v = Vector3::new(
+            rng.uniform(-1.0, 1.0),
+            rng.uniform(-1.0, 1.0),
+            if planar { 0.0 } else { rng.uniform(-1.0, 1.0) },
+        );
+        if v.norm() > 0.2 && v.norm() <= 1.0 {
+            return v.normalize();
+        }
+    };
+    let mut tangent = random_unit(rng);
+    let tangent0 = tangent;
+    let mut p = start;
+    let mut segments = Vec::new();
+    let pieces = 2 + rng.below(3);
+    let mut previous_line = false;
+    for _ in 0..pieces {
+        let choice = rng.uniform(0.0, 1.0);
+        if choice < 0.35 {
+            // A line along the tangent.
+            let length = rng.uniform(0.3, 1.2);
+            let end = p + tangent * length;
+            for k in 0..=10 {
+                if !inside(&(p + tangent * (length * k as f64 / 10.0))) {
+                    return None;
+                }
+            }
+            segments.push(SegmentSpec::Line { from: None, to: None, length: Some(length) });
+            p = end;
+            previous_line = true;
+        } else if choice < 0.5 && previous_line {
+            // A corner: a line in a new direction, the corner blended.
+            let turn = rng.uniform(0.35, 1.2) * if rng.chance(0.5) { 1.0 } else { -1.0 };
+            let normal = if planar { Vector3::z() } else { tangent.cross(&random_unit(rng)).normalize() };
+            let direction =
+                nalgebra::Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(normal), turn) * tangent;
+            let length = rng.uniform(0.5, 1.2);
+            let end = p + direction * length;
+            for k in 0..=10 {
+                if !inside(&(p + direction * (length * k as f64 / 10.0))) {
+                    return None;
+                }
+            }
+            segments.push(SegmentSpec::Line { from: None, to: Some([end.x, end.y, end.z]), length: None });
+            tangent = direction;
+            p = end;
+            previous_line = true;
+        } else {
+            // A tangential arc about an axis ⟂ the tangent.
+            let radius = rng.uniform(0.3, 1.0);
+            let sweep = rng.uniform(45.0, 200.0);
+            let axis = if planar {
+                Vector3::z() * if rng.chance(0.5) { 1.0 } else { -1.0 }
+            } else {
+                let a = random_unit(rng);
+                let a = a - tangent * a.dot(&tangent);
+                if a.norm() < 0.2 {
+                    return None;
+                }
+                a.normalize()
+            };
+            let center = p + axis.cross(&tangent) * radius;
+            let u = (p - center) / radius;
+            let w = axis.cross(&u);
+            for k in 0..=20 {
+                let phi = sweep.to_radians() * k as f64 / 20.0;
+                if !inside(&(center + (u * phi.cos() + w * phi.sin()) * radius)) {
+                    return None;
+                }
+            }
+            let phi = sweep.to_radians();
+            p = center + (u * phi.cos() + w * phi.sin()) * radius;
+            tangent = -u * phi.sin() + w * phi.cos();
+            segments.push(SegmentSpec::Arc {
+                from: None,
+                center: None,
+                radius: Some(radius),
+                axis: [axis.x, axis.y, axis.z],
+                sweep_deg: sweep,
+            });
+            previous_line = false;
+        }
+    }
+    Some(PathSpec {
+        start: Some([start.x, start.y, start.z]),
+        start_tangent: Some([tangent0.x, tangent0.y, tangent0.z]),
+        segments,
+        blend_radius: Some(0.15),
+        ..PathSpec::default()
+    })
+}
+
+/// Random joint-space waypoints of `kind` away from its singular configurations.
+fn joint_path(kind: RobotKind, rng: &mut Rng) -> PathSpec {
+    let n = 3 + rng.below(3);
+    let elbow = if rng.chance(0.5) { 1.0 } else { -1.0 };
+    let waypoints = (0..n)
+        .map(|_| match kind {
+            RobotKind::Planar2 => vec![rng.uniform(-2.5, 2.5), elbow * rng.uniform(0.5, 2.6)],
+            RobotKind::Anthropomorphic3 => {
+                vec![rng.uniform(-2.5, 2.5), rng.uniform(-1.0, 1.2), elbow * rng.uniform(0.5, 2.6)]
+            }
+        })
+        .collect();
+    PathSpec { joint_waypoints: Some(waypoints), ..PathSpec::default() }
+}
+
+/// Draws until a Cartesian path stays inside the workspace.
+fn draw_cartesian(kind: RobotKind, rng: &mut Rng) -> PathSpec {
+    loop {
+        if let Some(p) = cartesian_path(kind, rng) {
+            return p;
+        }
+    }
+}
+
+/// The `index`-th scenario of `seed` (its `attempt`-th draw): robot kind and path kind
+/// alternate so that a batch covers all four combinations evenly.
+pub fn scenario(seed: u64, index: usize, attempt: u64) -> Result<Scenario> {
+    let mut rng = Rng::new(
+        seed.wrapping_mul(1_000_003)
+            .wrapping_add(index as u64)
+            .wrapping_add(attempt.wrapping_mul(0x1_0000_0001)),
+    );
+    let kind = if index.is_multiple_of(2) { RobotKind::Planar2 } else { RobotKind::Anthropomorphic3 };
+    let path_kind = if (index / 2).is_multiple_of(2) { PathKind::Cartesian } else { PathKind::Joint };
+    let robot = paper_robot(kind);
+    let joints = robot.links.len();
+    let (links, payload) = true_links(&robot, &mut rng);
+    let path = match path_kind {
+        PathKind::Cartesian => draw_cartesian(kind, &mut rng),
+        PathKind::Joint => joint_path(kind, &mut rng),
+    };
+    let back_emf = rng.chance(0.5);
+    let loss = rng.uniform(0.1, 0.3);
+    let plan = vec![40.0; joints];
+    let mut sc = Scenario {
+        name: format!("gen-{seed}-{index:04}-{attempt}"),
+        description: format!(
+            "generated: {kind:?}, {path_kind:?} path, payload {:.0}% of the last link, {} limits",
+            payload * 100.0,
+            if back_emf { "back-EMF" } else { "constant" }
+        ),
+        robot,
+        true_robot: TrueRobot { masses: None, links: Some(links) },
+        limits: crate::scenario::Limits {
+            plan: plan.clone(),
+            actuator: LimitLaw::Constant { max: plan.clone() },
+            trajectory_tracking_margin: 1.05,
+            plan_reserve: 1.0,
+        },
+        ik: Default::default(),
+        path,
+        planner: PlannerSpec { grid: 400, ..PlannerSpec::default() },
+        controller: Default::default(),
+        supervision: Default::default(),
+        simulation: Default::default(),
+        base_dir: None,
+    };
+    if back_emf {
+        // A loss of `loss` × stall at the nominal plan's peak joint speed.
+        let peak = with_arm!(sc, arm => {
+            let planned = crate::pipeline::plan(&sc, arm, None)?;
+            (0..joints)
+                .map(|i| planned.samples.iter().zip(&planned.plan.b).map(|(p, b)| (p.df[i] * b.max(0.0).sqrt()).abs()).fold(0.0, f64::max))
+                .collect::<Vec<f64>>()
+        });
+        let slope = peak.iter().map(|v| if *v > 1e-9 { loss * 40.0 / v } else { 0.0 }).collect();
+        sc.limits.actuator = LimitLaw::BackEmf { stall: plan, slope };
+    }
+    Ok(sc)
+}

@@ -1,0 +1,42 @@
+//! The generated tracking benchmark in a small version (`ptvc bench tracking --seed 1
+//! --count 24`; the full run is in BENCHMARKS.md): 24 scenarios over both robots and both path
+//! kinds, with random model errors and limit laws. Asserted are the targets of the robustness
+//! issue that hold today — no torque outside the true limits, PTVC finishes wherever PVC does,
+//! and its median maximum deviation is not above trajectory tracking's; the figures of the
+//! others (finished share ≥ 99%, PTVC max ≤ PVC max in ≥ 95% and never above 1.25×, median
+//! RMS ratio ≤ 0.5, median traversal ≤ 1.15 t*_true) are printed, and are not met yet.
+
+use ptvc_host::batch::{self, Observer};
+
+#[test]
+fn tracking_benchmark_small() {
+    let out = std::env::temp_dir().join(format!("ptvc-bench-{}", std::process::id()));
+    let (cases, figures) = batch::tracking(1, 24, Observer::End, &out, false).unwrap();
+    print!("{}", figures.markdown());
+    assert_eq!(cases.len(), 24);
+    for k in &cases {
+        for r in &k.runs {
+            assert_eq!(
+                r.torque_violations,
+                0,
+                "{} {}: torque outside the true limits",
+                k.name,
+                r.controller.label()
+            );
+        }
+    }
+    assert_eq!(figures.ptvc_unfinished_where_pvc_finished, 0, "PTVC must finish wherever PVC does");
+    assert!(
+        figures.median_max_m[0] <= figures.median_max_m[2],
+        "median PTVC max above trajectory tracking's"
+    );
+    for f in ["summary.md", "summary.json", "cdf.png", "cdf.svg", "ratios.png", "ratios.svg"] {
+        assert!(out.join(f).metadata().map(|m| m.len() > 0).unwrap_or(false), "{f} written");
+    }
+    assert_eq!(std::fs::read_dir(out.join("scenarios")).unwrap().count(), 24, "every scenario as TOML");
+    // A written scenario runs on its own: the first one loads and plans.
+    let first = std::fs::read_dir(out.join("scenarios")).unwrap().next().unwrap().unwrap().path();
+    let sc = ptvc_host::scenario::Scenario::load(&first).unwrap();
+    assert!(batch::run_scenario(&sc).is_ok());
+    std::fs::remove_dir_all(&out).ok();
+}
