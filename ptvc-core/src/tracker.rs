@@ -474,22 +474,15 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         mass: &crate::robot::JointMatrix<T, N>,
         dt: T,
     ) -> JointVector<T, N> {
-        // The estimate runs all along; the correction applies while holding the end point (in
-        // every mode: the hold is not part of what the modes compare) and, if configured,
-        // along the path in PVC and PTVC.
+        // The correction applies while holding the end point (in every mode: the hold is not
+        // part of what the modes compare) and, if configured, along the path in PVC and PTVC.
+        // The estimate runs only where it is applied: from the end of the path it converges
+        // within ≈ 3/K_o, well inside the settling time, and the tick pays for it only there.
         let along =
             self.config.extensions.observer_in_tracking && self.config.mode != Mode::TrajectoryTracking;
-        let applied = self.finished || along;
         match self.observer.as_mut() {
-            Some(o) => {
-                let r = o.update(&self.robot, &m.q, &m.qd, mass, dt);
-                if applied {
-                    r
-                } else {
-                    JointVector::zeros()
-                }
-            }
-            None => JointVector::zeros(),
+            Some(o) if self.finished || along => o.update(&self.robot, &m.q, &m.qd, mass, dt),
+            _ => JointVector::zeros(),
         }
     }
 
