@@ -485,6 +485,33 @@ pub fn transversal_velocity<T: Real, const N: usize>(
     }
 }
 
+/// The transversal velocity reference for a path given in joint space, where (41)/(42)'s
+/// Cartesian frames come from FK and degenerate wherever the tool stands still: the law of
+/// (42) applied in joint space, q̇_r,⊥ = −K_⊥ (e − (e·π_q) π_q) with e = q − f(σ) and the
+/// joint-space tangent π_q = f′/‖f′‖ (all of e where f′ = 0), bounded like (41)/(42). Not in
+/// the paper, which treats Cartesian paths (Remark 3 leaves the rest open); no Jacobian.
+pub fn joint_transversal_velocity<T: Real, const N: usize>(
+    q: &JointVector<T, N>,
+    path: &PathPoint<T, N>,
+    gains: &TransversalGains<T, N>,
+) -> JointVector<T, N> {
+    let e = q - path.f;
+    let speed = path.df.norm();
+    let across = if speed > T::zero() {
+        let tangent = path.df / speed;
+        e - tangent * e.dot(&tangent)
+    } else {
+        e
+    };
+    let qd = -gains.k_perp.component_mul(&across);
+    let peak = qd.amax();
+    if peak > gains.max_correction_rate && peak > T::zero() {
+        qd * (gains.max_correction_rate / peak)
+    } else {
+        qd
+    }
+}
+
 /// Rules beyond the paper for where (47)–(50) break down under model errors (see
 /// [`path_acceleration`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

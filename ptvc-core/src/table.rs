@@ -13,7 +13,7 @@
 //! | 8 | 4 | row count (≥ 2) |
 //! | 12 | 4 | row stride in bytes = (16 + 3N) × scalar size + 4 |
 //! | 16 | 4 | fingerprint of the robot model the table was planned for |
-//! | 20 | 4 | reserved, 0 |
+//! | 20 | 4 | flags: bit 0 [`JOINT_SPACE_PATH`]; every other bit 0 |
 //! | 24 | 8 | path length s_f (f64) = s of the last row |
 //! | 32 | 4 | CRC-32C of bytes 0..32 |
 //!
@@ -67,6 +67,13 @@ pub const ROW_CRC_BYTES: usize = 4;
 /// Largest row payload (bytes) for which the row CRC keeps Hamming distance 6 (see the
 /// module documentation).
 pub const MAX_ROW_PAYLOAD: usize = 651;
+
+/// Header flag: the path was given in joint space (waypoints or a joint CSV), so its
+/// Cartesian frames are derived from FK and may be degenerate; PTVC then steers back to the
+/// path in joint space ([`crate::control::joint_transversal_velocity`]).
+pub const JOINT_SPACE_PATH: u32 = 1;
+/// Every flag this version defines.
+pub const KNOWN_FLAGS: u32 = JOINT_SPACE_PATH;
 
 /// The CRC of the header and of every row: CRC-32C (iSCSI, Castagnoli).
 pub const CRC32C: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISCSI);
@@ -198,8 +205,11 @@ pub enum TableError {
         /// Found bytes per row.
         found: u32,
     },
-    /// The reserved header field is not 0.
-    ReservedNotZero,
+    /// The header sets a flag this version does not know.
+    UnknownFlags {
+        /// The flags found.
+        flags: u32,
+    },
     /// The byte length disagrees with the header.
     LengthMismatch {
         /// Length implied by the header.
@@ -303,7 +313,7 @@ impl fmt::Display for TableError {
             RowSizeMismatch { expected, found } => {
                 write!(f, "row size field is {found} bytes, expected {expected}")
             }
-            ReservedNotZero => write!(f, "the reserved header field is not 0"),
+            UnknownFlags { flags } => write!(f, "the header sets flags {flags:#x} this build does not know"),
             LengthMismatch { expected, found } => {
                 write!(f, "table is {found} bytes, header implies {expected}")
             }
@@ -395,6 +405,8 @@ pub struct Header {
     pub fingerprint: u32,
     /// Path length s_f (m).
     pub path_length: f64,
+    /// Flags ([`JOINT_SPACE_PATH`]).
+    pub flags: u32,
 }
 
 impl Header {
@@ -414,8 +426,9 @@ impl Header {
         if stored != computed {
             return Err(TableError::HeaderCrcMismatch { stored, computed });
         }
-        if le_u32(head, 20) != Some(0) {
-            return Err(TableError::ReservedNotZero);
+        let flags = le_u32(head, 20).ok_or(short)?;
+        if flags & !KNOWN_FLAGS != 0 {
+            return Err(TableError::UnknownFlags { flags });
         }
         Ok(Header {
             scalar_bytes: *head.get(6).ok_or(short)?,
@@ -424,6 +437,7 @@ impl Header {
             row_stride: le_u32(head, 12).ok_or(short)?,
             fingerprint: le_u32(head, 16).ok_or(short)?,
             path_length: le_f64(head, 24).ok_or(short)?,
+            flags,
         })
     }
 }
@@ -455,6 +469,19 @@ pub fn write_table<T: Real, const N: usize>(
     fingerprint: u32,
     rows: &[Row<T, N>],
 ) -> Result<usize, WriteError> {
+    write_table_with_flags(out, fingerprint, 0, rows)
+}
+
+/// [`write_table`] with header flags (e.g. [`JOINT_SPACE_PATH`]).
+pub fn write_table_with_flags<T: Real, const N: usize>(
+    out: &mut [u8],
+    fingerprint: u32,
+    flags: u32,
+    rows: &[Row<T, N>],
+) -> Result<usize, WriteError> {
+    if flags & !KNOWN_FLAGS != 0 {
+        return Err(WriteError::TooLarge);
+    }
     let needed = table_bytes(rows.len(), N, T::BYTES);
     let given = out.len();
     let out = out.get_mut(..needed).ok_or(WriteError::BufferTooSmall { needed, given })?;
@@ -474,7 +501,7 @@ pub fn write_table<T: Real, const N: usize>(
     head[8..12].copy_from_slice(&n_rows.to_le_bytes());
     head[12..16].copy_from_slice(&row_size.to_le_bytes());
     head[16..20].copy_from_slice(&fingerprint.to_le_bytes());
-    head[20..24].copy_from_slice(&[0; 4]);
+    head[20..24].copy_from_slice(&flags.to_le_bytes());
     head[24..32].copy_from_slice(&path_length.to_le_bytes());
     let body = out.get_mut(HEADER_BYTES..).ok_or(too_small)?;
     for (row, chunk) in rows.iter().zip(body.chunks_exact_mut(row_bytes(N, T::BYTES))) {
@@ -812,7 +839,14 @@ mod tests {
             edited(12, &100u32.to_le_bytes(), true),
             TableError::RowSizeMismatch { expected: 180, found: 100 }
         );
-        assert_eq!(edited(20, &[1, 0, 0, 0], true), TableError::ReservedNotZero);
+        assert_eq!(edited(20, &[2, 0, 0, 0], true), TableError::UnknownFlags { flags: 2 });
+        assert!(Table::<f64, 2>::from_bytes(&{
+            let mut b = good.clone();
+            b[20] = 1;
+            reseal(&mut b);
+            b
+        })
+        .is_ok_and(|t| t.header().flags == JOINT_SPACE_PATH));
         assert!(matches!(edited(32, &[0, 0, 0, 0], false), TableError::HeaderCrcMismatch { .. }));
         assert!(matches!(edited(16, &[9], false), TableError::HeaderCrcMismatch { .. }));
         assert_eq!(edited(HEADER_BYTES + 3, &[7], false), TableError::RowCrcMismatch { row: 0 });
@@ -1004,7 +1038,7 @@ mod tests {
     fn header_parses_on_its_own() {
         let good = bytes_of(&rows());
         let h = Header::parse(&good).unwrap();
-        assert_eq!((h.scalar_bytes, h.joints, h.rows, h.fingerprint), (8, 2, 5, 0xfeed));
+        assert_eq!((h.scalar_bytes, h.joints, h.rows, h.fingerprint, h.flags), (8, 2, 5, 0xfeed, 0));
         assert_eq!(h.path_length, 0.4);
         assert_eq!(h.row_stride as usize, row_bytes(2, 8));
         assert_eq!(Table::<f64, 2>::from_bytes(&good).unwrap().header(), &h);

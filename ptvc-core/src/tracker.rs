@@ -8,9 +8,9 @@
 //! [`crate::control`].
 
 use crate::control::{
-    acceleration_bounds, computed_torque, desired_acceleration, parametrise, path_acceleration, scaling_rate,
-    transversal_velocity, AccelerationBounds, EmptyBoundsRule, Gains, JointState, PathAcceleration,
-    PathPoint, Reference, SigmaPolicy, TransversalGains, TransversalTarget,
+    acceleration_bounds, computed_torque, desired_acceleration, joint_transversal_velocity, parametrise,
+    path_acceleration, scaling_rate, transversal_velocity, AccelerationBounds, EmptyBoundsRule, Gains,
+    JointState, PathAcceleration, PathPoint, Reference, SigmaPolicy, TransversalGains, TransversalTarget,
 };
 use crate::limits::TorqueLimits;
 use crate::observer::MomentumObserver;
@@ -18,7 +18,7 @@ use crate::robot::{JointVector, Robot};
 use crate::sample::{Cursor, PathSample};
 use crate::scalar::Real;
 use crate::supervision::{SupervisionConfig, Supervisor};
-use crate::table::Table;
+use crate::table::{Table, JOINT_SPACE_PATH};
 use core::fmt;
 
 pub use crate::supervision::TickFault;
@@ -92,6 +92,10 @@ pub struct Extensions<T> {
     /// point. The estimate runs either way; holding the end point, the correction is the
     /// integral action the paper's PD law lacks (a heavier arm sags by ≈ ΔG/(M̂ K_p)).
     pub observer_in_tracking: bool,
+    /// On a path given in joint space (the table's [`JOINT_SPACE_PATH`] flag), PTVC steers
+    /// back in joint space ([`joint_transversal_velocity`]) instead of through (41)/(42) on
+    /// the FK curve, whose frames degenerate where the tool stands still.
+    pub joint_space_transversal: bool,
 }
 
 /// Controller parameters: the paper's gains, this implementation's extensions, and the
@@ -144,6 +148,7 @@ impl<T: Real, const N: usize> TrackerConfig<T, N> {
                 stop_deceleration: T::of(5.0),
                 disturbance_observer: None,
                 observer_in_tracking: false,
+                joint_space_transversal: true,
             },
             supervision: SupervisionConfig::standard(),
         }
@@ -525,14 +530,19 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
             }
         }
         // References (43)–(45), with the transversal term (41)/(42) in PTVC.
-        let (model, transversal) = if cfg.mode == Mode::Ptvc {
-            let (model, x, jac) = self.robot.dynamics_and_kinematics(&m.q, &m.qd);
-            let target = self.transversal_target(&path);
-            (model, transversal_velocity(&x, &jac, &target, &cfg.transversal))
-        } else {
-            (self.robot.dynamics(&m.q, &m.qd), JointVector::zeros())
-        };
         let point = PathPoint { f: path.f, df: path.df, ddf: path.ddf };
+        let joint_path = self.joint_space_law();
+        let (model, transversal) = match cfg.mode {
+            Mode::Ptvc if joint_path => {
+                (self.robot.dynamics(&m.q, &m.qd), joint_transversal_velocity(&m.q, &point, &cfg.transversal))
+            }
+            Mode::Ptvc => {
+                let (model, x, jac) = self.robot.dynamics_and_kinematics(&m.q, &m.qd);
+                let target = self.transversal_target(&path);
+                (model, transversal_velocity(&x, &jac, &target, &cfg.transversal))
+            }
+            _ => (self.robot.dynamics(&m.q, &m.qd), JointVector::zeros()),
+        };
         let mut law = parametrise(&model, m, &point, self.sigma_dot, &transversal, &cfg.gains);
         // τ = (36) − r̂: the torque the model misses enters the law and (47) alike.
         law.beta2 -= self.model_error(m, &model.mass, dt);
@@ -588,6 +598,11 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         Ok(Command { torque, status, diagnostics })
     }
 
+    /// PTVC's transversal law works in joint space (see [`Extensions::joint_space_transversal`]).
+    fn joint_space_law(&self) -> bool {
+        self.config.extensions.joint_space_transversal && self.table.header().flags & JOINT_SPACE_PATH != 0
+    }
+
     /// What (41)/(42) steers toward on the interval of `path`: decided once, from κ.
     fn transversal_target(&self, path: &PathSample<T, N>) -> TransversalTarget<T> {
         let kappa_low = self.config.transversal.kappa_low;
@@ -640,7 +655,15 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         let end = self.cursor.sample(&self.table, s_hold);
         let q_end = end.map_or(m.q, |p| p.f);
         // PTVC keeps steering back across the path while it holds the end point.
+        let joint_path = self.joint_space_law();
         let (model, qd_r) = match end {
+            Some(p) if self.config.mode == Mode::Ptvc && joint_path => {
+                let point = PathPoint { f: p.f, df: p.df, ddf: p.ddf };
+                (
+                    self.robot.dynamics(&m.q, &m.qd),
+                    joint_transversal_velocity(&m.q, &point, &self.config.transversal),
+                )
+            }
             Some(p) if self.config.mode == Mode::Ptvc => {
                 let (model, x, jac) = self.robot.dynamics_and_kinematics(&m.q, &m.qd);
                 let target = self.transversal_target(&p);

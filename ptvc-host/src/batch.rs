@@ -171,11 +171,30 @@ impl Figures {
 }
 
 /// Generates scenario `index` of `seed` whose nominal plan succeeds, and runs it.
-fn run_case(seed: u64, index: usize, observer: Observer, out: Option<&Path>) -> Result<Case> {
+/// Controller settings a batch applies to every scenario (to measure what each rule buys).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+pub struct Settings {
+    /// The disturbance observer.
+    pub observer: Observer,
+    /// `controller.forward_only`.
+    pub forward_only: bool,
+    /// `controller.joint_space_transversal`.
+    pub joint_space_transversal: bool,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Settings { observer: Observer::End, forward_only: true, joint_space_transversal: true }
+    }
+}
+
+fn run_case(seed: u64, index: usize, settings: Settings, out: Option<&Path>) -> Result<Case> {
     let mut last = None;
     for attempt in 0..ATTEMPTS {
         let Ok(mut sc) = generate::scenario(seed, index, attempt) else { continue };
-        observer.apply(&mut sc);
+        settings.observer.apply(&mut sc);
+        sc.controller.forward_only = settings.forward_only;
+        sc.controller.joint_space_transversal = settings.joint_space_transversal;
         match run_scenario(&sc) {
             Ok(runs) => {
                 if let Some(dir) = out {
@@ -212,7 +231,7 @@ pub fn run_scenario(sc: &Scenario) -> Result<Vec<RunSummary>> {
 pub fn tracking(
     seed: u64,
     count: usize,
-    observer: Observer,
+    settings: Settings,
     out: &Path,
     progress: bool,
 ) -> Result<(Vec<Case>, Figures)> {
@@ -229,7 +248,7 @@ pub fn tracking(
     let cases: Vec<Result<Case>> = (0..count)
         .into_par_iter()
         .map(|i| {
-            let c = run_case(seed, i, observer, Some(&scenarios));
+            let c = run_case(seed, i, settings, Some(&scenarios));
             bar.inc(1);
             c
         })
@@ -237,7 +256,7 @@ pub fn tracking(
     bar.finish_and_clear();
     let cases: Vec<Case> = cases.into_iter().collect::<Result<_>>()?;
     let figures = Figures::of(&cases);
-    let mut md = format!("# Tracking benchmark: seed {seed}, {count} scenarios\n\n");
+    let mut md = format!("# Tracking benchmark: seed {seed}, {count} scenarios, {settings:?}\n\n");
     md += &figures.markdown();
     md += "\n| scenario | robot | path | PTVC max / RMS (mm) | PVC max / RMS (mm) | TT max (mm) | PTVC finished | PTVC time / t*_true |\n|---|---|---|---:|---:|---:|---|---:|\n";
     for k in &cases {
@@ -276,15 +295,17 @@ const COLORS: [RGBColor; 3] = [RGBColor(200, 30, 30), RGBColor(30, 90, 200), RGB
 
 /// The CDFs of max and RMS deviation per controller, and the sorted PTVC/PVC ratios.
 fn plots(cases: &[Case], out: &Path) -> Result<()> {
+    // Deviations span four decades (a millimetre to metres): the x axis is log10 of mm.
     let cdf = |f: fn(&RunSummary) -> f64, c: Controller| -> Vec<(f64, f64)> {
-        let mut v: Vec<f64> = cases.iter().map(|k| f(k.run(c)) * 1e3).filter(|x| x.is_finite()).collect();
+        let mut v: Vec<f64> =
+            cases.iter().map(|k| (f(k.run(c)) * 1e3).max(1e-2).log10()).filter(|x| x.is_finite()).collect();
         v.sort_by(f64::total_cmp);
         let n = v.len().max(1) as f64;
         v.iter().enumerate().map(|(i, x)| (*x, (i + 1) as f64 / n)).collect()
     };
     let panel = |title: &str, f: fn(&RunSummary) -> f64| Panel {
         title: title.into(),
-        x_label: "deviation (mm)".into(),
+        x_label: "log10 of the deviation in mm (1 = 10 mm, 2 = 100 mm)".into(),
         y_label: "share of scenarios".into(),
         series: Controller::ALL
             .iter()
@@ -324,7 +345,11 @@ fn plots(cases: &[Case], out: &Path) -> Result<()> {
                 color: COLORS[1],
                 points: sorted(|r| r.rms_path_error_m),
             },
-            Series { label: "1".into(), color: RGBColor(0, 0, 0), points: vec![(0.0, 1.0), (1.0, 1.0)] },
+            Series {
+                label: "ratio 1".into(),
+                color: RGBColor(0, 0, 0),
+                points: vec![(0.0, 1.0), (1.0, 1.0)],
+            },
         ],
         equal_axes: false,
     };

@@ -218,6 +218,13 @@ enum Command {
         /// default), or always.
         #[arg(long, value_enum, default_value = "end")]
         observer: crate::batch::Observer,
+        /// Turn the forward-only rule off in every scenario (`controller.forward_only = false`).
+        #[arg(long)]
+        no_forward_only: bool,
+        /// PTVC on joint-space paths through (41)/(42) on the FK curve
+        /// (`controller.joint_space_transversal = false`).
+        #[arg(long)]
+        no_joint_space_transversal: bool,
         /// Print the figures as JSON.
         #[arg(long)]
         json: bool,
@@ -379,8 +386,22 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::Demo { out, json } => crate::comparison::demo(&out, json),
-        Command::Bench { what: BenchKind::Tracking, seed, count, out, observer, json } => {
-            let (_, figures) = crate::batch::tracking(seed, count, observer, &out, !json)?;
+        Command::Bench {
+            what: BenchKind::Tracking,
+            seed,
+            count,
+            out,
+            observer,
+            no_forward_only,
+            no_joint_space_transversal,
+            json,
+        } => {
+            let settings = crate::batch::Settings {
+                observer,
+                forward_only: !no_forward_only,
+                joint_space_transversal: !no_joint_space_transversal,
+            };
+            let (_, figures) = crate::batch::tracking(seed, count, settings, &out, !json)?;
             if json {
                 outln!("{}", serde_json::to_string_pretty(&figures).map_err(|e| Error::Io(e.to_string()))?);
             } else {

@@ -244,6 +244,7 @@ pub fn tracker_config<T: Real, const N: usize>(
     let off_if_zero = |x: f64| (x > 0.0).then(|| T::of(x));
     cfg.extensions.disturbance_observer = off_if_zero(c.disturbance_observer);
     cfg.extensions.observer_in_tracking = c.observer_in_tracking;
+    cfg.extensions.joint_space_transversal = c.joint_space_transversal;
     cfg.supervision = SupervisionConfig {
         max_joint_speed: T::of(sup.max_joint_speed),
         consistency_tolerance: off_if_zero(sup.consistency_tolerance),

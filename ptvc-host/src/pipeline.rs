@@ -7,7 +7,7 @@ use crate::scenario::{LimitLaw, Scenario, Solver};
 use crate::{Error, Result};
 use nalgebra::{SVector, Vector3};
 use ptvc_core::frame::NaturalFrame;
-use ptvc_core::table::{table_bytes, write_table, Row};
+use ptvc_core::table::{table_bytes, write_table_with_flags, Row};
 use ptvc_core::Real;
 
 /// Points per interval of the dense check (plus one).
@@ -373,7 +373,12 @@ impl<A: Arm<N>, const N: usize> Planned<A, N> {
     pub fn table<T: Real>(&self, fingerprint: u32) -> Result<Vec<u8>> {
         let rows = self.rows::<T>();
         let mut out = vec![0u8; table_bytes(rows.len(), N, T::BYTES)];
-        write_table(&mut out, fingerprint, &rows).map_err(|e| Error::Table(e.to_string()))?;
+        let flags = match self.path.source {
+            crate::joint_path::PathSource::Joint(_) => ptvc_core::table::JOINT_SPACE_PATH,
+            crate::joint_path::PathSource::Cartesian { .. } => 0,
+        };
+        write_table_with_flags(&mut out, fingerprint, flags, &rows)
+            .map_err(|e| Error::Table(e.to_string()))?;
         Ok(out)
     }
 }

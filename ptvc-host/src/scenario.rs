@@ -323,6 +323,9 @@ pub struct ControllerSpec {
     /// end point, as the integral action the paper's law lacks there).
     #[serde(default)]
     pub observer_in_tracking: bool,
+    /// On a joint-space path, PTVC steers back in joint space (not through the FK curve).
+    #[serde(default = "d_true")]
+    pub joint_space_transversal: bool,
 }
 
 /// Sensor supervision of the core (see `ptvc_core::supervision`); a bound of 0 turns its
@@ -429,6 +432,7 @@ impl Default for ControllerSpec {
             forward_only: true,
             disturbance_observer: d_observer(),
             observer_in_tracking: false,
+            joint_space_transversal: true,
         }
     }
 }
