@@ -174,7 +174,15 @@ pub fn plan_with_law<A: Arm<N>, const N: usize>(
     let mut previous_time = f64::INFINITY;
     loop {
         scp_rounds += 1;
-        let (plan, check, rounds) = solve_checked(&mut points, &limits, scenario.planner.solver, &terms)?;
+        let unit = match path.source {
+            crate::joint_path::PathSource::Joint(_) => " rad",
+            crate::joint_path::PathSource::Cartesian { .. } => " m",
+        };
+        let (plan, check, rounds) = solve_checked(&mut points, &limits, scenario.planner.solver, &terms)
+            .map_err(|e| match e {
+                Error::Planner(p) => Error::Planner(p.in_unit(unit)),
+                other => other,
+            })?;
         tightenings += rounds;
         let converged = limits.torque_slope.is_none()
             || (previous_time - plan.time).abs() <= SCP_TOLERANCE * plan.time
@@ -264,9 +272,14 @@ pub fn retime<const N: usize>(
     let check = if duration.is_some() { plan.check(DENSE_POINTS, &limits, terms) } else { check };
     if !check.passes(DENSE_TOLERANCE) {
         let w = check.worst();
-        return Err(
-            PlanError::Check { what: "a joint limit", ratio: w.ratio, joint: w.joint + 1, s: w.s }.into()
-        );
+        return Err(PlanError::Check {
+            unit: "",
+            what: "a joint limit",
+            ratio: w.ratio,
+            joint: w.joint + 1,
+            s: w.s,
+        }
+        .into());
     }
     Ok(Retimed { plan, check, optimal_time, tightenings })
 }
@@ -321,9 +334,14 @@ pub fn solve_checked<const N: usize>(
             } else {
                 "joint acceleration"
             };
-            return Err(
-                PlanError::Check { what, ratio: worst.ratio, joint: worst.joint + 1, s: worst.s }.into()
-            );
+            return Err(PlanError::Check {
+                unit: "",
+                what,
+                ratio: worst.ratio,
+                joint: worst.joint + 1,
+                s: worst.s,
+            }
+            .into());
         }
         // Every interval over the tolerance: scale its end points' limits down by its excess.
         let per_interval = plan.interval_ratios(DENSE_POINTS, limits, terms);

@@ -145,8 +145,10 @@ pub struct Plan {
 #[derive(Debug, thiserror::Error)]
 pub enum PlanError {
     /// The path cannot be held even at rest somewhere.
-    #[error("path not executable within the torque limits: needs {torque:.1} N m on joint {joint} at s = {s:.3} m to hold the path at rest (limit {limit:.1} N m)")]
+    #[error("path not executable within the torque limits: needs {torque:.1} N m on joint {joint} at s = {s:.6}{unit} to hold the path at rest (limit {limit:.1} N m)")]
     GravityExceedsLimits {
+        /// The unit of s, with a leading space (" m", " rad"), or "".
+        unit: &'static str,
         /// Joint (1-based).
         joint: usize,
         /// s (m).
@@ -157,8 +159,10 @@ pub enum PlanError {
         limit: f64,
     },
     /// The solver proved the program infeasible.
-    #[error("path not executable within the torque limits (solver: {status}); tightest point: joint {joint} at s = {s:.3} m needs {torque:.1} N m at rest")]
+    #[error("path not executable within its limits (solver: {status}); tightest static point: joint {joint} at s = {s:.6e}{unit} needs {torque:.1} N m at rest")]
     Infeasible {
+        /// The unit of s, with a leading space, or "".
+        unit: &'static str,
         /// Solver status.
         status: String,
         /// Joint (1-based) of the tightest static point.
@@ -173,9 +177,11 @@ pub enum PlanError {
     Solver(String),
     /// The plan failed its independent check and could not be brought within the limits.
     #[error(
-        "the plan fails its check: {what} reaches {ratio:.6} of its limit on joint {joint} at s = {s:.6e} between grid points, and tightening the limits there did not help: the grid is too coarse for the path there (use more points)"
+        "the plan fails its check: {what} reaches {ratio:.6} of its limit on joint {joint} at s = {s:.6e}{unit} between grid points, and tightening the limits there did not help: the grid is too coarse for the path there (use more points)"
     )]
     Check {
+        /// The unit of s, with a leading space, or "".
+        unit: &'static str,
         /// Which limit: torque, joint velocity, joint acceleration, or the speed profile.
         what: &'static str,
         /// Worst ratio.
@@ -229,7 +235,7 @@ pub fn solve<const N: usize>(points: &[GridPoint<N>], limits: &PlanLimits<N>) ->
         }
         SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
             let (joint, s, torque) = tightest_static_point(points, limits);
-            return Err(PlanError::Infeasible { status: status_text, joint, s, torque });
+            return Err(PlanError::Infeasible { unit: "", status: status_text, joint, s, torque });
         }
         _ => return Err(PlanError::Solver(status_text)),
     }
@@ -393,7 +399,13 @@ pub fn check_ends<const N: usize>(points: &[GridPoint<N>], limits: &PlanLimits<N
         for i in 0..N {
             if p.g[i] > limits.upper[i] || p.g[i] < limits.lower[i] {
                 let limit = if p.g[i] > 0.0 { limits.upper[i] } else { limits.lower[i] };
-                return Err(PlanError::GravityExceedsLimits { joint: i + 1, s: p.s, torque: p.g[i], limit });
+                return Err(PlanError::GravityExceedsLimits {
+                    unit: "",
+                    joint: i + 1,
+                    s: p.s,
+                    torque: p.g[i],
+                    limit,
+                });
             }
         }
     }
@@ -491,6 +503,20 @@ pub(crate) fn tightest_static_point<const N: usize>(
         }
     }
     (best.0, best.1, best.2)
+}
+
+impl PlanError {
+    /// The error with s in `unit` (" m" for Cartesian paths, " rad" for joint paths whose s is
+    /// the joint-space chord length).
+    pub fn in_unit(mut self, new: &'static str) -> Self {
+        if let PlanError::GravityExceedsLimits { unit, .. }
+        | PlanError::Infeasible { unit, .. }
+        | PlanError::Check { unit, .. } = &mut self
+        {
+            *unit = new;
+        }
+        self
+    }
 }
 
 impl Plan {

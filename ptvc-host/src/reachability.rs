@@ -68,6 +68,7 @@ pub fn solve<const N: usize>(
             if gamma < -1e-12 * gamma.abs().max(1.0) {
                 let (joint, s, torque) = tightest(points, limits);
                 return Err(PlanError::Infeasible {
+                    unit: "",
                     status: "a constraint independent of the speed is violated".into(),
                     joint,
                     s,
@@ -95,6 +96,7 @@ pub fn solve<const N: usize>(
             _ => {
                 let (joint, s, torque) = tightest(points, limits);
                 return Err(PlanError::Infeasible {
+                    unit: "",
                     status: format!("no speed at s = {} can be brought to rest at the end", points[k].s),
                     joint,
                     s,
@@ -106,6 +108,7 @@ pub fn solve<const N: usize>(
     if lo[0] > 1e-9 {
         let (joint, s, torque) = tightest(points, limits);
         return Err(PlanError::Infeasible {
+            unit: "",
             status: "the path cannot start from rest".into(),
             joint,
             s,

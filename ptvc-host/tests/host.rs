@@ -163,7 +163,7 @@ fn infeasible_and_unreachable_paths_say_where() {
     let weak = Scenario::parse(&text.replace("plan = [40.0, 40.0]", "plan = [10.0, 10.0]"), "weak").unwrap();
     let e = pipeline::plan(&weak, planar2(&weak.robot).unwrap(), Some(100)).unwrap_err().to_string();
     assert!(
-        e.contains("needs") && e.contains("N m on joint 1 at s = 0.000 m to hold the path at rest"),
+        e.contains("needs") && e.contains("N m on joint 1 at s = 0.000000 m to hold the path at rest"),
         "{e}"
     );
     let far = Scenario::parse(
