@@ -42,3 +42,37 @@ fn tracking_benchmark_small() {
     assert!(batch::run_scenario(&sc).is_ok());
     std::fs::remove_dir_all(&out).ok();
 }
+
+/// The worst cases of the full run (seed 1), kept as files: PVC finishes them and PTVC does
+/// not, or PTVC's maximum deviation is 3–4× PVC's. Three are joint-space paths whose robot is
+/// far heavier than its model. They run without a torque outside the true limits; that PTVC
+/// finishes them is the open part of the robustness issue (`--ignored` runs it).
+fn hard_cases() -> Vec<ptvc_host::scenario::Scenario> {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("cases");
+    let mut files: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().path()).collect();
+    files.sort();
+    files.iter().map(|f| ptvc_host::scenario::Scenario::load(f).unwrap()).collect()
+}
+
+#[test]
+fn the_hard_cases_run_within_the_limits() {
+    for sc in hard_cases() {
+        for r in batch::run_scenario(&sc).unwrap() {
+            assert_eq!(r.torque_violations, 0, "{} {}", sc.name, r.controller.label());
+        }
+    }
+}
+
+#[test]
+#[ignore = "open (robustness issue): PTVC does not finish these generated cases that PVC finishes or does better on"]
+fn ptvc_finishes_the_hard_cases_no_worse_than_pvc() {
+    for sc in hard_cases() {
+        let runs = batch::run_scenario(&sc).unwrap();
+        assert!(batch::finished(&runs[0]), "{}: PTVC did not finish", sc.name);
+        assert!(
+            runs[0].max_path_error_m <= 1.25 * runs[1].max_path_error_m,
+            "{}: PTVC max above 1.25 × PVC's",
+            sc.name
+        );
+    }
+}
