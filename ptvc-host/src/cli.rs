@@ -18,27 +18,7 @@ use ptvc_sim_target::faults::Fault;
 use serde_json::json;
 use std::path::{Path, PathBuf};
 
-/// Writes to standard output; a closed pipe (`ptvc … | head`) ends the command quietly
-/// instead of panicking, as [`Error::BrokenPipe`].
-pub(crate) fn emit(text: &str) -> Result<()> {
-    use std::io::Write;
-    let mut out = std::io::stdout().lock();
-    out.write_all(text.as_bytes()).and_then(|()| out.flush()).map_err(|e| match e.kind() {
-        std::io::ErrorKind::BrokenPipe => Error::BrokenPipe,
-        _ => Error::Io(format!("standard output: {e}")),
-    })
-}
-
-/// `print!` through [`emit`], returning its error with `?`.
-macro_rules! out {
-    ($($arg:tt)*) => { $crate::cli::emit(&format!($($arg)*))? };
-}
-/// `println!` through [`emit`], returning its error with `?`.
-macro_rules! outln {
-    () => { $crate::cli::emit("\n")? };
-    ($($arg:tt)*) => { $crate::cli::emit(&(format!($($arg)*) + "\n"))? };
-}
-pub(crate) use {out, outln};
+use crate::output::{emit, out, outln};
 
 /// Path-tracking velocity control: plan time-optimal tables, inspect them, and simulate PTVC
 /// against PVC and trajectory tracking on the paper's robots.

@@ -1,8 +1,8 @@
 //! The experiments: PTVC, PVC and trajectory tracking compared on a scenario (with the plots
 //! and the summary table), the fault table, and the demo over the paper's scenarios.
 
-use crate::cli::{out, outln};
 use crate::experiment::{self, Controller, RunOptions, RunSummary};
+use crate::output::{out, outln};
 use crate::scenario::Scenario;
 use crate::{with_arm, Error, Result};
 use ptvc_sim_target::faults::Fault;

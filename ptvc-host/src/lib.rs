@@ -30,6 +30,7 @@ pub mod experiment;
 pub mod generate;
 pub mod geometry;
 pub mod joint_path;
+mod output;
 pub mod pipeline;
 pub mod planner;
 pub mod plots;

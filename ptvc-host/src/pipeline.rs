@@ -306,8 +306,11 @@ pub fn solve_checked<const N: usize>(
                 // same constraints, which is feasible: a solve that stopped short of the
                 // optimum (AlmostSolved, an iteration cap) shows as a longer T, and the shorter
                 // of the two is kept.
-                let socp = planner::solve(points, limits)?;
-                match crate::reachability::solve(points, limits) {
+                // In the unit of the reachability profile's largest b (the optimum's scale).
+                let reach = crate::reachability::solve(points, limits);
+                let unit = reach.as_ref().ok().map(|r| r.plan.b.iter().copied().fold(0.0, f64::max));
+                let socp = planner::solve_in_unit(points, limits, unit)?;
+                match reach {
                     Ok(r) if r.plan.time < socp.time * (1.0 - 1e-6) => Plan {
                         status: format!(
                             "{} (the SOCP's {} gave T = {} s)",

@@ -13,7 +13,7 @@
 //! at the midpoint, so that the torque between grid points — which varies smoothly with s —
 //! overshoots its limit only by O(Δs²); [`Plan::check`] measures it, and
 //! [`crate::pipeline`] tightens the limits where it exceeds them. The constraints come from
-//! [`constraints`], which [`crate::reachability`] solves too; b is scaled to [`b_unit`] so
+//! [`constraints`], which `reachability` solves too; b is scaled to a unit (`solve_in_unit`) so
 //! that the program is conditioned alike whatever the units of s.
 
 // `!(a <= b)` is used on purpose in the check: it is true for NaN, which must count as a
@@ -195,6 +195,18 @@ pub enum PlanError {
 
 /// Solves (32)–(34) on the grid of `points`.
 pub fn solve<const N: usize>(points: &[GridPoint<N>], limits: &PlanLimits<N>) -> Result<Plan, PlanError> {
+    solve_in_unit(points, limits, None)
+}
+
+/// [`solve`] with b in units of `unit` (m²/s², or whatever the units of s make it): the scale
+/// of the optimum, e.g. the largest b of the reachability profile, which conditions the
+/// program alike for a 1e-4 rad move and a 4 m circle; `None` takes [`b_unit`]'s static
+/// estimate.
+pub fn solve_in_unit<const N: usize>(
+    points: &[GridPoint<N>],
+    limits: &PlanLimits<N>,
+    unit: Option<f64>,
+) -> Result<Plan, PlanError> {
     let started = Instant::now();
     let k_int = points.len() - 1;
     check_ends(points, limits)?;
@@ -206,7 +218,7 @@ pub fn solve<const N: usize>(points: &[GridPoint<N>], limits: &PlanLimits<N>) ->
     let n_var = 2 * nb + k_int;
 
     let (rows, caps) = constraints(points, limits);
-    let unit = program_unit(points, limits, &rows, &caps);
+    let unit = unit.filter(|u| u.is_finite() && *u > 0.0).unwrap_or_else(|| b_unit(points, &rows, &caps));
     let mut t = Triplets::default();
     // Linear inequalities (nonnegative cone: rhs − A x ≥ 0), b in units of `unit`.
     linear_rows(&rows, &caps, unit, bi, &mut t);
@@ -223,7 +235,7 @@ pub fn solve<const N: usize>(points: &[GridPoint<N>], limits: &PlanLimits<N>) ->
         SolverStatus::AlmostSolved | SolverStatus::MaxIterations => {
             // The reduced program can be ill-conditioned on fine grids (s3 at N = 2000 stalls,
             // 0.13% above the optimum after 200 iterations); the plain form is not.
-            if let Ok(mut plan) = solve_unreduced(points, limits) {
+            if let Ok(mut plan) = solve_unreduced_in_unit(points, limits, unit) {
                 if plan.status.starts_with("Solved") || status == SolverStatus::MaxIterations {
                     plan.solve_seconds = started.elapsed().as_secs_f64();
                     return Ok(plan);
@@ -351,22 +363,6 @@ fn linear_rows(
             t.row += 1;
         }
     }
-}
-
-/// The unit of b for the SOCP: the largest b of the reachability profile, which is the
-/// optimum's scale up to the program's precision (a cheap O(N) pass); the static estimate of
-/// [`b_unit`] when that pass finds no profile.
-fn program_unit<const N: usize>(
-    points: &[GridPoint<N>],
-    limits: &PlanLimits<N>,
-    rows: &[Row],
-    caps: &[f64],
-) -> f64 {
-    crate::reachability::solve(points, limits)
-        .ok()
-        .map(|r| r.plan.b.iter().copied().fold(0.0, f64::max))
-        .filter(|b| b.is_finite() && *b > 0.0)
-        .unwrap_or_else(|| b_unit(points, rows, caps))
 }
 
 /// A unit for b in which the program is well scaled whatever the units of s: the median over
@@ -714,10 +710,18 @@ pub fn solve_unreduced<const N: usize>(
     points: &[GridPoint<N>],
     limits: &PlanLimits<N>,
 ) -> Result<Plan, PlanError> {
+    let (rows, caps) = constraints(points, limits);
+    solve_unreduced_in_unit(points, limits, b_unit(points, &rows, &caps))
+}
+
+fn solve_unreduced_in_unit<const N: usize>(
+    points: &[GridPoint<N>],
+    limits: &PlanLimits<N>,
+    unit: f64,
+) -> Result<Plan, PlanError> {
     let started = Instant::now();
     let k_int = points.len() - 1;
     let (rows, caps) = constraints(points, limits);
-    let unit = program_unit(points, limits, &rows, &caps);
     // Layout: b_0..b_K, a_0..a_{K−1}, τ_start (K·N), τ_end (K·N), c_0..c_K, d_0..d_{K−1}.
     let b = |k: usize| k;
     let a = |k: usize| k_int + 1 + k;
