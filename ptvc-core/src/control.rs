@@ -477,9 +477,14 @@ pub fn transversal_velocity<T: Real, const N: usize>(
     let v = target.direction(x);
     let qd =
         gains.k_perp.component_mul(&damped_inverse_apply(jac, &v, gains.dls_threshold, gains.dls_damping));
+    bounded_rate(qd, gains.max_correction_rate)
+}
+
+/// q̇ scaled down as a whole, keeping its direction, so that max_i |q̇_i| ≤ `max_rate`.
+fn bounded_rate<T: Real, const N: usize>(qd: JointVector<T, N>, max_rate: T) -> JointVector<T, N> {
     let peak = qd.amax();
-    if peak > gains.max_correction_rate && peak > T::zero() {
-        qd * (gains.max_correction_rate / peak)
+    if peak > max_rate && peak > T::zero() {
+        qd * (max_rate / peak)
     } else {
         qd
     }
@@ -503,13 +508,7 @@ pub fn joint_transversal_velocity<T: Real, const N: usize>(
     } else {
         e
     };
-    let qd = -gains.k_perp.component_mul(&across);
-    let peak = qd.amax();
-    if peak > gains.max_correction_rate && peak > T::zero() {
-        qd * (gains.max_correction_rate / peak)
-    } else {
-        qd
-    }
+    bounded_rate(-gains.k_perp.component_mul(&across), gains.max_correction_rate)
 }
 
 /// Rules beyond the paper for where (47)–(50) break down under model errors (see

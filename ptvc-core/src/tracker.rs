@@ -531,25 +531,14 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         }
         // References (43)–(45), with the transversal term (41)/(42) in PTVC.
         let point = PathPoint { f: path.f, df: path.df, ddf: path.ddf };
-        let joint_path = self.joint_space_law();
-        let (model, transversal) = match cfg.mode {
-            Mode::Ptvc if joint_path => {
-                (self.robot.dynamics(&m.q, &m.qd), joint_transversal_velocity(&m.q, &point, &cfg.transversal))
-            }
-            Mode::Ptvc => {
-                let (model, x, jac) = self.robot.dynamics_and_kinematics(&m.q, &m.qd);
-                let target = self.transversal_target(&path);
-                (model, transversal_velocity(&x, &jac, &target, &cfg.transversal))
-            }
-            _ => (self.robot.dynamics(&m.q, &m.qd), JointVector::zeros()),
-        };
+        let (model, transversal) = self.model_and_transversal(m, Some(&path));
         let mut law = parametrise(&model, m, &point, self.sigma_dot, &transversal, &cfg.gains);
         // τ = (36) − r̂: the torque the model misses enters the law and (47) alike.
         law.beta2 -= self.model_error(m, &model.mass, dt);
 
         // σ̈ from (47)–(50).
         let bounds = acceleration_bounds(&law, &lower, &upper);
-        let choice = match cfg.mode {
+        let mut choice = match cfg.mode {
             Mode::TrajectoryTracking => PathAcceleration {
                 sigma_ddot: path.s_ddot,
                 saturated: false,
@@ -570,7 +559,6 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         if choice.feedback_rule {
             self.feedback_scaled_ticks = self.feedback_scaled_ticks.saturating_add(1);
         }
-        let mut choice = choice;
         if cfg.extensions.sigma.forward_only {
             choice.sigma_ddot = choice.sigma_ddot.max(-self.sigma_dot / dt);
         }
@@ -596,6 +584,28 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         };
         let status = self.advance(choice.sigma_ddot, dt);
         Ok(Command { torque, status, diagnostics })
+    }
+
+    /// The model's dynamics at the measurement and, in PTVC with a path sample, the transversal
+    /// reference q̇_r,⊥: (41)/(42) through the Jacobian, or the joint-space law on a joint path
+    /// (which needs no kinematics); zero otherwise.
+    fn model_and_transversal(
+        &self,
+        m: &Measurement<T, N>,
+        path: Option<&PathSample<T, N>>,
+    ) -> (crate::robot::Dynamics<T, N>, JointVector<T, N>) {
+        let gains = &self.config.transversal;
+        match path {
+            Some(p) if self.config.mode == Mode::Ptvc && self.joint_space_law() => {
+                let point = PathPoint { f: p.f, df: p.df, ddf: p.ddf };
+                (self.robot.dynamics(&m.q, &m.qd), joint_transversal_velocity(&m.q, &point, gains))
+            }
+            Some(p) if self.config.mode == Mode::Ptvc => {
+                let (model, x, jac) = self.robot.dynamics_and_kinematics(&m.q, &m.qd);
+                (model, transversal_velocity(&x, &jac, &self.transversal_target(p), gains))
+            }
+            _ => (self.robot.dynamics(&m.q, &m.qd), JointVector::zeros()),
+        }
     }
 
     /// PTVC's transversal law works in joint space (see [`Extensions::joint_space_transversal`]).
@@ -655,22 +665,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         let end = self.cursor.sample(&self.table, s_hold);
         let q_end = end.map_or(m.q, |p| p.f);
         // PTVC keeps steering back across the path while it holds the end point.
-        let joint_path = self.joint_space_law();
-        let (model, qd_r) = match end {
-            Some(p) if self.config.mode == Mode::Ptvc && joint_path => {
-                let point = PathPoint { f: p.f, df: p.df, ddf: p.ddf };
-                (
-                    self.robot.dynamics(&m.q, &m.qd),
-                    joint_transversal_velocity(&m.q, &point, &self.config.transversal),
-                )
-            }
-            Some(p) if self.config.mode == Mode::Ptvc => {
-                let (model, x, jac) = self.robot.dynamics_and_kinematics(&m.q, &m.qd);
-                let target = self.transversal_target(&p);
-                (model, transversal_velocity(&x, &jac, &target, &self.config.transversal))
-            }
-            _ => (self.robot.dynamics(&m.q, &m.qd), JointVector::zeros()),
-        };
+        let (model, qd_r) = self.model_and_transversal(m, end.as_ref());
         let reference = Reference { q: q_end, qd: qd_r, qdd: JointVector::zeros() };
         let tau =
             computed_torque(&model, m, &reference, &self.config.gains) - self.model_error(m, &model.mass, dt);

@@ -166,7 +166,7 @@ pub fn plan_with_law<A: Arm<N>, const N: usize>(
         let p = path
             .sample(s, Some(&samples[k].q))
             .map(|p| grid_point(&arm, &p))
-            .unwrap_or(points_at(&samples, &arm, k));
+            .unwrap_or_else(|_| grid_point(&arm, &samples[k]));
         PathTerms { m: p.m, c: p.c, g: p.g, df: p.df, ddf: p.ddf }
     };
     let mut scp_rounds = 0;
@@ -282,10 +282,6 @@ pub fn retime<const N: usize>(
         .into());
     }
     Ok(Retimed { plan, check, optimal_time, tightenings })
-}
-
-fn points_at<A: Arm<N>, const N: usize>(samples: &[JointSample<N>], arm: &A, k: usize) -> GridPoint<N> {
-    grid_point(arm, &samples[k])
 }
 
 /// Solves on `points`, checks the plan densely, and where it exceeds a limit by more than
