@@ -18,6 +18,7 @@ use crate::scalar::Real;
 use nalgebra::{SMatrix, SVector, Vector3};
 
 /// The gains of the computed-torque law (36): the diagonals of K_p (1/s²) and K_v (1/s).
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Gains<T: Real, const N: usize> {
     /// Diagonal of K_p (1/s²).
@@ -34,6 +35,7 @@ impl<T: Real, const N: usize> Gains<T, N> {
 }
 
 /// The robot's joint state: positions q (rad) and velocities q̇ (rad/s).
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct JointState<T: Real, const N: usize> {
     /// Joint positions q (rad).
@@ -129,6 +131,7 @@ pub fn parametrise<T: Real, const N: usize>(
 }
 
 /// Bounds σ̈_min ≤ σ̈ ≤ σ̈_max of (47), with the joints that set them.
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct AccelerationBounds<T> {
@@ -350,6 +353,7 @@ pub fn scaling_rate<T: Real>(gamma: T, s_dot: T, sigma_dot: T, saturated: bool, 
 }
 
 /// Parameters of the transversal control (41)–(42).
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TransversalGains<T: Real, const N: usize> {
     /// Diagonal of K_⊥ (1/(m² s) in (41), 1/s in (42)).
@@ -374,7 +378,7 @@ fn damped_solve<T: Real, const M: usize>(
     threshold: T,
     damping: T,
 ) -> SVector<T, M> {
-    let w = cholesky(gram).map_or(T::zero(), |(_, det)| det.sqrt());
+    let w = cholesky(gram).map_or(T::zero(), |(_, det)| det.square_root());
     let lambda2 = if w < threshold {
         let ratio = w / threshold;
         damping * damping * (T::one() - ratio * ratio)
@@ -455,7 +459,7 @@ impl<T: Real> TransversalTarget<T> {
                 let off = x - center;
                 let along_b = off.dot(binormal);
                 let n_op = off - binormal * along_b;
-                let r = n_op.norm();
+                let r = n_op.norm_squared().square_root();
                 n_op * ((*radius - r) * (*radius + r)) - binormal * along_b
             }
             Self::Line { point, normal, binormal } => {
@@ -501,7 +505,7 @@ pub fn joint_transversal_velocity<T: Real, const N: usize>(
     gains: &TransversalGains<T, N>,
 ) -> JointVector<T, N> {
     let e = q - path.f;
-    let speed = path.df.norm();
+    let speed = path.df.norm_squared().square_root();
     let across = if speed > T::zero() {
         let tangent = path.df / speed;
         e - tangent * e.dot(&tangent)
@@ -513,6 +517,7 @@ pub fn joint_transversal_velocity<T: Real, const N: usize>(
 
 /// Rules beyond the paper for where (47)–(50) break down under model errors (see
 /// [`path_acceleration`]).
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct SigmaPolicy {
@@ -530,6 +535,7 @@ pub struct SigmaPolicy {
 }
 
 /// The rule for ticks whose σ̈ bounds (47) are empty (σ̈_min > σ̈_max).
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub enum EmptyBoundsRule {

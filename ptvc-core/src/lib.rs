@@ -4,7 +4,7 @@
 //! actuator constraints, after Olofsson & Nielsen, *Path-Tracking Velocity Control for Robot
 //! Manipulators with Actuator Constraints* (equation numbers below are the paper's).
 //!
-//! `#![no_std]`, no allocation, no `unsafe`; generic over the scalar (`f32`, `f64`) and the
+//! `#![no_std]`, no allocation, no `unsafe` but one FPU instruction; generic over the scalar (`f32`, `f64`) and the
 //! joint count `N`.
 //!
 //! ## Map
@@ -18,6 +18,7 @@
 //! | [`control`] | the law, one function per equation: (36), (41)–(50) |
 //! | [`limits`] | torque limits, constant or velocity dependent (Section 7.2) |
 //! | [`linalg`] | fixed-work Cholesky for the small SPD systems |
+//! | [`math`] | single-precision sin, cos and √ that an FPU-only-f32 target computes in hardware |
 //! | [`observer`] | the momentum observer of the torque the model misses |
 //! | [`supervision`] | sensor checks and latched faults |
 //! | [`tracker`] | the tick: measurement in, torque out (Figure 2) |
@@ -73,7 +74,8 @@
 // no_std for firmware; unit tests run on the host with std (the freestanding link check in
 // tests/nostd-check proves that the real build needs neither std nor alloc).
 #![cfg_attr(not(test), no_std)]
-#![forbid(unsafe_code)]
+// One `unsafe` block in the crate: the `vsqrt.f32` instruction in `math::sqrt` on ARM.
+#![deny(unsafe_code)]
 #![warn(missing_docs)]
 // `!(a > b)` is used on purpose: it is true for NaN, which must fail every check.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
@@ -82,6 +84,7 @@ pub mod control;
 pub mod frame;
 pub mod limits;
 pub mod linalg;
+pub mod math;
 pub mod observer;
 pub mod robot;
 pub mod sample;

@@ -4,6 +4,7 @@ use crate::robot::JointVector;
 use crate::scalar::Real;
 
 /// The torque-limit law of the actuators, evaluated afresh every tick for (47).
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum TorqueLimits<T: Real, const N: usize> {
     /// Constant limits per joint: `lower ≤ τ ≤ upper`.

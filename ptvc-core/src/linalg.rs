@@ -19,7 +19,7 @@ pub fn cholesky<T: Real, const N: usize>(a: &SMatrix<T, N, N>) -> Option<(SMatri
             return None;
         }
         det *= d;
-        let ljj = d.sqrt();
+        let ljj = d.square_root();
         *l.get_mut((j, j))? = ljj;
         for i in j + 1..N {
             let mut v = *a.get((i, j))?;

@@ -144,7 +144,7 @@ impl<T: Real, const N: usize> Segment<T, N> {
             f,
             df,
             ddf,
-            s_dot: b.sqrt(),
+            s_dot: b.square_root(),
             s_ddot: self.a0,
             frame: self.frame,
             anchor: self.anchor,

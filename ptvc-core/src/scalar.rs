@@ -25,6 +25,12 @@ pub trait Real: RealField + Copy {
     fn to_f64(self) -> f64;
     /// True when neither NaN nor infinite.
     fn finite(self) -> bool;
+    /// (sin x, cos x): [`crate::math::sin_cos`] for `f32` (single precision throughout, so
+    /// the FPU of a Cortex-M4F computes it), libm for `f64`. The tick calls only this.
+    fn sincos(self) -> (Self, Self);
+    /// √x, correctly rounded: [`crate::math::sqrt`] for `f32` (`vsqrt.f32` on hard-float
+    /// ARM), libm for `f64`. The tick calls only this.
+    fn square_root(self) -> Self;
 }
 
 impl Real for f32 {
@@ -48,6 +54,12 @@ impl Real for f32 {
     fn finite(self) -> bool {
         self.is_finite()
     }
+    fn sincos(self) -> (Self, Self) {
+        crate::math::sin_cos(self)
+    }
+    fn square_root(self) -> Self {
+        crate::math::sqrt(self)
+    }
 }
 
 impl Real for f64 {
@@ -70,5 +82,11 @@ impl Real for f64 {
     }
     fn finite(self) -> bool {
         self.is_finite()
+    }
+    fn sincos(self) -> (Self, Self) {
+        nalgebra::ComplexField::sin_cos(self)
+    }
+    fn square_root(self) -> Self {
+        nalgebra::ComplexField::sqrt(self)
     }
 }

@@ -7,6 +7,7 @@ use crate::scalar::Real;
 use core::fmt;
 
 /// Thresholds of the sensor supervision. Every one is settable from a scenario file.
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct SupervisionConfig<T> {
@@ -25,16 +26,25 @@ pub struct SupervisionConfig<T> {
     /// the path and the tracker latches [`TickFault::FollowingError`], then holds where it
     /// is. `None` turns it off.
     pub max_following_error: Option<T>,
+    /// Consecutive missing samples (lost or corrupt sensor frames) bridged by dead reckoning
+    /// from the last good one — q + q̇ dt with q̇ held, through the normal law — before the
+    /// tracker falls back to the safe command. Over k periods the prediction is off by
+    /// ≈ ½ q̈ (k dt)², a few µrad for k = 5 at 1 kHz; a drive that stopped on every lost
+    /// frame would throw the arm off the path at speed. 0: every missing sample gets the
+    /// safe command.
+    pub max_missing_samples: u32,
 }
 
 impl<T: Real> SupervisionConfig<T> {
-    /// The defaults: 20 rad/s, a residual of 2 mrad for 3 ticks, 0.25 rad following error.
+    /// The defaults: 20 rad/s, a residual of 2 mrad for 3 ticks, 0.25 rad following error, 5
+    /// missing samples bridged.
     pub fn standard() -> Self {
         SupervisionConfig {
             max_joint_speed: T::of(20.0),
             consistency_tolerance: Some(T::of(2e-3)),
             consistency_ticks: 3,
             max_following_error: Some(T::of(0.25)),
+            max_missing_samples: 5,
         }
     }
 
@@ -48,6 +58,7 @@ impl<T: Real> SupervisionConfig<T> {
 }
 
 /// What was wrong with a tick's input.
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 #[non_exhaustive]
@@ -69,6 +80,9 @@ pub enum TickFault {
     /// has lost the path (a torque deficit, a collision). Latched like
     /// [`TickFault::InconsistentSensors`]; the tracker holds the position where it was caught.
     FollowingError,
+    /// The sample did not arrive, or arrived and failed its integrity check (a lost or
+    /// corrupt sensor frame; see [`crate::Tracker::sample_missing`]).
+    MissingSample,
 }
 
 impl TickFault {
@@ -89,6 +103,7 @@ impl fmt::Display for TickFault {
                 "joint positions and velocities disagree (stuck or slipping encoder); latched"
             }
             TickFault::FollowingError => "the robot is further from the path than allowed; latched",
+            TickFault::MissingSample => "the sensor sample was lost or corrupt",
         })
     }
 }
@@ -117,6 +132,8 @@ pub struct Supervisor<T: Real, const N: usize> {
     estimate: JointState<T, N>,
     /// The position held while latched.
     hold_q: JointVector<T, N>,
+    /// Consecutive missing samples.
+    missing: u32,
 }
 
 impl<T: Real, const N: usize> Supervisor<T, N> {
@@ -131,6 +148,7 @@ impl<T: Real, const N: usize> Supervisor<T, N> {
             residual: JointVector::zeros(),
             inconsistent_ticks: 0,
             latched: None,
+            missing: 0,
             estimate: rest,
             hold_q: start,
         }
@@ -171,7 +189,30 @@ impl<T: Real, const N: usize> Supervisor<T, N> {
         }
         self.previous_accepted = true;
         self.last_good = *m;
+        self.missing = 0;
         Ok(())
+    }
+
+    /// Counts a missing sample; the state to tick with in its place, dead-reckoned from the
+    /// last good sample over `dt`, while no more than
+    /// [`SupervisionConfig::max_missing_samples`] are missing in a row and nothing is
+    /// latched.
+    pub fn missing_sample(&mut self, dt: T) -> Option<JointState<T, N>> {
+        self.missing = self.missing.saturating_add(1);
+        let bridged = self.latched.is_none() && self.missing <= self.config.max_missing_samples;
+        let last = self.last_good;
+        bridged.then(|| JointState { q: last.q + last.qd * dt, qd: last.qd })
+    }
+
+    /// Consecutive missing samples so far.
+    pub fn missing_samples(&self) -> u32 {
+        self.missing
+    }
+
+    /// Restores the count of consecutive missing samples (after a predicted sample went
+    /// through [`Supervisor::admit`], which resets it).
+    pub(crate) fn set_missing_samples(&mut self, missing: u32) {
+        self.missing = missing;
     }
 
     /// Checks the following error against the path point `f`; latches

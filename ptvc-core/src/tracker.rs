@@ -27,6 +27,7 @@ pub use crate::supervision::TickFault;
 pub type Measurement<T, const N: usize> = JointState<T, N>;
 
 /// How σ is driven: the paper's PTVC and its two baselines, on the same machinery.
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub enum Mode {
@@ -40,6 +41,7 @@ pub enum Mode {
 }
 
 /// Where the tracker is along the path.
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 #[non_exhaustive]
@@ -59,6 +61,7 @@ pub enum Status {
 }
 
 /// The path-velocity part of the law: (48) and (49).
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct PathVelocityGains<T> {
@@ -71,6 +74,7 @@ pub struct PathVelocityGains<T> {
 }
 
 /// Rules of this implementation beyond the paper's law (each documented where it acts).
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct Extensions<T> {
@@ -100,6 +104,7 @@ pub struct Extensions<T> {
 
 /// Controller parameters: the paper's gains, this implementation's extensions, and the
 /// sensor supervision.
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TrackerConfig<T: Real, const N: usize> {
     /// Which controller.
@@ -187,6 +192,7 @@ impl<T: Real, const N: usize> TrackerConfig<T, N> {
 }
 
 /// What the tick computed, for logs and plots.
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Diagnostics<T: Real, const N: usize> {
     /// σ used in this tick (m).
@@ -218,6 +224,7 @@ pub struct Diagnostics<T: Real, const N: usize> {
 }
 
 /// The torque to apply this tick.
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Command<T: Real, const N: usize> {
     /// Joint torques, finite and inside this tick's limits (N m).
@@ -231,6 +238,7 @@ pub struct Command<T: Real, const N: usize> {
 /// A tick that could not run the law, with the safe command to apply instead: σ is held, the
 /// reference stops (σ̇ = 0), and the torque holds the robot (see [`Tracker::tick`]), inside
 /// the limits.
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TickError<T: Real, const N: usize> {
     /// What was wrong.
@@ -248,6 +256,7 @@ impl<T: Real, const N: usize> fmt::Display for TickError<T, N> {
 impl<T: Real, const N: usize> core::error::Error for TickError<T, N> {}
 
 /// Why a tracker could not be built.
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 #[non_exhaustive]
@@ -471,6 +480,44 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         result
     }
 
+    /// The tick of a period whose sample did not arrive, or arrived and failed its integrity
+    /// check (a lost or corrupt frame on a sensor link). Always an error,
+    /// [`TickFault::MissingSample`], counted as a sensor fault; its command is:
+    /// - while no more than [`SupervisionConfig::max_missing_samples`] are missing in a row,
+    ///   the law itself at the state dead-reckoned from the last good sample (q + q̇ dt, q̇
+    ///   held), so a lost frame at speed does not stop the reference;
+    /// - after that, or with a fault latched, the safe command of a refused sample (σ held,
+    ///   gravity compensation at the last good position minus K_v q̇, or the latched hold).
+    ///
+    /// The observer starts afresh either way. The next good sample resumes the law.
+    ///
+    /// [`SupervisionConfig::max_missing_samples`]: crate::supervision::SupervisionConfig::max_missing_samples
+    #[cfg_attr(feature = "no-panic", no_panic::no_panic)]
+    pub fn sample_missing(&mut self, dt: T) -> TickError<T, N> {
+        if let Some(o) = self.observer.as_mut() {
+            o.reset();
+        }
+        let good_dt = dt.finite() && dt > T::zero();
+        let predicted = if good_dt { self.supervisor.missing_sample(dt) } else { None };
+        let missing = self.supervisor.missing_samples();
+        if let Some(state) = predicted {
+            let result = self.run_tick(&state, dt);
+            self.supervisor.set_missing_samples(missing);
+            return match result {
+                Ok(safe) => TickError { fault: TickFault::MissingSample, safe },
+                Err(e) => e,
+            };
+        }
+        if let Some(fault) = self.supervisor.latched() {
+            // Hold as the latched fault demands, at the last good state.
+            let last = *self.supervisor.last_good();
+            let mut e = self.latched_hold(fault, &last, T::zero());
+            e.fault = TickFault::MissingSample;
+            return e;
+        }
+        self.refuse(TickFault::MissingSample)
+    }
+
     /// The estimate of the torque the model misses at this measurement (zero without the
     /// observer); see [`crate::observer`].
     fn model_error(
@@ -523,7 +570,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         if let Some(stop) = self.stop_at {
             // Ending early: the nominal brakes at a_stop to rest at the stop point.
             let a_stop = cfg.extensions.stop_deceleration;
-            let cap = (T::of(2.0) * a_stop * (stop - self.sigma).max(T::zero())).sqrt();
+            let cap = (T::of(2.0) * a_stop * (stop - self.sigma).max(T::zero())).square_root();
             if cap < path.s_dot {
                 path.s_dot = cap;
                 path.s_ddot = -a_stop;
@@ -963,6 +1010,53 @@ mod tests {
         let mut bad = cfg;
         bad.limits = TorqueLimits::Constant { lower: Vector2::repeat(1.0), upper: Vector2::repeat(-1.0) };
         assert!(matches!(Tracker::new(robot, table, bad), Err(ConfigError::InvalidParameter)));
+    }
+
+    #[test]
+    fn missing_samples_are_bridged_then_get_the_safe_command_and_the_next_good_one_resumes() {
+        let robot = Planar2::<f64>::paper();
+        let bytes = table_bytes_in(&robot);
+        let table = Table::<f64, 2>::from_bytes(&bytes).unwrap();
+        let cfg = TrackerConfig::paper(Mode::Ptvc, 10.0, TorqueLimits::symmetric(40.0));
+        let bridged = cfg.supervision.max_missing_samples;
+        assert!(bridged > 0);
+        let mut tracker = Tracker::new(robot, table, cfg).unwrap();
+        let dt = 1e-3;
+        // An ideal plant: the robot on the reference.
+        let mut m = Measurement { q: Vector2::new(0.3, 1.2), qd: Vector2::zeros() };
+        let step = |t: &mut Tracker<'_, f64, Planar2<f64>, 2>, m: &mut Measurement<f64, 2>| {
+            let d = t.tick(m, dt).unwrap().diagnostics;
+            m.q = Vector2::new(0.3 + d.sigma, 1.2);
+            m.qd = Vector2::new(d.sigma_dot, 0.0);
+        };
+        for _ in 0..200 {
+            step(&mut tracker, &mut m);
+        }
+        let speed = tracker.sigma_dot();
+        assert!(speed > 0.05, "moving: σ̇ = {speed}");
+        // Bridged: the law runs on the dead-reckoned state, σ goes on at speed.
+        for k in 0..bridged {
+            let sigma = tracker.sigma();
+            let e = tracker.sample_missing(dt);
+            assert_eq!(e.fault, TickFault::MissingSample);
+            assert!(e.safe.torque.iter().all(|t| t.is_finite() && t.abs() <= 40.0));
+            assert!(
+                tracker.sigma() > sigma && tracker.sigma_dot() > 0.9 * speed,
+                "missing sample {k} bridged"
+            );
+        }
+        // One more: the safe command, σ held.
+        let sigma = tracker.sigma();
+        let e = tracker.sample_missing(dt);
+        assert_eq!(e.fault, TickFault::MissingSample);
+        assert_eq!((tracker.sigma(), tracker.sigma_dot()), (sigma, 0.0), "σ held");
+        assert_eq!(tracker.latched_fault(), None, "lost frames do not latch");
+        // A good sample resumes the law, and the bridge is available again.
+        m.q = Vector2::new(0.3 + sigma, 1.2);
+        assert_eq!(tracker.tick(&m, dt).unwrap().status, Status::Tracking);
+        let before = tracker.sigma();
+        let _ = tracker.sample_missing(dt);
+        assert!(tracker.sigma() > before, "bridged again after a good sample");
     }
 
     #[test]

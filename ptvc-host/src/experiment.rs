@@ -250,6 +250,7 @@ pub fn tracker_config<T: Real, const N: usize>(
         consistency_tolerance: off_if_zero(sup.consistency_tolerance),
         consistency_ticks: sup.consistency_ticks,
         max_following_error: off_if_zero(sup.max_following_error),
+        max_missing_samples: sup.max_missing_samples,
     };
     cfg.transversal = TransversalGains {
         k_perp: SVector::repeat(T::of(c.k_perp)),

@@ -346,6 +346,10 @@ pub struct SupervisionSpec {
     /// Following-error limit max_i |q_i − f_i(σ)| (rad); 0 = off.
     #[serde(default = "d_max_following_error")]
     pub max_following_error: f64,
+    /// Consecutive lost or corrupt sensor samples bridged by dead reckoning before the safe
+    /// command (see `SupervisionConfig::max_missing_samples`).
+    #[serde(default = "d_max_missing_samples")]
+    pub max_missing_samples: u32,
 }
 
 fn d_consistency_tolerance() -> f64 {
@@ -357,6 +361,9 @@ fn d_consistency_ticks() -> u32 {
 fn d_max_following_error() -> f64 {
     0.25
 }
+fn d_max_missing_samples() -> u32 {
+    5
+}
 
 impl Default for SupervisionSpec {
     fn default() -> Self {
@@ -364,6 +371,7 @@ impl Default for SupervisionSpec {
             max_joint_speed: d_max_joint_speed(),
             consistency_tolerance: d_consistency_tolerance(),
             consistency_ticks: d_consistency_ticks(),
+            max_missing_samples: d_max_missing_samples(),
             max_following_error: d_max_following_error(),
         }
     }

@@ -1,10 +1,10 @@
 //! The firmware loop: read sensors, tick, write actuators, wait for the next period — exactly
 //! what a motor-controller main loop does, with the tick's cost measured on the side.
 
+use crate::controller::Controller;
 use crate::io::{JointActuators, JointSensors};
 use embedded_hal::delay::DelayNs;
-use ptvc_core::robot::Robot;
-use ptvc_core::tracker::{Command, Measurement, TickFault, Tracker};
+use ptvc_core::tracker::{Command, Measurement, TickFault};
 use ptvc_core::Real;
 use std::time::Instant;
 
@@ -38,15 +38,15 @@ pub struct Board<S, A, D> {
 impl<S, A, D: DelayNs> Board<S, A, D> {
     /// Runs the loop for at most `max_ticks` periods; `observe` sees every period and returns
     /// `false` to stop.
-    pub fn run<T, R, const N: usize>(
+    pub fn run<T, C, const N: usize>(
         &mut self,
-        tracker: &mut Tracker<'_, T, R, N>,
+        tracker: &mut C,
         max_ticks: u64,
         mut observe: impl FnMut(&TickRecord<T, N>) -> bool,
     ) -> u64
     where
         T: Real,
-        R: Robot<T, N>,
+        C: Controller<T, N>,
         S: JointSensors<T, N>,
         A: JointActuators<T, N>,
     {
@@ -62,14 +62,10 @@ impl<S, A, D: DelayNs> Board<S, A, D> {
     }
 
     /// The first part of one period: read, tick, write. [`Board::wait`] completes it.
-    pub fn step<T, R, const N: usize>(
-        &mut self,
-        tracker: &mut Tracker<'_, T, R, N>,
-        tick: u64,
-    ) -> TickRecord<T, N>
+    pub fn step<T, C, const N: usize>(&mut self, tracker: &mut C, tick: u64) -> TickRecord<T, N>
     where
         T: Real,
-        R: Robot<T, N>,
+        C: Controller<T, N>,
         S: JointSensors<T, N>,
         A: JointActuators<T, N>,
     {

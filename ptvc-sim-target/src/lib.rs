@@ -8,11 +8,14 @@
 //! bytes, as from flash; the core runs in f32 or f64.
 
 pub mod board;
+pub mod controller;
 pub mod faults;
 pub mod io;
 pub mod plant;
+pub mod qemu;
 pub mod runner;
 
 pub use board::{Board, TickRecord};
+pub use controller::Controller;
 pub use plant::Plant;
 pub use runner::{run, Outcome, RunSetup, Stop};

@@ -6,13 +6,14 @@
 //! caller measures against its own desired curve it does in `observe`.
 
 use crate::board::{Board, TickRecord};
+use crate::controller::Controller;
 use crate::faults::{Fault, FaultySensors, IMPULSE_DURATION_S};
 use crate::io::{Encoders, IdealTorque, JointActuators, PwmTorque, SharedPlant, SimDelay, SimPwm};
 use crate::plant::Plant;
 use nalgebra::{SVector, Vector3};
 use ptvc_core::limits::TorqueLimits;
 use ptvc_core::robot::Robot;
-use ptvc_core::tracker::{Status, Tracker};
+use ptvc_core::tracker::Status;
 use ptvc_core::Real;
 use std::cell::RefCell;
 use std::fmt;
@@ -164,14 +165,14 @@ pub fn assemble<T: Real, P: Robot<f64, N> + Clone + 'static, const N: usize>(
 
 /// Runs `tracker` on the board of `setup` until the robot is at rest at the end of the path,
 /// or stopped at rest, or `max_ticks`; `observe` sees every period. Returns the measures.
-pub fn run<T, R, P, const N: usize>(
-    tracker: &mut Tracker<'_, T, R, N>,
+pub fn run<T, C, P, const N: usize>(
+    tracker: &mut C,
     setup: &RunSetup<P, N>,
     mut observe: impl FnMut(&Sample<'_, T, N>),
 ) -> Outcome
 where
     T: Real,
-    R: Robot<T, N>,
+    C: Controller<T, N>,
     P: Robot<f64, N> + Clone + 'static,
 {
     let start = tracker.table().row(0).map_or(SVector::zeros(), |r| r.f.map(|x| x.to_f64()));
@@ -285,9 +286,9 @@ fn s_x<P: Robot<f64, N>, const N: usize>(robot: &P, q: &SVector<f64, N>) -> Vect
 
 /// Joint torque Jᵀ F of a force `force` (N) on the tool along the path normal at the
 /// tracker's σ (the normal of the row at or before σ).
-fn tool_force_torque<T: Real, R: Robot<T, N>, P: Robot<f64, N>, const N: usize>(
+fn tool_force_torque<T: Real, C: Controller<T, N>, P: Robot<f64, N>, const N: usize>(
     plant: &Plant<P, N>,
-    tracker: &Tracker<'_, T, R, N>,
+    tracker: &C,
     force: f64,
 ) -> SVector<f64, N> {
     let table = tracker.table();

@@ -93,8 +93,8 @@ struct Angles<T> {
 
 impl<T: Real> Angles<T> {
     fn of(q: &JointVector<T, 3>) -> Self {
-        let (s2, c2) = q[1].sin_cos();
-        let (s23, c23) = (q[1] + q[2]).sin_cos();
+        let (s2, c2) = q[1].sincos();
+        let (s23, c23) = (q[1] + q[2]).sincos();
         // q3 = (q2 + q3) − q2.
         Angles { s2, c2, s23, c23, s3: s23 * c2 - c23 * s2, c3: c23 * c2 + s23 * s2 }
     }
@@ -201,7 +201,7 @@ impl<T: Real> Robot<T, 3> for Anthropomorphic3<T> {
     }
 
     fn kinematics(&self, q: &JointVector<T, 3>) -> (Vector3<T>, PositionJacobian<T, 3>) {
-        self.kinematics_at(q[0].sin_cos(), &Angles::of(q))
+        self.kinematics_at(q[0].sincos(), &Angles::of(q))
     }
 
     fn dynamics_and_kinematics(
@@ -210,7 +210,7 @@ impl<T: Real> Robot<T, 3> for Anthropomorphic3<T> {
         qd: &JointVector<T, 3>,
     ) -> (Dynamics<T, 3>, Vector3<T>, PositionJacobian<T, 3>) {
         let a = Angles::of(q);
-        let (x, jac) = self.kinematics_at(q[0].sin_cos(), &a);
+        let (x, jac) = self.kinematics_at(q[0].sincos(), &a);
         (self.dynamics_at(&a, qd), x, jac)
     }
 

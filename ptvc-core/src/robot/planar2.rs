@@ -59,14 +59,14 @@ impl<T: Real> Planar2<T> {
     }
 
     fn terms(&self, q: &Vector2<T>) -> (T, T, T, T) {
-        let (s2, c2) = q[1].sin_cos();
-        (c2, s2, q[0].cos(), (q[0] + q[1]).cos())
+        let (s2, c2) = q[1].sincos();
+        (c2, s2, q[0].sincos().1, (q[0] + q[1]).sincos().1)
     }
 }
 
 impl<T: Real> Robot<T, 2> for Planar2<T> {
     fn mass_matrix(&self, q: &JointVector<T, 2>) -> JointMatrix<T, 2> {
-        let cos2 = q[1].cos();
+        let cos2 = q[1].sincos().1;
         let two = T::of(2.0);
         // (59)–(61) in general form.
         let m22 = self.m2 * self.c2 * self.c2 + self.i2;
@@ -80,14 +80,14 @@ impl<T: Real> Robot<T, 2> for Planar2<T> {
 
     fn coriolis_matrix(&self, q: &JointVector<T, 2>, qd: &JointVector<T, 2>) -> JointMatrix<T, 2> {
         // (62)–(64): c = −m2 l1 c2 sin q2.
-        let c = -self.m2 * self.l1 * self.c2 * q[1].sin();
+        let c = -self.m2 * self.l1 * self.c2 * q[1].sincos().0;
         Matrix2::new(c * qd[1], c * (qd[0] + qd[1]), -c * qd[0], T::zero())
     }
 
     fn gravity(&self, q: &JointVector<T, 2>) -> JointVector<T, 2> {
         // (65)–(66).
-        let g12 = self.m2 * self.c2 * self.g * (q[0] + q[1]).cos();
-        Vector2::new((self.m1 * self.c1 + self.m2 * self.l1) * self.g * q[0].cos() + g12, g12)
+        let g12 = self.m2 * self.c2 * self.g * (q[0] + q[1]).sincos().1;
+        Vector2::new((self.m1 * self.c1 + self.m2 * self.l1) * self.g * q[0].sincos().1 + g12, g12)
     }
 
     fn tool_position(&self, q: &JointVector<T, 2>) -> Vector3<T> {
@@ -99,8 +99,8 @@ impl<T: Real> Robot<T, 2> for Planar2<T> {
     }
 
     fn kinematics(&self, q: &JointVector<T, 2>) -> (Vector3<T>, PositionJacobian<T, 2>) {
-        let (s1, c1) = q[0].sin_cos();
-        let (s12, c12) = (q[0] + q[1]).sin_cos();
+        let (s1, c1) = q[0].sincos();
+        let (s12, c12) = (q[0] + q[1]).sincos();
         let (x, y) = (self.l1 * c1 + self.l2 * c12, self.l1 * s1 + self.l2 * s12);
         let z = T::zero();
         (Vector3::new(x, y, z), PositionJacobian::<T, 2>::new(-y, -self.l2 * s12, x, self.l2 * c12, z, z))
