@@ -205,9 +205,13 @@ pub fn acceleration_bounds<T: Real, const N: usize>(
 /// each joint's violation measured as a fraction of its torque range.
 ///
 /// Joint i is violated by w_i · dist(σ̈, [σ̈_min^i, σ̈_max^i]) with w_i = |β1_i| / (τ_max,i −
-/// τ_min,i). The maximum over joints is convex and piecewise linear in σ̈, and its minimum lies
-/// where the steepest "too slow" branch of one joint meets the "too fast" branch of another:
-/// σ̈ = (w_i σ̈_min^i + w_j σ̈_max^j)/(w_i + w_j). All N² candidates are tried: O(N³) work.
+/// τ_min,i). The largest of these is convex in σ̈, and in one dimension (Helly's theorem) the
+/// minimum of the largest of convex functions is the largest of their pairwise minima. For
+/// joint i's "too slow" branch w_i (σ̈_min^i − σ̈) against joint j's "too fast" branch
+/// w_j (σ̈ − σ̈_max^j) that minimum is w_i w_j (σ̈_min^i − σ̈_max^j) / (w_i + w_j), reached at
+/// σ̈ = (w_i σ̈_min^i + w_j σ̈_max^j) / (w_i + w_j); the pair with the largest one gives σ̈.
+/// O(N²) work, one division. Where the intervals do intersect (no violation is needed), the
+/// lowest σ̈ of the intersection: the slowest admissible path acceleration.
 pub fn least_violation<T: Real, const N: usize>(
     p: &Parametrisation<T, N>,
     lower: &JointVector<T, N>,
@@ -215,35 +219,40 @@ pub fn least_violation<T: Real, const N: usize>(
 ) -> T {
     let floor = beta1_floor(&p.beta1);
     let tiny = T::default_epsilon();
-    // Per joint: (weight, lo, hi) of its admissible σ̈ interval, or None if β1_i = 0.
-    let interval = |i: usize| -> Option<(T, T, T)> {
-        let (lo, hi) = joint_interval(p.beta1[i], p.beta2[i], lower[i], upper[i], floor)?;
-        Some((p.beta1[i].abs() / (upper[i] - lower[i]).max(tiny), lo, hi))
-    };
-    let worst = |u: T| {
-        let mut w = T::zero();
-        for i in 0..N {
-            if let Some((wi, lo, hi)) = interval(i) {
-                w = w.max(wi * (lo - u).max(u - hi).max(T::zero()));
-            }
+    // Per joint: weight (0 for a joint that does not bound σ̈), interval.
+    let mut w = [T::zero(); N];
+    let mut lo = [T::zero(); N];
+    let mut hi = [T::zero(); N];
+    let (mut highest_lo, mut lowest_hi) = (-unbounded::<T>(), unbounded::<T>());
+    for i in 0..N {
+        if let Some((l, h)) = joint_interval(p.beta1[i], p.beta2[i], lower[i], upper[i], floor) {
+            w[i] = p.beta1[i].abs() / (upper[i] - lower[i]).larger(tiny);
+            (lo[i], hi[i]) = (l, h);
+            highest_lo = highest_lo.larger(l);
+            lowest_hi = lowest_hi.smaller(h);
         }
-        w
-    };
-    let mut best = T::zero();
-    let mut best_cost = unbounded::<T>();
+    }
+    if highest_lo <= lowest_hi {
+        // Intersecting (or no joint bounds σ̈: then 0).
+        return if highest_lo > -unbounded::<T>() { highest_lo } else { T::zero() };
+    }
+    // The pair with the largest w_i w_j (lo_i − hi_j) / (w_i + w_j), compared as fractions
+    // with positive denominators (a/b > c/d ⟺ a d > c b), so no division inside the loop.
+    let (mut best_num, mut best_den) = (T::zero(), T::one());
+    let (mut best_i, mut best_j) = (0, 0);
     for i in 0..N {
         for j in 0..N {
-            if let (Some((wi, lo, _)), Some((wj, _, hi))) = (interval(i), interval(j)) {
-                let u = (wi * lo + wj * hi) / (wi + wj);
-                let cost = worst(u);
-                if cost < best_cost {
-                    best_cost = cost;
-                    best = u;
+            let gap = lo[i] - hi[j];
+            let den = w[i] + w[j];
+            if w[i] > T::zero() && w[j] > T::zero() && gap > T::zero() {
+                let num = w[i] * w[j] * gap;
+                if num * best_den > best_num * den {
+                    (best_num, best_den, best_i, best_j) = (num, den, i, j);
                 }
             }
         }
     }
-    best
+    (w[best_i] * lo[best_i] + w[best_j] * hi[best_j]) / (w[best_i] + w[best_j])
 }
 
 /// The largest feedback scale λ ∈ [0, 1] for which (47), written for the law with its
@@ -279,9 +288,9 @@ pub fn feasible_feedback_scale<T: Real, const N: usize>(
     let mut restrict = |offset: T, slope: T| -> bool {
         // offset + slope·λ ≤ 0
         if slope > T::zero() {
-            lam_hi = lam_hi.min(-offset / slope);
+            lam_hi = lam_hi.smaller(-offset / slope);
         } else if slope < T::zero() {
-            lam_lo = lam_lo.max(-offset / slope);
+            lam_lo = lam_lo.larger(-offset / slope);
         } else if offset > T::zero() {
             return false;
         }
@@ -315,7 +324,7 @@ pub fn feasible_feedback_scale<T: Real, const N: usize>(
 
 /// Saturation Ξ(u, lo, hi) of (50). Uses `max`/`min`, never panics (a NaN bound is ignored).
 pub fn saturate<T: Real>(u: T, lo: T, hi: T) -> T {
-    u.max(lo).min(hi)
+    u.larger(lo).smaller(hi)
 }
 
 /// Path-velocity feedback ψ (49): ξ_fb/2 (γ² ṡ(σ)² − σ̇²).
@@ -592,7 +601,7 @@ pub fn path_acceleration<T: Real, const N: usize>(
     }
     if empty && policy.empty_bounds == EmptyBoundsRule::LeastViolation {
         // The plain rule: least worst violation, every joint clipped on its own.
-        let s = least_violation(law, lower, upper).min(cap);
+        let s = least_violation(law, lower, upper).smaller(cap);
         return PathAcceleration {
             sigma_ddot: s,
             saturated: true,
@@ -605,9 +614,9 @@ pub fn path_acceleration<T: Real, const N: usize>(
         Some(lambda) => {
             *law = law.with_feedback_scale(lambda);
             let b = acceleration_bounds(law, lower, upper);
-            let hi = b.upper.min(cap).max(b.lower.min(cap));
+            let hi = b.upper.smaller(cap).larger(b.lower.smaller(cap));
             PathAcceleration {
-                sigma_ddot: saturate(u_r, b.lower.min(hi), hi),
+                sigma_ddot: saturate(u_r, b.lower.smaller(hi), hi),
                 saturated: true,
                 feedback_scale: lambda,
                 bounds_empty: empty,
@@ -618,7 +627,7 @@ pub fn path_acceleration<T: Real, const N: usize>(
             // Even the feedforward does not fit: no feedback, the σ̈ of least violation,
             // never faster than the cap; τ is clipped by the caller.
             *law = law.with_feedback_scale(T::zero());
-            let s = least_violation(law, lower, upper).min(cap);
+            let s = least_violation(law, lower, upper).smaller(cap);
             PathAcceleration {
                 sigma_ddot: s,
                 saturated: true,

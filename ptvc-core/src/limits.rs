@@ -35,7 +35,8 @@ impl<T: Real, const N: usize> TorqueLimits<T, N> {
         match self {
             TorqueLimits::Constant { lower, upper } => (*lower, *upper),
             TorqueLimits::BackEmf { stall, slope } => {
-                let upper = JointVector::from_fn(|i, _| (stall[i] - slope[i] * qd[i].abs()).max(T::zero()));
+                let upper =
+                    JointVector::from_fn(|i, _| (stall[i] - slope[i] * qd[i].abs()).larger(T::zero()));
                 (-upper, upper)
             }
         }

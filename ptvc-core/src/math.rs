@@ -43,8 +43,7 @@ const ROUNDING_SHIFT: f32 = 12_582_912.0;
 #[inline]
 pub fn sin_cos(x: f32) -> (f32, f32) {
     if !(x.abs() <= REDUCTION_LIMIT) {
-        // Huge or not finite: libm's full reduction (NaN in, NaN out).
-        return (libm::sinf(x), libm::cosf(x));
+        return sin_cos_far(x);
     }
     // k = x · 2/π rounded to the nearest integer by the 1.5 · 2²³ shift: the sum's last
     // mantissa bits are k (|k| ≤ 5 216 ≪ 2²²), so k mod 4 is read from them.
@@ -62,6 +61,14 @@ pub fn sin_cos(x: f32) -> (f32, f32) {
         2 => (-s, -c),
         _ => (-c, s),
     }
+}
+
+/// Huge or not finite arguments: libm's full reduction (NaN in, NaN out). Out of line, so
+/// that the kernel's callers do not pay its register saves.
+#[cold]
+#[inline(never)]
+fn sin_cos_far(x: f32) -> (f32, f32) {
+    (libm::sinf(x), libm::cosf(x))
 }
 
 /// √x, correctly rounded: the FPU's `vsqrt.f32` on hard-float ARM.

@@ -136,10 +136,10 @@ impl<T: Real, const N: usize> Segment<T, N> {
 
     /// The sample at σ, clamped into the interval. Fixed work.
     pub fn at(&self, sigma: T) -> PathSample<T, N> {
-        let sigma = sigma.max(self.s0).min(self.s1);
+        let sigma = sigma.larger(self.s0).smaller(self.s1);
         let (f, df, ddf) = self.quintic.eval(sigma);
         // b(σ) = b_k + 2 a_k (σ − s_k), linear on the interval (35).
-        let b = (self.b0 + T::of(2.0) * self.a0 * (sigma - self.s0)).max(T::zero());
+        let b = (self.b0 + T::of(2.0) * self.a0 * (sigma - self.s0)).larger(T::zero());
         PathSample {
             f,
             df,

@@ -25,6 +25,28 @@ pub trait Real: RealField + Copy {
     fn to_f64(self) -> f64;
     /// True when neither NaN nor infinite.
     fn finite(self) -> bool;
+    /// max(self, other) with `f32::max`'s rule for NaN (a NaN gives the other), written as a
+    /// comparison so that it inlines: without ARMv8's `vmaxnm`, as on a Cortex-M4F,
+    /// `f32::max` is a call to `fmaxf`. The tick calls only this.
+    #[inline(always)]
+    #[allow(clippy::eq_op)]
+    fn larger(self, other: Self) -> Self {
+        if self >= other || other != other {
+            self
+        } else {
+            other
+        }
+    }
+    /// min(self, other), as [`Real::larger`].
+    #[inline(always)]
+    #[allow(clippy::eq_op)]
+    fn smaller(self, other: Self) -> Self {
+        if self <= other || other != other {
+            self
+        } else {
+            other
+        }
+    }
     /// (sin x, cos x): [`crate::math::sin_cos`] for `f32` (single precision throughout, so
     /// the FPU of a Cortex-M4F computes it), libm for `f64`. The tick calls only this.
     fn sincos(self) -> (Self, Self);

@@ -442,7 +442,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
             let g = self.robot.gravity(&row.f);
             let fits = (0..N).all(|i| g[i] >= lower[i] && g[i] <= upper[i]);
             if !fits {
-                self.stop_at = Some(holdable.max(self.sigma));
+                self.stop_at = Some(holdable.larger(self.sigma));
                 return Ok(Some(row.s));
             }
             holdable = row.s;
@@ -538,6 +538,8 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         }
     }
 
+    // Inlined into `tick`, so that its result is written in place, not copied out.
+    #[inline(always)]
     fn run_tick(&mut self, m: &Measurement<T, N>, dt: T) -> Result<Command<T, N>, TickError<T, N>> {
         let finite = m.q.iter().chain(m.qd.iter()).all(|x| x.finite());
         if !finite {
@@ -570,7 +572,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         if let Some(stop) = self.stop_at {
             // Ending early: the nominal brakes at a_stop to rest at the stop point.
             let a_stop = cfg.extensions.stop_deceleration;
-            let cap = (T::of(2.0) * a_stop * (stop - self.sigma).max(T::zero())).square_root();
+            let cap = (T::of(2.0) * a_stop * (stop - self.sigma).larger(T::zero())).square_root();
             if cap < path.s_dot {
                 path.s_dot = cap;
                 path.s_ddot = -a_stop;
@@ -607,14 +609,14 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
             self.feedback_scaled_ticks = self.feedback_scaled_ticks.saturating_add(1);
         }
         if cfg.extensions.sigma.forward_only {
-            choice.sigma_ddot = choice.sigma_ddot.max(-self.sigma_dot / dt);
+            choice.sigma_ddot = choice.sigma_ddot.larger(-self.sigma_dot / dt);
         }
         let (torque, torque_clipped) = clip(&law.torque(choice.sigma_ddot), &lower, &upper);
 
         // γ (48), then σ̇, σ over the tick (σ̈ held, σ̇ ≥ 0).
         let pv = &cfg.path_velocity;
         let gamma_rate = scaling_rate(self.gamma, path.s_dot, self.sigma_dot, choice.saturated, pv.xi_sc);
-        self.gamma = (self.gamma + gamma_rate * dt).max(pv.gamma_min).min(T::one());
+        self.gamma = (self.gamma + gamma_rate * dt).larger(pv.gamma_min).smaller(T::one());
         let diagnostics = Diagnostics {
             sigma: self.sigma,
             sigma_dot: self.sigma_dot,
@@ -668,7 +670,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
 
     fn advance(&mut self, sigma_ddot: T, dt: T) -> Status {
         let half = T::of(0.5);
-        let next_dot = (self.sigma_dot + sigma_ddot * dt).max(T::zero());
+        let next_dot = (self.sigma_dot + sigma_ddot * dt).larger(T::zero());
         let next = self.sigma + half * (self.sigma_dot + next_dot) * dt;
         let s_f = self.table.path_length();
         if next >= s_f - self.config.extensions.end_tolerance {
@@ -679,14 +681,14 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         }
         if let Some(stop) = self.stop_at {
             // An early end is an emergency stop: within 1 mm counts.
-            if next >= stop - T::of(1e-3).max(self.config.extensions.end_tolerance) {
+            if next >= stop - T::of(1e-3).larger(self.config.extensions.end_tolerance) {
                 self.sigma = stop;
                 self.sigma_dot = T::zero();
                 self.finished = true;
                 return Status::Stopped;
             }
         }
-        self.sigma = next.max(T::zero());
+        self.sigma = next.larger(T::zero());
         self.sigma_dot = next_dot;
         if self.config.mode == Mode::TrajectoryTracking {
             // The planned time law exactly: ṡ = √b(σ) with b linear per interval (35); the
@@ -811,7 +813,7 @@ fn clip<T: Real, const N: usize>(
     let mut clipped = false;
     let out = JointVector::from_fn(|i, _| {
         let t = if tau[i].finite() { tau[i] } else { T::zero() };
-        let c = t.max(lower[i]).min(upper[i]);
+        let c = t.larger(lower[i]).smaller(upper[i]);
         clipped |= c != tau[i];
         c
     });

@@ -6,6 +6,11 @@
 //! the matrix-vector work, which is what the tick is compared with. The modes `worst-*` tick
 //! one adversarial state many times (see [`Case`]), each time from the same tracker state,
 //! through [`counted_tick`].
+//!
+//! With a fifth argument `qemu` the same runs and states go to the firmware on the emulated
+//! Cortex-M4F (`ptvc_sim_target::qemu`, the ELF `scripts/firmware build` wrote), which
+//! measures every tick itself; the example then prints the instructions per tick
+//! (`scripts/firmware cycles`).
 
 use nalgebra::SVector;
 use ptvc_core::control::{computed_torque, Gains, Reference};
@@ -17,7 +22,9 @@ use ptvc_host::arm::{anthropomorphic3, planar2, Arm};
 use ptvc_host::experiment::{run_setup, table_time, tracker_config, true_robot, Controller};
 use ptvc_host::pipeline;
 use ptvc_host::scenario::{RobotKind, Scenario};
+use ptvc_sim_target::qemu::{default_firmware, QemuOptions, Remote};
 use ptvc_sim_target::runner::{self, RunSetup};
+use ptvc_sim_target::Controller as _;
 use std::path::Path;
 
 fn scenario(name: &str) -> Scenario {
@@ -74,6 +81,69 @@ fn counted_tick<T: Real, R: Robot<T, N>, const N: usize>(
     tracker.tick(m, dt).is_ok()
 }
 
+const REPS: u64 = 200;
+
+/// The tracker configuration of the worst-case search: the scenario's PTVC, with the sensor
+/// consistency check running (and counted) but not latching on the adversarial states, whose
+/// q and q̇ are deliberately unrelated, and likewise the following-error check (the singular
+/// case moves q far from the path).
+fn worst_config<T: Real, const N: usize>(sc: &Scenario) -> ptvc_core::tracker::TrackerConfig<T, N> {
+    let mut cfg = tracker_config::<T, N>(sc, Controller::Ptvc);
+    cfg.supervision.consistency_ticks = u32::MAX;
+    cfg.supervision.max_following_error = Some(T::of(1e9));
+    cfg
+}
+
+/// Runs `tracker` on the scenario's board to 40% of the path, then builds the adversarial
+/// state of `case` from the last measurement and ticks it once (uncounted, so that the
+/// plausibility check's jump test against the previous sample passes for the counted ones).
+/// Returns the state and its period.
+fn adversarial<T: Real, C: ptvc_sim_target::Controller<T, N>, A: Arm<N>, const N: usize>(
+    sc: &Scenario,
+    arm: &A,
+    tracker: &mut C,
+    case: Case,
+) -> (Measurement<T, N>, T) {
+    let table = tracker.table();
+    let (rows, length, df) = (table.rows(), table.path_length(), table.row(0).unwrap().df);
+    let setup = setup(sc, arm, &table, Controller::Ptvc);
+    let start = table.row(0).map(|r| r.f.map(|x| x.to_f64())).unwrap();
+    let (mut board, _plant) = runner::assemble::<T, A, N>(&setup, start);
+    let half = length * T::of(0.4);
+    let mut last = None;
+    let mut tick = 0;
+    while tracker.sigma() < half {
+        let r = board.step(tracker, tick);
+        board.wait();
+        tick += 1;
+        last = Some(r.measurement);
+        assert!(r.fault.is_none() && tick < 20_000, "the run ended before 40% of the path");
+    }
+    let mut m = last.unwrap();
+    let mut dt = T::of(1e-3);
+    let vmax = tracker.config().supervision.max_joint_speed;
+    let spacing = length / T::of((rows - 1) as f64);
+    if matches!(case, Case::CursorJump | Case::All) {
+        dt = spacing * T::of(8.0) / tracker.sigma_dot();
+    }
+    if matches!(case, Case::Saturated | Case::All) {
+        m.qd = SVector::from_fn(|i, _| if df[i] >= T::zero() { -vmax } else { vmax } * T::of(0.9));
+    }
+    if matches!(case, Case::Singular | Case::All) {
+        m.q[N - 1] = T::of(1e-4);
+    }
+    let before = tracker.sigma();
+    let _ = tracker.tick(&m, dt);
+    if std::env::var_os("TICK_COUNT_DEBUG").is_some() {
+        eprintln!(
+            "σ {before:?} -> {:?} ({:?} rows), dt {dt:?}",
+            tracker.sigma(),
+            (tracker.sigma() - before) / spacing
+        );
+    }
+    (m, dt)
+}
+
 /// Ticks the adversarial state of `case` `REPS` times from the same tracker state; returns
 /// the number of counted ticks. Fails if the state was refused (then the worst case was not
 /// reached).
@@ -84,56 +154,9 @@ fn worst<T: Real, R: Robot<T, N> + Clone, A: Arm<N>, const N: usize>(
     bytes: &[u8],
     case: Case,
 ) -> u64 {
-    const REPS: u64 = 200;
     let table = Table::<T, N>::from_bytes(bytes).unwrap();
-    let mut cfg = tracker_config::<T, N>(sc, Controller::Ptvc);
-    // The sensor consistency check runs (and is counted) but does not latch on the
-    // adversarial states, whose q and q̇ are deliberately unrelated.
-    cfg.supervision.consistency_ticks = u32::MAX;
-    // Likewise the following-error check (the singular case moves q far from the path).
-    cfg.supervision.max_following_error = Some(T::of(1e9));
-    let mut tracker = Tracker::new(model, table, cfg).unwrap();
-    let setup = setup(sc, &arm, &table, Controller::Ptvc);
-    let start = table.row(0).map(|r| r.f.map(|x| x.to_f64())).unwrap();
-    let (mut board, _plant) = runner::assemble::<T, A, N>(&setup, start);
-    let half = table.path_length() * T::of(0.4);
-    let mut last = None;
-    let mut tick = 0;
-    while tracker.sigma() < half {
-        let r = board.step(&mut tracker, tick);
-        board.wait();
-        tick += 1;
-        last = Some(r.measurement);
-        assert!(r.fault.is_none() && tick < 20_000, "the run ended before 40% of the path");
-    }
-    let mut m = last.unwrap();
-    let mut dt = T::of(1e-3);
-    let vmax = cfg.supervision.max_joint_speed;
-    if matches!(case, Case::CursorJump | Case::All) {
-        let spacing = table.path_length() / T::of((table.rows() - 1) as f64);
-        dt = spacing * T::of(8.0) / tracker.sigma_dot();
-    }
-    if matches!(case, Case::Saturated | Case::All) {
-        let df = table.row(0).unwrap().df;
-        m.qd = SVector::from_fn(|i, _| if df[i] >= T::zero() { -vmax } else { vmax } * T::of(0.9));
-    }
-    if matches!(case, Case::Singular | Case::All) {
-        m.q[N - 1] = T::of(1e-4);
-    }
-    // One uncounted tick at the adversarial measurement, so that the plausibility check's
-    // jump test (against the previous sample) passes for the counted ones.
-    let before = tracker.sigma();
-    let _ = tracker.tick(&m, dt);
-    if std::env::var_os("TICK_COUNT_DEBUG").is_some() {
-        let spacing = table.path_length() / T::of((table.rows() - 1) as f64);
-        eprintln!(
-            "σ {:?} -> {:?} ({:?} rows), dt {:?}",
-            before,
-            tracker.sigma(),
-            (tracker.sigma() - before) / spacing,
-            dt
-        );
-    }
+    let mut tracker = Tracker::new(model, table, worst_config::<T, N>(sc)).unwrap();
+    let (m, dt) = adversarial(sc, &arm, &mut tracker, case);
     let mut ticks = 0;
     for _ in 0..REPS {
         let mut t = tracker.clone();
@@ -173,6 +196,72 @@ fn write_tables<A: Arm<N>, const N: usize>(sc: &Scenario, arm: A, dir: &Path) {
         .unwrap();
 }
 
+/// What one invocation runs and prints, for one scalar and joint count.
+fn go<T, R, A, const N: usize>(sc: &Scenario, arm: A, model: R, bytes: &[u8], mode: &str, qemu: bool)
+where
+    T: Real + serde::Serialize + serde::de::DeserializeOwned,
+    R: Robot<T, N> + Clone,
+    A: Arm<N>,
+{
+    let case = match mode {
+        "worst-typical" => Some(Case::Typical),
+        "worst-cursor" => Some(Case::CursorJump),
+        "worst-saturated" => Some(Case::Saturated),
+        "worst-singular" => Some(Case::Singular),
+        "worst-all" => Some(Case::All),
+        _ => None,
+    };
+    let c = match mode {
+        "ptvc" | "floor" => Controller::Ptvc,
+        "pvc" => Controller::Pvc,
+        "tt" => Controller::Tt,
+        _ if case.is_some() => Controller::Ptvc,
+        other => panic!("mode {other}: ptvc, pvc, tt, floor or worst-*"),
+    };
+    if qemu {
+        let table = Table::<T, N>::from_bytes(bytes).unwrap();
+        let cfg = if case.is_some() { worst_config::<T, N>(sc) } else { tracker_config::<T, N>(sc, c) };
+        let scalar = if T::BYTES == 4 { "f32" } else { "f64" };
+        let options =
+            QemuOptions { firmware: default_firmware(A::NAME, scalar), defmt_log: None, corrupt_every: None };
+        let mut remote = Remote::launch(&options, bytes, table, cfg).unwrap_or_else(|e| panic!("{e}"));
+        let counted = match case {
+            Some(case) => {
+                let (m, dt) = adversarial(sc, &arm, &mut remote, case);
+                remote.checkpoint().unwrap();
+                for _ in 0..REPS {
+                    remote.rewind().unwrap();
+                    assert!(remote.tick(&m, dt).is_ok(), "adversarial state refused");
+                }
+                REPS as usize
+            }
+            None => {
+                let outcome = runner::run(&mut remote, &setup(sc, &arm, &table, c), |_| {});
+                println!("finished: {}", outcome.finished_at.is_some());
+                remote.costs().len()
+            }
+        };
+        let all = remote.instructions();
+        let mut counts = all[all.len() - counted..].to_vec();
+        let report = remote.finish().unwrap_or_else(|e| panic!("{e}"));
+        counts.sort_by(f64::total_cmp);
+        let mean = counts.iter().sum::<f64>() / counts.len().max(1) as f64;
+        println!("ticks: {}", counts.len());
+        println!("instructions_mean: {mean:.0}");
+        println!("instructions_median: {:.0}", counts[counts.len() / 2]);
+        println!("instructions_max: {:.0}", counts.last().copied().unwrap_or(0.0));
+        println!("stack_bytes: {}", report.stack_bytes);
+        return;
+    }
+    if let Some(case) = case {
+        println!("ticks: {}", worst::<T, R, A, N>(sc, arm, model, bytes, case));
+        return;
+    }
+    let (ticks, finished) = run::<T, R, A, N>(sc, arm, model, bytes, c, mode == "floor");
+    println!("ticks: {ticks}");
+    println!("finished: {finished}");
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let arg = |i: usize| args.get(i).cloned().unwrap_or_default();
@@ -189,64 +278,25 @@ fn main() {
         return;
     }
     let (dir, name, mode, scalar) = (arg(0), arg(1), arg(2), arg(3));
+    let qemu = arg(4) == "qemu";
     let sc = scenario(&name);
-    let case = match mode.as_str() {
-        "worst-typical" => Some(Case::Typical),
-        "worst-cursor" => Some(Case::CursorJump),
-        "worst-saturated" => Some(Case::Saturated),
-        "worst-singular" => Some(Case::Singular),
-        "worst-all" => Some(Case::All),
-        _ => None,
-    };
-    if let Some(case) = case {
-        let bytes = std::fs::read(Path::new(&dir).join(format!("{name}.{scalar}.ptvc"))).unwrap();
-        let ticks = match (sc.robot.kind, scalar.as_str()) {
-            (RobotKind::Planar2, "f32") => {
-                let a = planar2(&sc.robot).unwrap();
-                worst::<f32, _, _, 2>(&sc, a, a.to_f32(), &bytes, case)
-            }
-            (RobotKind::Planar2, _) => {
-                let a = planar2(&sc.robot).unwrap();
-                worst::<f64, _, _, 2>(&sc, a, a, &bytes, case)
-            }
-            (_, "f32") => {
-                let a = anthropomorphic3(&sc.robot).unwrap();
-                worst::<f32, _, _, 3>(&sc, a, a.to_f32(), &bytes, case)
-            }
-            _ => {
-                let a = anthropomorphic3(&sc.robot).unwrap();
-                worst::<f64, _, _, 3>(&sc, a, a, &bytes, case)
-            }
-        };
-        println!("ticks: {ticks}");
-        return;
-    }
-    let c = match mode.as_str() {
-        "ptvc" | "floor" => Controller::Ptvc,
-        "pvc" => Controller::Pvc,
-        "tt" => Controller::Tt,
-        other => panic!("mode {other}: ptvc, pvc, tt or floor"),
-    };
-    let floor = mode == "floor";
     let bytes = std::fs::read(Path::new(&dir).join(format!("{name}.{scalar}.ptvc"))).unwrap();
-    let (ticks, finished) = match (sc.robot.kind, scalar.as_str()) {
+    match (sc.robot.kind, scalar.as_str()) {
         (RobotKind::Planar2, "f32") => {
             let a = planar2(&sc.robot).unwrap();
-            run::<f32, _, _, 2>(&sc, a, a.to_f32(), &bytes, c, floor)
+            go::<f32, _, _, 2>(&sc, a, a.to_f32(), &bytes, &mode, qemu)
         }
         (RobotKind::Planar2, _) => {
             let a = planar2(&sc.robot).unwrap();
-            run::<f64, _, _, 2>(&sc, a, a, &bytes, c, floor)
+            go::<f64, _, _, 2>(&sc, a, a, &bytes, &mode, qemu)
         }
         (_, "f32") => {
             let a = anthropomorphic3(&sc.robot).unwrap();
-            run::<f32, _, _, 3>(&sc, a, a.to_f32(), &bytes, c, floor)
+            go::<f32, _, _, 3>(&sc, a, a.to_f32(), &bytes, &mode, qemu)
         }
         _ => {
             let a = anthropomorphic3(&sc.robot).unwrap();
-            run::<f64, _, _, 3>(&sc, a, a, &bytes, c, floor)
+            go::<f64, _, _, 3>(&sc, a, a, &bytes, &mode, qemu)
         }
-    };
-    println!("ticks: {ticks}");
-    println!("finished: {finished}");
+    }
 }

@@ -27,6 +27,8 @@ macro_rules! with_arm {
 
 /// A robot the host can plan for.
 pub trait Arm<const N: usize>: Robot<f64, N> + Copy + Send + Sync + 'static {
+    /// The kind's name, as scenarios and the firmware's features spell it.
+    const NAME: &'static str;
     /// The same model in f32, as the firmware runs it.
     type F32: Robot<f32, N> + Copy;
     /// The f32 copy.
@@ -56,6 +58,7 @@ fn two_link(x: f64, y: f64, a: f64, b: f64, elbow: Elbow) -> Option<(f64, f64)> 
 }
 
 impl Arm<2> for Planar2<f64> {
+    const NAME: &'static str = "planar2";
     type F32 = Planar2<f32>;
     fn to_f32(&self) -> Planar2<f32> {
         self.cast()
@@ -78,6 +81,7 @@ impl Arm<2> for Planar2<f64> {
 }
 
 impl Arm<3> for Anthropomorphic3<f64> {
+    const NAME: &'static str = "anthropomorphic3";
     type F32 = Anthropomorphic3<f32>;
     fn to_f32(&self) -> Anthropomorphic3<f32> {
         self.cast()

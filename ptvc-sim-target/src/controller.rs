@@ -23,6 +23,8 @@ pub trait Controller<T: Real, const N: usize> {
     fn latched_fault(&self) -> Option<TickFault>;
     /// [`Tracker::sigma`].
     fn sigma(&self) -> T;
+    /// [`Tracker::sigma_dot`].
+    fn sigma_dot(&self) -> T;
 }
 
 impl<T: Real, R: Robot<T, N>, const N: usize> Controller<T, N> for Tracker<'_, T, R, N> {
@@ -43,5 +45,8 @@ impl<T: Real, R: Robot<T, N>, const N: usize> Controller<T, N> for Tracker<'_, T
     }
     fn sigma(&self) -> T {
         Tracker::sigma(self)
+    }
+    fn sigma_dot(&self) -> T {
+        Tracker::sigma_dot(self)
     }
 }

@@ -136,9 +136,17 @@ fn run_on<R: Robot<f32, N>, P: Robot<f64, N> + Clone + 'static, const N: usize>(
         fault_time: f64::INFINITY,
     };
     let mut worst = 0.0f64;
+    // FNV-1a over the bits of every commanded torque: equal digests mean the two targets
+    // commanded the same torques to the bit.
+    let mut digest: u64 = 0xcbf2_9ce4_8422_2325;
     let mut observe = |s: &ptvc_sim_target::runner::Sample<'_, f32, N>| {
         let d = points.windows(2).map(|w| segment_distance(&s.x, &w[0], &w[1])).fold(f64::INFINITY, f64::min);
         worst = worst.max(d);
+        for t in s.record.command.torque.iter() {
+            for b in t.to_bits().to_le_bytes() {
+                digest = (digest ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3);
+            }
+        }
     };
     let (outcome, cost) = match args.target {
         Target::Native => {
@@ -177,7 +185,7 @@ fn run_on<R: Robot<f32, N>, P: Robot<f64, N> + Clone + 'static, const N: usize>(
         (None, None) => format!("not finished after {:.1} s", args.max_time),
     };
     println!(
-        "{} ticks, {end}, path done: {}, max distance to the table's polyline {:.3} mm, refused ticks {}, clipped ticks {}, {cost}",
+        "{} ticks, {end}, path done: {}, max distance to the table's polyline {:.3} mm, refused ticks {}, clipped ticks {}, torque digest {digest:016x}, {cost}",
         outcome.ticks,
         outcome.path_done_at.map_or("no".to_string(), |t| format!("after {t:.3} s")),
         worst * 1e3,

@@ -91,6 +91,7 @@ pub struct Remote<'t, T: Real, const N: usize> {
     _files: [TempFile; 2],
     seq: u32,
     sigma: T,
+    sigma_dot: T,
     latched: Option<TickFault>,
     costs: Vec<u32>,
     corrupted: u32,
@@ -138,6 +139,8 @@ impl<'t, T: Real + Serialize + DeserializeOwned, const N: usize> Remote<'t, T, N
             .arg(&options.firmware)
             .arg("-device")
             .arg(format!("loader,file={},addr=0x00200000,force-raw=on", table_file.0.display()))
+            // Extra QEMU arguments, e.g. `-d exec,nochain -D trace.log` to profile the board.
+            .args(std::env::var("PTVC_QEMU_ARGS").unwrap_or_default().split_whitespace())
             .stdin(Stdio::null())
             .stdout(log)
             .stderr(Stdio::piped())
@@ -170,6 +173,7 @@ impl<'t, T: Real + Serialize + DeserializeOwned, const N: usize> Remote<'t, T, N
             _files: [table_file, socket],
             seq: 0,
             sigma: T::zero(),
+            sigma_dot: T::zero(),
             latched: None,
             costs: Vec::new(),
             corrupted: 0,
@@ -256,6 +260,22 @@ impl<'t, T: Real + Serialize + DeserializeOwned, const N: usize> Remote<'t, T, N
                 Ok(reply)
             }
             other => Err(QemuError::Link(format!("expected the answer to sample {seq}, got {other:?}"))),
+        }
+    }
+
+    /// Keeps a copy of the board's tracker state ([`Remote::rewind`] goes back to it).
+    pub fn checkpoint(&mut self) -> Result<(), QemuError> {
+        match self.exchange(&ToBoard::Checkpoint)? {
+            FromBoard::Done(true) => Ok(()),
+            other => Err(QemuError::Link(format!("checkpoint: got {other:?}"))),
+        }
+    }
+
+    /// Puts the board's tracker back to the state [`Remote::checkpoint`] kept.
+    pub fn rewind(&mut self) -> Result<(), QemuError> {
+        match self.exchange(&ToBoard::Rewind)? {
+            FromBoard::Done(true) => Ok(()),
+            other => Err(QemuError::Link(format!("rewind: got {other:?}"))),
         }
     }
 
@@ -349,6 +369,7 @@ impl<T: Real + Serialize + DeserializeOwned, const N: usize> Controller<T, N> fo
         match self.remote_tick(m, dt) {
             Ok(reply) => {
                 self.sigma = reply.sigma;
+                self.sigma_dot = reply.sigma_dot;
                 self.latched = reply.latched;
                 self.costs.push(reply.cost);
                 reply.result
@@ -389,6 +410,9 @@ impl<T: Real + Serialize + DeserializeOwned, const N: usize> Controller<T, N> fo
     }
     fn sigma(&self) -> T {
         self.sigma
+    }
+    fn sigma_dot(&self) -> T {
+        self.sigma_dot
     }
 }
 

@@ -32,7 +32,7 @@ use mps2::{Counter, Uart, PCLK_HZ};
 use ptvc_core::supervision::TickFault;
 use ptvc_core::table::{Header, Table, HEADER_BYTES};
 use ptvc_core::tracker::{Status, Tracker};
-use ptvc_wire::{decode, encode, Frames, FromBoard, Hello, Report, TickReply, ToBoard, WireError, MAX_FRAME};
+use ptvc_wire::{decode, encode_to, Frames, FromBoard, Hello, Report, TickReply, ToBoard, WireError};
 
 #[cfg(not(feature = "f64"))]
 type T = f32;
@@ -86,6 +86,8 @@ struct Control {
     frames: Frames,
     table: Table<'static, T, N>,
     tracker: Option<Tracker<'static, T, Arm, N>>,
+    /// A copy of the tracker kept by `Checkpoint` (benchmarks tick one state many times).
+    saved: Option<Tracker<'static, T, Arm, N>>,
     expected: u32,
     /// The period of the last good sample, for dead reckoning over a missing one.
     dt: T,
@@ -159,10 +161,8 @@ fn stack_depth() -> u32 {
 }
 
 fn send(uart: &mut Uart, msg: &Outbound) {
-    let mut out = [0u8; MAX_FRAME];
-    match encode(msg, &mut out) {
-        Ok(n) => out[..n].iter().for_each(|&b| uart.write(b)),
-        Err(e) => defmt::error!("reply not encodable: {}", e),
+    if let Err(e) = encode_to(msg, &mut |b| uart.write(b)) {
+        defmt::error!("reply not encodable: {}", e);
     }
 }
 
@@ -197,6 +197,7 @@ fn main() -> ! {
             frames: Frames::new(),
             table,
             tracker: None,
+            saved: None,
             expected: 0,
             dt: 1.0 / RATE_HZ as T,
             report: Report::default(),
@@ -269,22 +270,6 @@ fn period(c: &mut Control) {
     }
     let msg = frame.unwrap_or(Err(WireError::Framing));
     let reply = match msg {
-        Ok(ToBoard::Configure(cfg)) => {
-            c.expected = 0;
-            c.report = Report::default();
-            let built = Tracker::new(model(), c.table, cfg);
-            let result = built.map(|t| c.tracker = Some(t));
-            FromBoard::Configured(result)
-        }
-        Ok(ToBoard::SetLimits(limits)) => match c.tracker.as_mut() {
-            Some(t) => FromBoard::LimitsSet(t.set_limits(limits)),
-            None => FromBoard::Refused(WireError::Message),
-        },
-        Ok(ToBoard::Finish) => {
-            c.report.stack_bytes = stack_depth();
-            FINISHED.store(true, Ordering::Release);
-            FromBoard::Report(c.report)
-        }
         Ok(ToBoard::Sample { seq, dt, m }) if seq == c.expected => match c.tracker.as_mut() {
             Some(t) => {
                 c.dt = dt;
@@ -296,9 +281,47 @@ fn period(c: &mut Control) {
             None => FromBoard::Refused(WireError::Message),
         },
         Ok(ToBoard::Sample { .. }) => missing(c, WireError::Sequence),
+        Ok(other) => command(c, other),
         Err(e) => missing(c, e),
     };
     send(&mut c.uart, &reply);
+}
+
+/// The messages other than samples. Never inlined: their temporaries (a tracker being built,
+/// a copy) get a frame of their own instead of adding to the tick's.
+#[inline(never)]
+fn command(c: &mut Control, msg: Inbound) -> Outbound {
+    match msg {
+        ToBoard::Configure(cfg) => {
+            c.expected = 0;
+            c.report = Report::default();
+            c.saved = None;
+            c.tracker = None;
+            let built = Tracker::new(model(), c.table, cfg);
+            FromBoard::Configured(built.map(|t| c.tracker = Some(t)))
+        }
+        ToBoard::SetLimits(limits) => match c.tracker.as_mut() {
+            Some(t) => FromBoard::LimitsSet(t.set_limits(limits)),
+            None => FromBoard::Refused(WireError::Message),
+        },
+        ToBoard::Checkpoint => {
+            c.saved.clone_from(&c.tracker);
+            FromBoard::Done(c.saved.is_some())
+        }
+        ToBoard::Rewind => {
+            if c.saved.is_some() {
+                c.tracker.clone_from(&c.saved);
+            }
+            FromBoard::Done(c.saved.is_some())
+        }
+        ToBoard::Finish => {
+            c.report.stack_bytes = stack_depth();
+            FINISHED.store(true, Ordering::Release);
+            FromBoard::Report(c.report)
+        }
+        // Samples are the caller's.
+        ToBoard::Sample { .. } => FromBoard::Refused(WireError::Message),
+    }
 }
 
 /// A sample that did not come, or came broken: the tracker's missing-sample tick.
@@ -333,5 +356,12 @@ fn tick_reply(
     };
     // A full queue drops telemetry, never a tick.
     let _ = c.telemetry.enqueue(Telemetry { seq, cost, status, fault });
-    FromBoard::Tick(TickReply { seq, result, sigma: t.sigma(), latched: t.latched_fault(), cost })
+    FromBoard::Tick(TickReply {
+        seq,
+        result,
+        sigma: t.sigma(),
+        sigma_dot: t.sigma_dot(),
+        latched: t.latched_fault(),
+        cost,
+    })
 }

@@ -25,9 +25,9 @@ use ptvc_core::tracker::{Command, ConfigError, Measurement, TickError, TrackerCo
 use ptvc_core::Real;
 use serde::{Deserialize, Serialize};
 
-/// Largest postcard message (bytes), CRC excluded: a [`TrackerConfig`] of 7 joints in f64 is
-/// ≈ 700 bytes at most; the messages of 2–3 joints stay under 450.
-pub const MAX_PAYLOAD: usize = 1024;
+/// Largest postcard message (bytes), CRC excluded. The largest message is the configuration:
+/// ≈ 400 bytes for 7 joints in f64 (tested), under 150 for the paper's robots in f32.
+pub const MAX_PAYLOAD: usize = 512;
 /// Largest frame on the wire: payload, CRC, COBS overhead (1 byte per 254) and the delimiter.
 pub const MAX_FRAME: usize = MAX_PAYLOAD + 4 + MAX_PAYLOAD.div_ceil(254) + 2;
 
@@ -53,6 +53,11 @@ pub enum ToBoard<T: Real, const N: usize> {
     /// The actuators' limits changed (a drive derated and says so). Answered by
     /// [`FromBoard::LimitsSet`].
     SetLimits(TorqueLimits<T, N>),
+    /// Keep a copy of the tracker's state (for measuring one state's tick many times).
+    /// Answered by [`FromBoard::Done`].
+    Checkpoint,
+    /// Go back to the copy kept by `Checkpoint`. Answered by [`FromBoard::Done`].
+    Rewind,
     /// End of the run. Answered by [`FromBoard::Report`]; the board then stops.
     Finish,
 }
@@ -69,6 +74,9 @@ pub enum FromBoard<T: Real, const N: usize> {
     Tick(TickReply<T, N>),
     /// The answer to `SetLimits`: what [`ptvc_core::Tracker::set_limits`] returned.
     LimitsSet(Result<Option<T>, ConfigError>),
+    /// The answer to `Checkpoint` and `Rewind`: whether there was a tracker (a copy) to
+    /// keep (to go back to).
+    Done(bool),
     /// The answer to `Finish`.
     Report(Report),
     /// A frame that was not understood outside a run (before `Configure`).
@@ -98,6 +106,8 @@ pub struct TickReply<T: Real, const N: usize> {
     pub result: Result<Command<T, N>, TickError<T, N>>,
     /// σ after the tick.
     pub sigma: T,
+    /// σ̇ after the tick.
+    pub sigma_dot: T,
     /// The latched fault after the tick, if any.
     pub latched: Option<TickFault>,
     /// Cost of the tick on the board, in its counter's units (retired instructions in QEMU
@@ -140,17 +150,52 @@ pub enum WireError {
 
 /// Encodes `msg` as one frame into `out` (delimiter included); returns its length.
 pub fn encode<M: Serialize>(msg: &M, out: &mut [u8]) -> Result<usize, WireError> {
+    let mut n = 0;
+    let mut fits = true;
+    encode_to(msg, &mut |b| match out.get_mut(n) {
+        Some(slot) => {
+            *slot = b;
+            n += 1;
+        }
+        None => fits = false,
+    })?;
+    if fits {
+        Ok(n)
+    } else {
+        Err(WireError::TooLarge)
+    }
+}
+
+/// Encodes `msg` as one frame, handing its bytes (delimiter included) to `sink` one by one:
+/// a UART driver sends them as they come, and the only buffer is the message's.
+pub fn encode_to<M: Serialize>(msg: &M, sink: &mut impl FnMut(u8)) -> Result<(), WireError> {
     let mut body = [0u8; MAX_PAYLOAD + 4];
     let len = postcard::to_slice(msg, &mut body[..MAX_PAYLOAD]).map_err(|_| WireError::TooLarge)?.len();
     let crc = CRC.checksum(&body[..len]).to_le_bytes();
     body[len..len + 4].copy_from_slice(&crc);
-    let raw = &body[..len + 4];
-    if out.len() < cobs::max_encoding_length(raw.len()) + 1 {
-        return Err(WireError::TooLarge);
+    cobs_to(&body[..len + 4], sink);
+    Ok(())
+}
+
+/// COBS-encodes `raw` into `sink`, delimiter included. Each block is a code byte (1 + the
+/// count of non-zero bytes that follow, up to 254 of them) and those bytes; a block shorter
+/// than 254 stands for a zero after it.
+fn cobs_to(raw: &[u8], sink: &mut impl FnMut(u8)) {
+    let mut start = 0;
+    loop {
+        let run = raw[start..].iter().take(254).take_while(|&&b| b != 0).count();
+        sink(run as u8 + 1);
+        raw[start..start + run].iter().for_each(|&b| sink(b));
+        start += run;
+        if start == raw.len() {
+            break;
+        }
+        if run < 254 {
+            // Skip the zero the block stands for.
+            start += 1;
+        }
     }
-    let n = cobs::encode(raw, out);
-    *out.get_mut(n).ok_or(WireError::TooLarge)? = 0;
-    Ok(n + 1)
+    sink(0);
 }
 
 /// Decodes one frame (without its delimiter), in place.
@@ -238,7 +283,9 @@ mod tests {
         assert_eq!(out[n - 1], 0);
         assert!(out[..n - 1].iter().all(|&b| b != 0), "COBS keeps zero out of the body");
         assert_eq!(through(&out[..n]), Some(Ok(sample())));
-        let cfg = TrackerConfig::<f64, 7>::paper(Mode::Ptvc, 10.0, TorqueLimits::symmetric(40.0));
+        let mut cfg = TrackerConfig::<f64, 7>::paper(Mode::Ptvc, 10.0, TorqueLimits::symmetric(40.0));
+        cfg.extensions.disturbance_observer = Some(8.0);
+        cfg.supervision.consistency_tolerance = Some(1e-3);
         let n = encode(&ToBoard::<f64, 7>::Configure(cfg), &mut out).unwrap();
         let mut frame = out[..n - 1].to_vec();
         assert_eq!(decode::<ToBoard<f64, 7>>(&mut frame), Ok(ToBoard::Configure(cfg)));
@@ -264,6 +311,30 @@ mod tests {
             let mut short = good[..cut].to_vec();
             short.push(0);
             assert!(through(&short).unwrap().is_err(), "truncated at {cut}");
+        }
+    }
+
+    #[test]
+    fn the_streaming_cobs_encoder_agrees_with_the_cobs_crate_on_zero_runs_and_long_blocks() {
+        // Bodies with zeros everywhere, none, and runs of exactly 253, 254 and 255 non-zero
+        // bytes (COBS's block boundaries).
+        let cases: [&[u8]; 5] = [&[0; 5], &[7; 253], &[7; 254], &[7; 255], &[1, 0, 0, 2, 0]];
+        for body in cases {
+            let mut with_crc = body.to_vec();
+            with_crc.extend_from_slice(&CRC.checksum(body).to_le_bytes());
+            // Alone (some end in zero) and with their CRC.
+            for raw in [body.to_vec(), with_crc] {
+                let mut ours = [0u8; 2 * MAX_FRAME];
+                let mut n = 0;
+                cobs_to(&raw, &mut |b| {
+                    ours[n] = b;
+                    n += 1;
+                });
+                let mut theirs = [0u8; 2 * MAX_FRAME];
+                let m = cobs::encode(&raw, &mut theirs);
+                assert_eq!(&ours[..n - 1], &theirs[..m], "{} bytes", raw.len());
+                assert_eq!(ours[n - 1], 0);
+            }
         }
     }
 

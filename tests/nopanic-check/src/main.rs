@@ -1,6 +1,6 @@
-//! Instantiates `Table::from_bytes` and `Tracker::tick` (both carrying `#[no_panic]` under the
-//! core's `no-panic` feature) for both paper robots, f32 and f64, with inputs the optimiser
-//! cannot see through. If any path to a panic survived optimisation, this fails to link.
+//! Instantiates `Table::from_bytes`, `Tracker::tick` and `Tracker::sample_missing` (all
+//! carrying `#[no_panic]` under the core's `no-panic` feature) for both paper robots, f32 and
+//! f64, with inputs the optimiser cannot see through. If any path to a panic survived optimisation, this fails to link.
 //!
 //! Run: `ptvc-nopanic-check TABLE...` loads each table with every instantiation (the one that
 //! matches the table's robot, N and scalar accepts it), then ticks it in all three modes with
@@ -27,6 +27,12 @@ fn exercise<T: Real, R: Robot<T, N> + Copy, const N: usize>(robot: R, bytes: &[u
         let m = Measurement { q: black_box(start), qd: black_box(SVector::<T, N>::zeros()) };
         for _ in 0..black_box(100) {
             tracker.tick(black_box(&m), black_box(T::of(1e-3))).ok()?;
+            ticks += 1;
+        }
+        // Lost samples: bridged, then the safe command.
+        for _ in 0..black_box(8) {
+            let e = tracker.sample_missing(black_box(T::of(1e-3)));
+            black_box(e.safe.torque);
             ticks += 1;
         }
     }
@@ -61,5 +67,5 @@ fn main() {
             }
         }
     }
-    println!("no-panic check linked (Tracker::tick and Table::from_bytes cannot panic); ran {tables} tables, {ticks} ticks");
+    println!("no-panic check linked (Tracker::tick, Tracker::sample_missing and Table::from_bytes cannot panic); ran {tables} tables, {ticks} ticks");
 }

@@ -53,13 +53,23 @@ fn rows<T: Real, R: Robot<T, N>, const N: usize>(robot: &R, start: [f64; N], joi
             df,
             ddf: nalgebra::SVector::zeros(),
             p: robot.tool_position(&q),
-            frame: NaturalFrame { tangent: Vector3::x(), normal: Vector3::y(), binormal: Vector3::z(), curvature: T::zero() },
+            frame: NaturalFrame {
+                tangent: Vector3::x(),
+                normal: Vector3::y(),
+                binormal: Vector3::z(),
+                curvature: T::zero(),
+            },
         }
     };
     [row(0.0, 0.0, 0.5), row(0.15, 0.15, -0.5), row(0.3, 0.0, 0.0)]
 }
 
-fn track<T: Real, R: Robot<T, N> + Copy, const N: usize>(robot: R, bytes: &[u8], start: [f64; N], joint: usize) -> bool {
+fn track<T: Real, R: Robot<T, N> + Copy, const N: usize>(
+    robot: R,
+    bytes: &[u8],
+    start: [f64; N],
+    joint: usize,
+) -> bool {
     let Ok(table) = Table::<T, N>::from_bytes(bytes) else { return false };
     let config = TrackerConfig::paper(Mode::Ptvc, T::of(10.0), TorqueLimits::symmetric(T::of(40.0)));
     let Ok(mut tracker) = Tracker::new(robot, table, config) else { return false };
