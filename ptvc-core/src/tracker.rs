@@ -494,15 +494,16 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
     /// [`SupervisionConfig::max_missing_samples`]: crate::supervision::SupervisionConfig::max_missing_samples
     #[cfg_attr(feature = "no-panic", no_panic::no_panic)]
     pub fn sample_missing(&mut self, dt: T) -> TickError<T, N> {
-        if let Some(o) = self.observer.as_mut() {
-            o.reset();
-        }
         let good_dt = dt.finite() && dt > T::zero();
         let predicted = if good_dt { self.supervisor.missing_sample(dt) } else { None };
         let missing = self.supervisor.missing_samples();
         if let Some(state) = predicted {
-            let result = self.run_tick(&state, dt);
+            // Through `tick` (not its inlined body again: one copy of the law in flash).
+            let result = self.tick(&state, dt);
             self.supervisor.set_missing_samples(missing);
+            if let Some(o) = self.observer.as_mut() {
+                o.reset();
+            }
             return match result {
                 Ok(safe) => TickError { fault: TickFault::MissingSample, safe },
                 Err(e) => e,
@@ -513,7 +514,13 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
             let last = *self.supervisor.last_good();
             let mut e = self.latched_hold(fault, &last, T::zero());
             e.fault = TickFault::MissingSample;
+            if let Some(o) = self.observer.as_mut() {
+                o.reset();
+            }
             return e;
+        }
+        if let Some(o) = self.observer.as_mut() {
+            o.reset();
         }
         self.refuse(TickFault::MissingSample)
     }

@@ -77,6 +77,8 @@ struct Telemetry {
     cost: u32,
     status: Option<Status>,
     fault: Option<TickFault>,
+    /// Why the sample was missing, if it was.
+    lost: Option<WireError>,
 }
 
 /// Everything the control interrupt owns.
@@ -225,7 +227,9 @@ fn main() -> ! {
 /// The telemetry loop's work: every fault, and a line per second of ticks.
 fn telemetry(consumer: &mut Consumer<'static, Telemetry>) {
     while let Some(t) = consumer.dequeue() {
-        if let Some(fault) = t.fault {
+        if let Some(why) = t.lost {
+            defmt::warn!("tick {}: sample missing ({}): {}", t.seq, why, t.fault);
+        } else if let Some(fault) = t.fault {
             defmt::warn!("tick {}: refused: {}", t.seq, fault);
         } else if t.seq % RATE_HZ == 0 {
             defmt::info!("tick {}: {} counts, {}", t.seq, t.cost, t.status);
@@ -258,6 +262,10 @@ fn SysTick() {
 
 /// One period: wait for the plant's frame, act on it, answer.
 fn period(c: &mut Control) {
+    if FINISHED.load(Ordering::Acquire) {
+        // The run is over: no more frames will come; the telemetry loop exits.
+        return;
+    }
     let started = c.counter.now();
     let mut frame = None;
     while frame.is_none() {
@@ -276,7 +284,7 @@ fn period(c: &mut Control) {
                 let before = c.counter.now();
                 let result = t.tick(&m, dt);
                 let cost = before.wrapping_sub(c.counter.now());
-                tick_reply(c, result, cost)
+                tick_reply(c, result, cost, None)
             }
             None => FromBoard::Refused(WireError::Message),
         },
@@ -327,11 +335,10 @@ fn command(c: &mut Control, msg: Inbound) -> Outbound {
 /// A sample that did not come, or came broken: the tracker's missing-sample tick.
 fn missing(c: &mut Control, why: WireError) -> Outbound {
     c.report.missing += 1;
-    defmt::warn!("sample {} missing: {}", c.expected, why);
     match c.tracker.as_mut() {
         Some(t) => {
             let result = Err(t.sample_missing(c.dt));
-            tick_reply(c, result, 0)
+            tick_reply(c, result, 0, Some(why))
         }
         None => FromBoard::Refused(why),
     }
@@ -341,6 +348,7 @@ fn tick_reply(
     c: &mut Control,
     result: Result<ptvc_core::tracker::Command<T, N>, ptvc_core::tracker::TickError<T, N>>,
     cost: u32,
+    lost: Option<WireError>,
 ) -> Outbound {
     let Some(t) = c.tracker.as_ref() else { return FromBoard::Refused(WireError::Message) };
     let seq = c.expected;
@@ -355,7 +363,7 @@ fn tick_reply(
         Err(e) => (Some(e.safe.status), Some(e.fault)),
     };
     // A full queue drops telemetry, never a tick.
-    let _ = c.telemetry.enqueue(Telemetry { seq, cost, status, fault });
+    let _ = c.telemetry.enqueue(Telemetry { seq, cost, status, fault, lost });
     FromBoard::Tick(TickReply {
         seq,
         result,
