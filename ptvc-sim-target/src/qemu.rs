@@ -197,6 +197,12 @@ impl<'t, T: Real + Serialize + DeserializeOwned, const N: usize> Remote<'t, T, N
     fn check(&self, hello: &Hello) -> Result<(), QemuError> {
         let want = (self.table.fingerprint(), std::mem::size_of::<T>() as u8, N as u8);
         let got = (hello.fingerprint, hello.scalar_bytes, hello.joints);
+        if hello.rows == 0 {
+            return Err(QemuError::Mismatch(format!(
+                "the board refused the table (it runs {} joints in {}-byte scalars; the table has {} joints, {}-byte scalars, robot {:#010x})",
+                got.2, got.1, want.2, want.1, want.0
+            )));
+        }
         if want != got {
             return Err(QemuError::Mismatch(format!(
                 "the board runs robot {:#010x} with {} joints in {}-byte scalars; the table needs {:#010x}, {} joints, {}-byte scalars",

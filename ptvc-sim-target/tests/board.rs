@@ -140,3 +140,22 @@ fn the_firmware_loop_tracks_with_ideal_and_fixed_point_io() {
     assert!(dev_ideal < 1e-3 && dev_fixed < 1e-3, "joint 2 stays put: {dev_ideal} {dev_fixed}");
     assert!((ticks_ideal as i64 - ticks_fixed as i64).abs() < 20);
 }
+
+#[test]
+fn a_board_without_its_firmware_is_a_clear_error_not_a_hang() {
+    use ptvc_sim_target::qemu::{QemuError, QemuOptions, Remote};
+    let robot = Planar2::<f32>::paper();
+    let bytes = straight_table(&robot);
+    let table = Table::<f32, 2>::from_bytes(&bytes).unwrap();
+    let options = QemuOptions {
+        firmware: std::path::PathBuf::from("/nonexistent/ptvc-firmware.elf"),
+        defmt_log: None,
+        corrupt_every: None,
+    };
+    let cfg = TrackerConfig::paper(Mode::Ptvc, 10.0, TorqueLimits::symmetric(40.0));
+    match Remote::launch(&options, &bytes, table, cfg) {
+        Err(QemuError::Launch(why)) => assert!(why.contains("scripts/firmware build"), "{why}"),
+        Err(other) => panic!("wrong error: {other}"),
+        Ok(_) => panic!("launched without firmware"),
+    };
+}

@@ -175,6 +175,11 @@ fn main() -> ! {
     let mut uart = Uart::init();
     let counter = Counter::init();
     let table = load_table().unwrap_or_else(|e| {
+        // Say so on the link (0 rows: no table), then stop.
+        let fingerprint = Header::parse(table_sector()).map_or(0, |h| h.fingerprint);
+        let hello =
+            Hello { fingerprint, rows: 0, scalar_bytes: core::mem::size_of::<T>() as u8, joints: N as u8 };
+        send(&mut uart, &FromBoard::Ready(hello));
         defmt::error!("table refused: {}", e);
         halt("no valid table in the table sector")
     });

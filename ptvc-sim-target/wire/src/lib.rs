@@ -83,12 +83,12 @@ pub enum FromBoard<T: Real, const N: usize> {
     Refused(WireError),
 }
 
-/// What a board says when it comes up.
+/// What a board says when it comes up: what it was built for, and the table it found.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Hello {
-    /// Fingerprint of the robot the table was planned for (and the board was built for).
+    /// Fingerprint of the robot the table was planned for (0 if its header is unreadable).
     pub fingerprint: u32,
-    /// Table rows.
+    /// Table rows; 0 when the board refused the table in its flash sector (it then stops).
     pub rows: u32,
     /// Bytes per scalar of the board's core (4: f32, 8: f64).
     pub scalar_bytes: u8,
