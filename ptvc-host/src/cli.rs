@@ -102,6 +102,17 @@ enum Command {
         /// payload[:1.5], impulse[:50 N], noise[:1e-4 rad], delay[:1 tick], stuck-encoder[:joint 0].
         #[arg(long = "fault", value_name = "NAME[:PARAM]")]
         faults: Vec<Fault>,
+        /// Where the core runs: here, or as firmware on the emulated Cortex-M4F (QEMU's
+        /// mps2-an386, the plant over its UART; `scripts/firmware build` first).
+        #[arg(long, value_enum, default_value = "native")]
+        target: Target,
+        /// With `--target qemu`: the firmware ELF (default: the one built for the scenario's
+        /// robot and scalar).
+        #[arg(long)]
+        firmware: Option<PathBuf>,
+        /// With `--target qemu`: corrupt one bit of every k-th sample frame on the link.
+        #[arg(long)]
+        corrupt_every: Option<u32>,
     },
     /// Run PTVC, PVC and trajectory tracking on a scenario; write a summary and the plots.
     Compare {
@@ -326,18 +337,33 @@ fn run(cli: Cli) -> Result<()> {
         Command::Dynamics { scenario, q, qd, qdd, true_model, json } => {
             in_file(&scenario, dynamics_cmd(&scenario, &q, qd, qdd, true_model, json))
         }
-        Command::Simulate { scenario, controller, table, scalar, json, log, faults } => in_file(
-            &scenario,
-            simulate_cmd(
+        Command::Simulate {
+            scenario,
+            controller,
+            table,
+            scalar,
+            json,
+            log,
+            faults,
+            target,
+            firmware,
+            corrupt_every,
+        } => {
+            let board = (target == Target::Qemu).then_some(BoardChoice { firmware, corrupt_every });
+            in_file(
                 &scenario,
-                controller,
-                table.as_deref(),
-                scalar.map(Into::into),
-                json,
-                log.as_deref(),
-                faults,
-            ),
-        ),
+                simulate_cmd(
+                    &scenario,
+                    controller,
+                    table.as_deref(),
+                    scalar.map(Into::into),
+                    json,
+                    log.as_deref(),
+                    faults,
+                    board,
+                ),
+            )
+        }
         Command::Compare { scenario, out, json, faults } => {
             let sc = Scenario::load(&scenario)?;
             let (report, written) = match faults {
@@ -690,6 +716,22 @@ fn parse_fault_list(list: &str) -> Result<Vec<Fault>> {
     list.split(',').map(|f| f.parse::<Fault>().map_err(|e| Error::Input(e.to_string()))).collect()
 }
 
+/// Where `ptvc simulate` runs the core.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum Target {
+    /// In this process.
+    Native,
+    /// As firmware in QEMU (mps2-an386, Cortex-M4F), the plant over the board's UART.
+    Qemu,
+}
+
+/// The board options of `ptvc simulate --target qemu`.
+struct BoardChoice {
+    firmware: Option<PathBuf>,
+    corrupt_every: Option<u32>,
+}
+
+#[allow(clippy::too_many_arguments)]
 fn simulate_cmd(
     path: &Path,
     controller: Controller,
@@ -698,13 +740,14 @@ fn simulate_cmd(
     json: bool,
     log: Option<&Path>,
     faults: Vec<Fault>,
+    board: Option<BoardChoice>,
 ) -> Result<()> {
     let sc = Scenario::load(path)?;
     let table = match table {
         Some(t) => Some(std::fs::read(t).map_err(|e| Error::Io(format!("{}: {e}", t.display())))?),
         None => None,
     };
-    let mut options = RunOptions { scalar, table, faults };
+    let mut options = RunOptions { scalar, table, faults, board: None };
     if let Some(bytes) = &options.table {
         // A table fixes the scalar: follow it unless told otherwise.
         if options.scalar.is_none() {
@@ -712,6 +755,21 @@ fn simulate_cmd(
                 .map_err(|e| Error::Table(format!("table refused: {e}")))?;
             options.scalar = Some(if header.scalar_bytes == 8 { ScalarKind::F64 } else { ScalarKind::F32 });
         }
+    }
+    if let Some(b) = board {
+        let scalar = match options.scalar.unwrap_or(sc.simulation.scalar) {
+            ScalarKind::F32 => "f32",
+            ScalarKind::F64 => "f64",
+        };
+        let robot = match sc.robot.kind {
+            crate::scenario::RobotKind::Planar2 => "planar2",
+            crate::scenario::RobotKind::Anthropomorphic3 => "anthropomorphic3",
+        };
+        options.board = Some(ptvc_sim_target::qemu::QemuOptions {
+            firmware: b.firmware.unwrap_or_else(|| ptvc_sim_target::qemu::default_firmware(robot, scalar)),
+            defmt_log: None,
+            corrupt_every: b.corrupt_every,
+        });
     }
     let run = with_arm!(sc, arm => {
         let prep = experiment::prepare(&sc, arm)?;
@@ -745,6 +803,15 @@ fn simulate_cmd(
         }
         if let Some(why) = &s.stopped {
             outln!("{why}");
+        }
+        if let Some(b) = &s.board {
+            outln!(
+                "on the Cortex-M4F (QEMU): tick instructions median {:.0}, max {:.0}; samples lost on the link {}; stack {} B",
+                b.tick_instructions_median,
+                b.tick_instructions_max,
+                b.missing_samples,
+                b.stack_bytes
+            );
         }
     }
     Ok(())

@@ -150,6 +150,22 @@ pub struct RunSummary {
     /// fault), and when.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub stopped: Option<String>,
+    /// What the board reported, when the core ran as firmware in QEMU.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub board: Option<BoardFigures>,
+}
+
+/// A run's figures from the firmware on the emulated Cortex-M4F.
+#[derive(Clone, Debug, Serialize)]
+pub struct BoardFigures {
+    /// Median retired instructions of a tick on the board.
+    pub tick_instructions_median: f64,
+    /// Largest.
+    pub tick_instructions_max: f64,
+    /// Samples lost or corrupt on the link (each a missing sample for the core).
+    pub missing_samples: u32,
+    /// Deepest stack since reset (bytes).
+    pub stack_bytes: u32,
 }
 
 /// A run: its measures and its log.
@@ -271,6 +287,9 @@ pub struct RunOptions {
     pub table: Option<Vec<u8>>,
     /// Faults to inject, on top of the scenario's.
     pub faults: Vec<Fault>,
+    /// Run the core as firmware on the emulated Cortex-M4F (QEMU), the plant over its UART,
+    /// instead of in this process.
+    pub board: Option<ptvc_sim_target::qemu::QemuOptions>,
 }
 
 /// Simulates one controller on a prepared scenario.
@@ -328,13 +347,18 @@ pub fn run_setup<A: Arm<N>, const N: usize>(
     }
 }
 
-fn run_with<T: Real, R: Robot<T, N>, A: Arm<N>, const N: usize>(
+fn run_with<T, R, A, const N: usize>(
     prep: &Prepared<A, N>,
     model: R,
     controller: Controller,
     options: &RunOptions,
     scalar: &str,
-) -> Result<Run> {
+) -> Result<Run>
+where
+    T: Real + serde::Serialize + serde::de::DeserializeOwned,
+    R: Robot<T, N>,
+    A: Arm<N>,
+{
     let sc = &prep.scenario;
     let bytes = match &options.table {
         Some(b) => b.clone(),
@@ -343,11 +367,10 @@ fn run_with<T: Real, R: Robot<T, N>, A: Arm<N>, const N: usize>(
     let table = Table::<T, N>::from_bytes(&bytes).map_err(|e| Error::Table(format!("table refused: {e}")))?;
     let planned_time = table_time(&table);
     let cfg = tracker_config::<T, N>(sc, controller);
-    let mut tracker = Tracker::new(model, table, cfg).map_err(|e| Error::Table(e.to_string()))?;
     let faults: Vec<Fault> = sc.simulation.faults.iter().chain(&options.faults).copied().collect();
     let setup = run_setup(sc, &prep.truth, controller, &faults, planned_time);
     let mut log = Vec::new();
-    let outcome = ptvc_sim_target::run(&mut tracker, &setup, |s| {
+    let observe = |s: &ptvc_sim_target::runner::Sample<'_, T, N>| {
         let d = s.record.command.diagnostics;
         log.push(LogRow {
             t: s.t,
@@ -366,7 +389,29 @@ fn run_with<T: Real, R: Robot<T, N>, A: Arm<N>, const N: usize>(
             path_error: prep.curve.distance(&s.x),
             bounds_empty: d.bounds_empty,
         });
-    });
+    };
+    let (outcome, board) = match &options.board {
+        None => {
+            let mut tracker = Tracker::new(model, table, cfg).map_err(|e| Error::Table(e.to_string()))?;
+            (ptvc_sim_target::run(&mut tracker, &setup, observe), None)
+        }
+        Some(board) => {
+            let qemu = |e: ptvc_sim_target::qemu::QemuError| Error::Input(e.to_string());
+            let mut remote =
+                ptvc_sim_target::qemu::Remote::launch(board, &bytes, table, cfg).map_err(qemu)?;
+            let outcome = ptvc_sim_target::run(&mut remote, &setup, observe);
+            let mut counts = remote.instructions();
+            counts.sort_by(f64::total_cmp);
+            let report = remote.finish().map_err(qemu)?;
+            let figures = BoardFigures {
+                tick_instructions_median: counts.get(counts.len() / 2).copied().unwrap_or(0.0),
+                tick_instructions_max: counts.last().copied().unwrap_or(0.0),
+                missing_samples: report.missing,
+                stack_bytes: report.stack_bytes,
+            };
+            (outcome, Some(figures))
+        }
+    };
     let n = log.len().max(1) as f64;
     let max_err = log.iter().map(|r| r.path_error).fold(0.0, f64::max);
     let end_point = prep.curve.points(1).last().copied().unwrap_or_default();
@@ -394,6 +439,7 @@ fn run_with<T: Real, R: Robot<T, N>, A: Arm<N>, const N: usize>(
         tick_median_ns: outcome.tick_median_ns(),
         faults: faults.iter().map(|f| f.to_string()).collect(),
         stopped: outcome.stopped.as_ref().map(|s| s.to_string()),
+        board,
     };
     Ok(Run { summary, log })
 }
