@@ -39,6 +39,11 @@ type T = f32;
 #[cfg(feature = "f64")]
 type T = f64;
 
+#[cfg(not(any(feature = "planar2", feature = "anthropomorphic3")))]
+compile_error!("build the firmware for one robot: --features planar2 or --features anthropomorphic3");
+#[cfg(all(feature = "planar2", feature = "anthropomorphic3"))]
+compile_error!("the firmware drives one robot: pick planar2 or anthropomorphic3, not both");
+
 #[cfg(all(feature = "planar2", not(feature = "anthropomorphic3")))]
 mod arm {
     /// The robot this board drives.
