@@ -1,12 +1,15 @@
 //! Robot models: the one trait that planner (host, f64), controller (core, f32/f64) and plant
-//! (sim, true parameters) all use, and the paper's two manipulators.
+//! (sim, true parameters) all use, the paper's two manipulators in closed form, and a generic
+//! revolute serial chain (URDF-style) by recursive Newton–Euler and composite rigid bodies.
 //!
 //! The dynamics have the form of the paper's (24): τ = M(q) q̈ + C(q, q̇) q̇ + D(q) q̇ + G(q).
 
 mod anthropomorphic3;
+mod chain;
 mod planar2;
 
 pub use anthropomorphic3::Anthropomorphic3;
+pub use chain::{ChainJoint, SerialChain};
 pub use planar2::Planar2;
 
 use crate::scalar::Real;

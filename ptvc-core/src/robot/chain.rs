@@ -1,0 +1,519 @@
+//! A revolute serial chain of up to 7 joints, described the way URDF describes an arm: each
+//! joint's frame fixed in its parent link at q = 0 (URDF's `origin xyz/rpy`), its rotation
+//! axis, and the rigid body it moves (mass, centre of mass and inertia tensor in that link's
+//! frame, with everything fixed to the link already merged in); a tool frame on the last link.
+//!
+//! Everything is computed in the base frame from one forward pass over the joints:
+//! - inverse dynamics by recursive Newton–Euler (RNEA): C(q, q̇) q̇ + G(q) with q̈ = 0, G with
+//!   q̇ = 0 too; O(N);
+//! - M(q) by the composite-rigid-body algorithm: the spatial inertia of links j…N about the
+//!   base origin, pushed along joint j's unit twist and projected on joint i's, O(N²);
+//! - C(q, q̇) itself (the Christoffel form, Ṁ − 2C skew) from ∂M/∂q_k, which the same composite
+//!   inertias give in closed form, O(N³); only the momentum observer needs it;
+//! - the tool pose and its 6 × N geometric Jacobian.
+//!
+//! Spatial vectors are pairs of 3-vectors at the base origin: a motion (ω, v) with v the
+//! velocity of the body point at the origin, a force (n, f) with n the moment about the
+//! origin.
+
+use super::{christoffel, fingerprint_of, Dynamics, JointMatrix, JointVector, PositionJacobian, Robot};
+use crate::scalar::Real;
+use nalgebra::{Matrix3, SMatrix, Vector3};
+
+/// One joint and the link it moves.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ChainJoint<T: Real> {
+    /// Orientation of the joint frame in its parent link's frame (URDF `origin rpy`).
+    pub rotation: Matrix3<T>,
+    /// Origin of the joint frame in its parent link's frame (URDF `origin xyz`), m.
+    pub translation: Vector3<T>,
+    /// Unit rotation axis in the joint frame.
+    pub axis: Vector3<T>,
+    /// Mass of the moving link with everything fixed to it (kg).
+    pub mass: T,
+    /// Its centre of mass in the link frame (m).
+    pub com: Vector3<T>,
+    /// Its inertia tensor about the centre of mass, in the link frame's axes (kg m²).
+    pub inertia: Matrix3<T>,
+}
+
+/// A revolute serial chain with N joints (`N ≤ 7`), base frame = the chain's root.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SerialChain<T: Real, const N: usize> {
+    /// The joints from the root outwards.
+    pub joints: [ChainJoint<T>; N],
+    /// Orientation of the tool frame in the last link's frame.
+    pub tool_rotation: Matrix3<T>,
+    /// Origin of the tool frame in the last link's frame (m).
+    pub tool_translation: Vector3<T>,
+    /// Gravitational acceleration in the base frame (m/s²), e.g. (0, 0, −9.81).
+    pub gravity: Vector3<T>,
+}
+
+/// Per joint, in the base frame: the joint's axis s and origin p, the link's rotation, its
+/// centre of mass c and inertia about c; then the tool pose.
+#[derive(Clone, Copy, Debug)]
+struct Placement<T: Real, const N: usize> {
+    s: [Vector3<T>; N],
+    p: [Vector3<T>; N],
+    c: [Vector3<T>; N],
+    inertia: [Matrix3<T>; N],
+    tool_rotation: Matrix3<T>,
+    tool: Vector3<T>,
+}
+
+/// A spatial motion (ω, v) or force (n, f) at the base origin.
+#[derive(Clone, Copy, Debug)]
+struct Spatial<T: Real> {
+    angular: Vector3<T>,
+    linear: Vector3<T>,
+}
+
+impl<T: Real> Spatial<T> {
+    /// The unit twist of a rotation about axis s through point p.
+    fn twist(s: &Vector3<T>, p: &Vector3<T>) -> Self {
+        Spatial { angular: *s, linear: p.cross(s) }
+    }
+    /// Motion cross motion: (ω1, v1) × (ω2, v2).
+    fn cross_motion(&self, m: &Spatial<T>) -> Spatial<T> {
+        Spatial {
+            angular: self.angular.cross(&m.angular),
+            linear: self.angular.cross(&m.linear) + self.linear.cross(&m.angular),
+        }
+    }
+    /// Motion · force.
+    fn dot(&self, f: &Spatial<T>) -> T {
+        self.angular.dot(&f.angular) + self.linear.dot(&f.linear)
+    }
+}
+
+/// Spatial inertia about the base origin: mass, first moment h = m c, rotational inertia
+/// about the origin.
+#[derive(Clone, Copy, Debug)]
+struct Inertia<T: Real> {
+    mass: T,
+    h: Vector3<T>,
+    origin: Matrix3<T>,
+}
+
+impl<T: Real> Inertia<T> {
+    fn zero() -> Self {
+        Inertia { mass: T::zero(), h: Vector3::zeros(), origin: Matrix3::zeros() }
+    }
+    /// A body of mass m, centre c and inertia `about_c` about c (all in base axes).
+    fn body(m: T, c: &Vector3<T>, about_c: &Matrix3<T>) -> Self {
+        // Parallel axes: I_o = I_c + m (|c|² 1 − c cᵀ).
+        let shift = (Matrix3::identity() * c.norm_squared() - c * c.transpose()) * m;
+        Inertia { mass: m, h: c * m, origin: about_c + shift }
+    }
+    fn add(&self, o: &Inertia<T>) -> Self {
+        Inertia { mass: self.mass + o.mass, h: self.h + o.h, origin: self.origin + o.origin }
+    }
+    /// The momentum (n, f) of a body with this inertia moving with (ω, v):
+    /// f = m v + ω × h, n = I_o ω + h × v.
+    fn apply(&self, m: &Spatial<T>) -> Spatial<T> {
+        Spatial {
+            angular: self.origin * m.angular + self.h.cross(&m.linear),
+            linear: m.linear * self.mass + m.angular.cross(&self.h),
+        }
+    }
+}
+
+/// Rotation by `angle` about the unit `axis` (Rodrigues), with the core's sin/cos.
+fn axis_angle<T: Real>(axis: &Vector3<T>, angle: T) -> Matrix3<T> {
+    let (s, c) = angle.sincos();
+    let k = axis.cross_matrix();
+    Matrix3::identity() + k * s + k * k * (T::one() - c)
+}
+
+impl<T: Real, const N: usize> SerialChain<T, N> {
+    /// The same chain in another scalar.
+    pub fn cast<U: Real>(&self) -> SerialChain<U, N> {
+        let v = |x: &Vector3<T>| x.map(|e| U::of(e.to_f64()));
+        let m = |x: &Matrix3<T>| x.map(|e| U::of(e.to_f64()));
+        SerialChain {
+            joints: core::array::from_fn(|i| {
+                let j = &self.joints[i];
+                ChainJoint {
+                    rotation: m(&j.rotation),
+                    translation: v(&j.translation),
+                    axis: v(&j.axis),
+                    mass: U::of(j.mass.to_f64()),
+                    com: v(&j.com),
+                    inertia: m(&j.inertia),
+                }
+            }),
+            tool_rotation: m(&self.tool_rotation),
+            tool_translation: v(&self.tool_translation),
+            gravity: v(&self.gravity),
+        }
+    }
+
+    /// The forward pass: every joint's axis and origin, every link's centre of mass and
+    /// inertia, and the tool pose, in the base frame.
+    fn place(&self, q: &JointVector<T, N>) -> Placement<T, N> {
+        let mut out = Placement {
+            s: [Vector3::zeros(); N],
+            p: [Vector3::zeros(); N],
+            c: [Vector3::zeros(); N],
+            inertia: [Matrix3::zeros(); N],
+            tool_rotation: Matrix3::identity(),
+            tool: Vector3::zeros(),
+        };
+        let mut rotation = Matrix3::identity();
+        let mut origin = Vector3::zeros();
+        for (i, j) in self.joints.iter().enumerate() {
+            origin += rotation * j.translation;
+            let frame = rotation * j.rotation;
+            out.s[i] = frame * j.axis;
+            out.p[i] = origin;
+            rotation = frame * axis_angle(&j.axis, q[i]);
+            out.c[i] = origin + rotation * j.com;
+            out.inertia[i] = rotation * j.inertia * rotation.transpose();
+        }
+        out.tool_rotation = rotation * self.tool_rotation;
+        out.tool = origin + rotation * self.tool_translation;
+        out
+    }
+
+    /// Composite inertias: entry j is the spatial inertia of links j…N about the origin.
+    fn composites(&self, at: &Placement<T, N>) -> [Inertia<T>; N] {
+        let mut out = [Inertia::zero(); N];
+        let mut acc = Inertia::zero();
+        for i in (0..N).rev() {
+            acc = acc.add(&Inertia::body(self.joints[i].mass, &at.c[i], &at.inertia[i]));
+            out[i] = acc;
+        }
+        out
+    }
+
+    /// M(q) by the composite-rigid-body algorithm: M_ij = S_i · (I^c_j S_j) for i ≤ j.
+    fn mass_at(&self, at: &Placement<T, N>, composite: &[Inertia<T>; N]) -> JointMatrix<T, N> {
+        let mut m = JointMatrix::zeros();
+        for j in 0..N {
+            let force = composite[j].apply(&Spatial::twist(&at.s[j], &at.p[j]));
+            for i in 0..=j {
+                let v = Spatial::twist(&at.s[i], &at.p[i]).dot(&force);
+                m[(i, j)] = v;
+                m[(j, i)] = v;
+            }
+        }
+        m
+    }
+
+    /// RNEA: the joint torques that give accelerations `qdd` at velocities `qd`, with the base
+    /// accelerating at −`gravity` (which is how gravity enters).
+    fn rnea(
+        &self,
+        at: &Placement<T, N>,
+        qd: &JointVector<T, N>,
+        qdd: &JointVector<T, N>,
+        gravity: &Vector3<T>,
+    ) -> JointVector<T, N> {
+        let mut force = [Vector3::zeros(); N];
+        let mut moment = [Vector3::zeros(); N];
+        let (mut omega, mut alpha) = (Vector3::<T>::zeros(), Vector3::<T>::zeros());
+        // Acceleration of the parent body's point at the previous joint origin.
+        let mut a_prev = -gravity;
+        let mut p_prev = Vector3::zeros();
+        for i in 0..N {
+            let r = at.p[i] - p_prev;
+            // p_i is a point of the parent body.
+            let a_p = a_prev + alpha.cross(&r) + omega.cross(&omega.cross(&r));
+            let spin = at.s[i] * qd[i];
+            alpha += at.s[i] * qdd[i] + omega.cross(&spin);
+            omega += spin;
+            let d = at.c[i] - at.p[i];
+            let a_c = a_p + alpha.cross(&d) + omega.cross(&omega.cross(&d));
+            let inertia = &at.inertia[i];
+            force[i] = a_c * self.joints[i].mass;
+            // Moment about c, then about p_i.
+            moment[i] = inertia * alpha + omega.cross(&(inertia * omega)) + d.cross(&force[i]);
+            a_prev = a_p;
+            p_prev = at.p[i];
+        }
+        let mut tau = JointVector::zeros();
+        let (mut f_out, mut n_out) = (Vector3::<T>::zeros(), Vector3::<T>::zeros());
+        for i in (0..N).rev() {
+            // The outer links' wrench, moved from p_{i+1} to p_i.
+            let lever = if i + 1 < N { at.p[i + 1] - at.p[i] } else { Vector3::zeros() };
+            let n = moment[i] + n_out + lever.cross(&f_out);
+            let f = force[i] + f_out;
+            tau[i] = at.s[i].dot(&n);
+            (f_out, n_out) = (f, n);
+        }
+        tau
+    }
+
+    /// τ = M q̈ + C q̇ + G by RNEA in one pass.
+    pub fn torques(
+        &self,
+        q: &JointVector<T, N>,
+        qd: &JointVector<T, N>,
+        qdd: &JointVector<T, N>,
+    ) -> JointVector<T, N> {
+        let at = self.place(q);
+        self.rnea(&at, qd, qdd, &self.gravity)
+    }
+
+    /// ∂M/∂q_k for every k, from the composite inertias: for i ≤ j,
+    /// k < i: 0 (everything M_ij depends on turns rigidly); i ≤ k < j: the wrench I^c_j S_j
+    /// turns with joint k, −(S_k × S_i) · (I^c_j S_j); k ≥ j: links k…N turn against the rest,
+    /// −(S_k × S_i) · (I^c_k S_j) − S_i · (I^c_k (S_k × S_j)).
+    fn mass_derivatives(&self, at: &Placement<T, N>, composite: &[Inertia<T>; N]) -> [JointMatrix<T, N>; N] {
+        let twists: [Spatial<T>; N] = core::array::from_fn(|i| Spatial::twist(&at.s[i], &at.p[i]));
+        let mut dm = [JointMatrix::zeros(); N];
+        for (k, dmk) in dm.iter_mut().enumerate() {
+            let sk = &twists[k];
+            for j in 0..N {
+                for i in 0..=j {
+                    if k < i {
+                        continue;
+                    }
+                    let ski = sk.cross_motion(&twists[i]);
+                    let v = if k < j {
+                        -ski.dot(&composite[j].apply(&twists[j]))
+                    } else {
+                        let ic = &composite[k];
+                        -ski.dot(&ic.apply(&twists[j]))
+                            - twists[i].dot(&ic.apply(&sk.cross_motion(&twists[j])))
+                    };
+                    dmk[(i, j)] = v;
+                    dmk[(j, i)] = v;
+                }
+            }
+        }
+        dm
+    }
+
+    /// The tool frame's orientation and position in the base frame.
+    pub fn tool_pose(&self, q: &JointVector<T, N>) -> (Matrix3<T>, Vector3<T>) {
+        let at = self.place(q);
+        (at.tool_rotation, at.tool)
+    }
+
+    /// The tool frame's 6 × N geometric Jacobian: rows 0–2 the linear velocity of its origin,
+    /// rows 3–5 its angular velocity, both in base axes.
+    pub fn jacobian(&self, q: &JointVector<T, N>) -> SMatrix<T, 6, N> {
+        let at = self.place(q);
+        Self::jacobian_at(&at)
+    }
+
+    fn jacobian_at(at: &Placement<T, N>) -> SMatrix<T, 6, N> {
+        let mut jac = SMatrix::<T, 6, N>::zeros();
+        for i in 0..N {
+            let v = at.s[i].cross(&(at.tool - at.p[i]));
+            for r in 0..3 {
+                jac[(r, i)] = v[r];
+                jac[(r + 3, i)] = at.s[i][r];
+            }
+        }
+        jac
+    }
+}
+
+impl<T: Real, const N: usize> Robot<T, N> for SerialChain<T, N> {
+    fn mass_matrix(&self, q: &JointVector<T, N>) -> JointMatrix<T, N> {
+        let at = self.place(q);
+        self.mass_at(&at, &self.composites(&at))
+    }
+
+    fn coriolis_matrix(&self, q: &JointVector<T, N>, qd: &JointVector<T, N>) -> JointMatrix<T, N> {
+        let at = self.place(q);
+        christoffel(&self.mass_derivatives(&at, &self.composites(&at)), qd)
+    }
+
+    fn gravity(&self, q: &JointVector<T, N>) -> JointVector<T, N> {
+        let at = self.place(q);
+        self.rnea(&at, &JointVector::zeros(), &JointVector::zeros(), &self.gravity)
+    }
+
+    fn tool_position(&self, q: &JointVector<T, N>) -> Vector3<T> {
+        self.place(q).tool
+    }
+
+    fn position_jacobian(&self, q: &JointVector<T, N>) -> PositionJacobian<T, N> {
+        self.jacobian(q).fixed_rows::<3>(0).into_owned()
+    }
+
+    fn fingerprint(&self) -> u32 {
+        // 28 numbers per joint, 12 for the tool, 3 for gravity; N ≤ 7.
+        let mut params = [T::zero(); 7 * 28 + 15];
+        let mut n = 0;
+        let mut push = |x: T| {
+            if let Some(slot) = params.get_mut(n) {
+                *slot = x;
+            }
+            n += 1;
+        };
+        for j in &self.joints {
+            j.rotation.iter().chain(j.translation.iter()).chain(j.axis.iter()).for_each(|&x| push(x));
+            push(j.mass);
+            j.com.iter().chain(j.inertia.iter()).for_each(|&x| push(x));
+        }
+        self.tool_rotation
+            .iter()
+            .chain(self.tool_translation.iter())
+            .chain(self.gravity.iter())
+            .for_each(|&x| push(x));
+        fingerprint_of(b"serial-chain", params.get(..n).unwrap_or(&params))
+    }
+
+    fn dynamics(&self, q: &JointVector<T, N>, qd: &JointVector<T, N>) -> Dynamics<T, N> {
+        let at = self.place(q);
+        let mass = self.mass_at(&at, &self.composites(&at));
+        let bias = self.rnea(&at, qd, &JointVector::zeros(), &self.gravity);
+        Dynamics { mass, bias }
+    }
+
+    fn kinematics(&self, q: &JointVector<T, N>) -> (Vector3<T>, PositionJacobian<T, N>) {
+        let at = self.place(q);
+        (at.tool, Self::jacobian_at(&at).fixed_rows::<3>(0).into_owned())
+    }
+
+    fn dynamics_and_kinematics(
+        &self,
+        q: &JointVector<T, N>,
+        qd: &JointVector<T, N>,
+    ) -> (Dynamics<T, N>, Vector3<T>, PositionJacobian<T, N>) {
+        let at = self.place(q);
+        let mass = self.mass_at(&at, &self.composites(&at));
+        let bias = self.rnea(&at, qd, &JointVector::zeros(), &self.gravity);
+        (Dynamics { mass, bias }, at.tool, Self::jacobian_at(&at).fixed_rows::<3>(0).into_owned())
+    }
+
+    fn inverse_dynamics(
+        &self,
+        q: &JointVector<T, N>,
+        qd: &JointVector<T, N>,
+        qdd: &JointVector<T, N>,
+    ) -> JointVector<T, N> {
+        self.torques(q, qd, qdd)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::robot::{Anthropomorphic3, Planar2};
+    use nalgebra::{Rotation3, Vector2, Vector3 as V3};
+
+    /// The paper's planar arm as a chain: both joints about z, link 2's joint 2 m along x.
+    fn planar_chain(r: &Planar2<f64>) -> SerialChain<f64, 2> {
+        let joint = |translation: V3<f64>, mass: f64, c: f64, i: f64| ChainJoint {
+            rotation: Matrix3::identity(),
+            translation,
+            axis: V3::z(),
+            mass,
+            com: V3::new(c, 0.0, 0.0),
+            inertia: Matrix3::from_diagonal(&V3::new(0.0, 0.0, i)),
+        };
+        SerialChain {
+            joints: [joint(V3::zeros(), r.m1, r.c1, r.i1), joint(V3::new(r.l1, 0.0, 0.0), r.m2, r.c2, r.i2)],
+            tool_rotation: Matrix3::identity(),
+            tool_translation: V3::new(r.l2, 0.0, 0.0),
+            // The planar arm's gravity acts along −y.
+            gravity: V3::new(0.0, -r.g, 0.0),
+        }
+    }
+
+    #[test]
+    fn the_chain_of_the_planar_arm_equals_its_closed_form() {
+        let r = Planar2 { m1: 1.3, m2: 0.7, c1: 0.9, c2: 1.1, i1: 0.4, i2: 0.6, ..Planar2::<f64>::paper() };
+        let chain = planar_chain(&r);
+        for (q, qd) in [
+            (Vector2::new(0.4, -1.1), Vector2::new(0.7, -0.3)),
+            (Vector2::new(-2.0, 2.5), Vector2::new(-1.5, 2.0)),
+        ] {
+            let qdd = Vector2::new(0.9, -2.2);
+            assert!((chain.mass_matrix(&q) - r.mass_matrix(&q)).amax() < 1e-12);
+            assert!((chain.gravity(&q) - r.gravity(&q)).amax() < 1e-12);
+            assert!((chain.coriolis_matrix(&q, &qd) - r.coriolis_matrix(&q, &qd)).amax() < 1e-12);
+            assert!(
+                (chain.inverse_dynamics(&q, &qd, &qdd) - r.inverse_dynamics(&q, &qd, &qdd)).amax() < 1e-12
+            );
+            assert!((chain.tool_position(&q) - r.tool_position(&q)).amax() < 1e-12);
+            assert!((chain.position_jacobian(&q) - r.position_jacobian(&q)).amax() < 1e-12);
+        }
+    }
+
+    /// The anthropomorphic arm as a chain, from its standard DH table: DH frame i is the
+    /// chain's link frame i (joint i turned) followed by Trans_x(a_i) Rot_x(α_i), which
+    /// becomes joint i + 1's origin.
+    fn anthropomorphic_chain(r: &Anthropomorphic3<f64>) -> SerialChain<f64, 3> {
+        let diag = |v: [f64; 3]| Matrix3::from_diagonal(&V3::from(v));
+        let alpha1 = *Rotation3::from_axis_angle(&V3::x_axis(), core::f64::consts::FRAC_PI_2).matrix();
+        let joint =
+            |rotation: Matrix3<f64>, translation: V3<f64>, mass: f64, com: V3<f64>, inertia: Matrix3<f64>| {
+                ChainJoint { rotation, translation, axis: V3::z(), mass, com, inertia }
+            };
+        SerialChain {
+            joints: [
+                // Link 1's CoM is on the joint-1 axis; its inertia is given in DH frame 1.
+                joint(
+                    Matrix3::identity(),
+                    V3::zeros(),
+                    0.0,
+                    V3::zeros(),
+                    alpha1 * diag(r.inertia1) * alpha1.transpose(),
+                ),
+                joint(alpha1, V3::zeros(), r.m2, V3::new(r.c2, 0.0, 0.0), diag(r.inertia2)),
+                joint(
+                    Matrix3::identity(),
+                    V3::new(r.a2, 0.0, 0.0),
+                    r.m3,
+                    V3::new(r.c3, 0.0, 0.0),
+                    diag(r.inertia3),
+                ),
+            ],
+            tool_rotation: Matrix3::identity(),
+            tool_translation: V3::new(r.a3, 0.0, 0.0),
+            gravity: V3::new(0.0, 0.0, -r.g),
+        }
+    }
+
+    #[test]
+    fn the_chain_of_the_anthropomorphic_arm_equals_its_closed_form() {
+        let r = Anthropomorphic3 {
+            a2: 1.7,
+            a3: 2.3,
+            m2: 1.4,
+            m3: 0.8,
+            c2: 0.6,
+            c3: 1.3,
+            inertia1: [0.3, 0.9, 0.2],
+            inertia2: [0.5, 0.7, 1.1],
+            inertia3: [0.4, 0.6, 0.8],
+            ..Anthropomorphic3::<f64>::paper()
+        };
+        let chain = anthropomorphic_chain(&r);
+        for (q, qd, qdd) in [
+            (V3::new(0.4, -1.1, 0.7), V3::new(0.7, -0.3, 1.2), V3::new(0.9, -2.2, 0.4)),
+            (V3::new(-2.0, 2.5, -0.3), V3::new(-1.5, 2.0, -0.8), V3::new(-0.6, 1.1, 2.3)),
+        ] {
+            assert!((chain.mass_matrix(&q) - r.mass_matrix(&q)).amax() < 1e-12);
+            assert!((chain.gravity(&q) - r.gravity(&q)).amax() < 1e-12);
+            assert!((chain.coriolis_matrix(&q, &qd) - r.coriolis_matrix(&q, &qd)).amax() < 1e-12);
+            assert!(
+                (chain.inverse_dynamics(&q, &qd, &qdd) - r.inverse_dynamics(&q, &qd, &qdd)).amax() < 1e-12
+            );
+            assert!((chain.tool_position(&q) - r.tool_position(&q)).amax() < 1e-12);
+            assert!((chain.position_jacobian(&q) - r.position_jacobian(&q)).amax() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn the_coriolis_matrix_matches_rnea_and_m_dot_minus_2c_is_skew() {
+        let r = Anthropomorphic3::<f64>::paper();
+        let chain = anthropomorphic_chain(&r);
+        let (q, qd) = (V3::new(0.3, 0.8, -1.4), V3::new(1.1, -0.6, 0.9));
+        let cqd = chain.coriolis_matrix(&q, &qd) * qd;
+        let bias = chain.dynamics(&q, &qd).bias - chain.gravity(&q);
+        assert!((cqd - bias).amax() < 1e-12, "C q̇ = RNEA(q, q̇, 0) − G");
+        // Ṁ by central differences along q̇.
+        let h = 1e-6;
+        let m_dot = (chain.mass_matrix(&(q + qd * h)) - chain.mass_matrix(&(q - qd * h))) / (2.0 * h);
+        let n = m_dot - chain.coriolis_matrix(&q, &qd) * 2.0;
+        assert!((n + n.transpose()).amax() < 1e-7, "Ṁ − 2C skew");
+    }
+}
