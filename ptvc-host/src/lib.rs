@@ -36,6 +36,7 @@ pub mod planner;
 pub mod plots;
 pub mod reachability;
 pub mod scenario;
+pub mod urdf;
 
 /// Errors of the host. The CLI prints them as one line and exits with status 2.
 #[derive(Debug, thiserror::Error)]

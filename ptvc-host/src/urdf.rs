@@ -1,0 +1,280 @@
+//! URDF import: the revolute serial chain from the root (or a named base link) to a named tool
+//! link, as a [`SerialChain`] of the core.
+//!
+//! - Fixed joints, and joints the caller locks at a value (fingers, grippers), are folded into
+//!   the next joint's origin (or into the tool frame after the last joint).
+//! - Every link rigidly attached to a moving link — along the chain or hanging off it through
+//!   fixed or locked joints — has its inertia merged into that link's body; links fixed to the
+//!   root do not move and are dropped.
+//! - The joints' position, velocity and effort limits come along for planning and the actuator
+//!   model.
+//!
+//! Refused, with the joint or link named: a prismatic (or planar, floating) joint on the chain
+//! that is not locked, a continuous joint without limits, a link below a moving joint that is
+//! not on the chain (a branch the model cannot carry), a tool that is not below the base, or a
+//! joint count other than N.
+
+use crate::Error;
+use nalgebra::{Matrix3, Rotation3, SVector, Unit, Vector3};
+use ptvc_core::robot::{ChainJoint, SerialChain};
+use std::collections::HashMap;
+use std::path::Path;
+use urdf_rs::{Joint, JointType};
+
+/// A rigid transform: orientation and origin of a frame in its parent.
+#[derive(Clone, Copy, Debug)]
+struct Pose {
+    rotation: Matrix3<f64>,
+    translation: Vector3<f64>,
+}
+
+impl Pose {
+    fn identity() -> Self {
+        Pose { rotation: Matrix3::identity(), translation: Vector3::zeros() }
+    }
+    fn of(p: &urdf_rs::Pose) -> Self {
+        let [roll, pitch, yaw] = *p.rpy;
+        Pose {
+            // URDF's rpy: R = Rz(yaw) Ry(pitch) Rx(roll).
+            rotation: *Rotation3::from_euler_angles(roll, pitch, yaw).matrix(),
+            translation: Vector3::from(*p.xyz),
+        }
+    }
+    /// self ∘ child: the child's pose, given in this frame, in this frame's parent.
+    fn then(&self, child: &Pose) -> Pose {
+        Pose {
+            rotation: self.rotation * child.rotation,
+            translation: self.translation + self.rotation * child.translation,
+        }
+    }
+}
+
+/// An arm read from a URDF.
+#[derive(Clone, Debug)]
+pub struct UrdfArm<const N: usize> {
+    /// The dynamics and kinematics model.
+    pub chain: SerialChain<f64, N>,
+    /// The moving joints' names, root first.
+    pub joint_names: Vec<String>,
+    /// Position limits (rad).
+    pub lower: SVector<f64, N>,
+    /// Position limits (rad).
+    pub upper: SVector<f64, N>,
+    /// Speed limits (rad/s).
+    pub velocity: SVector<f64, N>,
+    /// Effort limits (N m).
+    pub effort: SVector<f64, N>,
+}
+
+/// Reads the chain from `base` (the URDF's root if `None`) to the link `tool`, with the joints
+/// in `locked` held at their values (rad or m).
+pub fn load<const N: usize>(
+    path: &Path,
+    base: Option<&str>,
+    tool: &str,
+    locked: &[(&str, f64)],
+) -> Result<UrdfArm<N>, Error> {
+    let name = path.display().to_string();
+    let robot = urdf_rs::read_file(path).map_err(|e| Error::Input(format!("{name}: {e}")))?;
+    from_robot(&robot, base, tool, locked).map_err(|e| Error::Input(format!("{name}: {e}")))
+}
+
+/// As [`load`], from a parsed URDF.
+pub fn from_robot<const N: usize>(
+    robot: &urdf_rs::Robot,
+    base: Option<&str>,
+    tool: &str,
+    locked: &[(&str, f64)],
+) -> Result<UrdfArm<N>, String> {
+    let parent_joint: HashMap<&str, &Joint> =
+        robot.joints.iter().map(|j| (j.child.link.as_str(), j)).collect();
+    let links: HashMap<&str, &urdf_rs::Link> = robot.links.iter().map(|l| (l.name.as_str(), l)).collect();
+    let locked: HashMap<&str, f64> = locked.iter().copied().collect();
+    for name in locked.keys() {
+        if !robot.joints.iter().any(|j| j.name == *name) {
+            return Err(format!("no joint '{name}' to lock"));
+        }
+    }
+    let base = match base {
+        Some(b) => b.to_string(),
+        None => {
+            let roots: Vec<&str> = robot
+                .links
+                .iter()
+                .map(|l| l.name.as_str())
+                .filter(|l| !parent_joint.contains_key(l))
+                .collect();
+            match roots.as_slice() {
+                [root] => root.to_string(),
+                _ => {
+                    return Err(format!("the URDF has {} root links ({roots:?}); name the base", roots.len()))
+                }
+            }
+        }
+    };
+    if !links.contains_key(tool) {
+        return Err(format!("no link '{tool}'"));
+    }
+    // The joints from the base down to the tool.
+    let mut path: Vec<&Joint> = Vec::new();
+    let mut link = tool;
+    while link != base {
+        let Some(j) = parent_joint.get(link) else {
+            return Err(format!("the tool link '{tool}' is not below the base '{base}'"));
+        };
+        path.push(j);
+        link = j.parent.link.as_str();
+    }
+    path.reverse();
+    let moves =
+        |j: &Joint| !matches!(j.joint_type, JointType::Fixed) && !locked.contains_key(j.name.as_str());
+
+    // The chain's joints, their frames with the fixed and locked joints before them folded in.
+    let mut joints: Vec<(Pose, Vector3<f64>, &Joint)> = Vec::new();
+    let mut pending = Pose::identity();
+    for j in &path {
+        let origin = pending.then(&Pose::of(&j.origin));
+        if !moves(j) {
+            pending = origin.then(&locked_motion(j, locked.get(j.name.as_str()).copied().unwrap_or(0.0))?);
+            continue;
+        }
+        match j.joint_type {
+            JointType::Revolute => {}
+            JointType::Continuous if j.limit.upper > j.limit.lower => {}
+            JointType::Continuous => {
+                return Err(format!("joint '{}' is continuous without position limits", j.name))
+            }
+            ref other => {
+                return Err(format!(
+                    "joint '{}' is {other:?}: the chain model has revolute joints only (lock it)",
+                    j.name
+                ))
+            }
+        }
+        joints.push((origin, axis_of(j)?, j));
+        pending = Pose::identity();
+    }
+    if joints.len() != N {
+        return Err(format!(
+            "the chain from '{base}' to '{tool}' has {} moving joints, not {N}",
+            joints.len()
+        ));
+    }
+    let tool_pose = pending;
+
+    // Every link's body: its owner (the moving joint it rides on) and its pose in the owner's
+    // link frame; merged as mass, first moment and inertia about the owner frame's origin.
+    let chain_index: HashMap<&str, usize> =
+        joints.iter().enumerate().map(|(i, (_, _, j))| (j.name.as_str(), i)).collect();
+    let mut mass = [0.0f64; N];
+    let mut moment = [Vector3::zeros(); N];
+    let mut about_origin = [Matrix3::zeros(); N];
+    for l in &robot.links {
+        let Some((owner, pose)) = owner_of(l.name.as_str(), &parent_joint, &chain_index, &locked, &base)?
+        else {
+            continue; // Fixed to the base.
+        };
+        let inertial = &l.inertial;
+        let m = inertial.mass.value;
+        if m == 0.0 {
+            continue;
+        }
+        let frame = pose.then(&Pose::of(&inertial.origin));
+        let i = &inertial.inertia;
+        let local = Matrix3::new(i.ixx, i.ixy, i.ixz, i.ixy, i.iyy, i.iyz, i.ixz, i.iyz, i.izz);
+        let c = frame.translation;
+        let about_c = frame.rotation * local * frame.rotation.transpose();
+        mass[owner] += m;
+        moment[owner] += c * m;
+        about_origin[owner] += about_c + (Matrix3::identity() * c.norm_squared() - c * c.transpose()) * m;
+    }
+
+    let chain_joints: [ChainJoint<f64>; N] = std::array::from_fn(|i| {
+        let (origin, axis, _) = &joints[i];
+        let m = mass[i];
+        let com = if m > 0.0 { moment[i] / m } else { Vector3::zeros() };
+        let inertia =
+            about_origin[i] - (Matrix3::identity() * com.norm_squared() - com * com.transpose()) * m;
+        ChainJoint {
+            rotation: origin.rotation,
+            translation: origin.translation,
+            axis: *axis,
+            mass: m,
+            com,
+            inertia,
+        }
+    });
+    let limit = |f: &dyn Fn(&Joint) -> f64| SVector::<f64, N>::from_fn(|i, _| f(joints[i].2));
+    Ok(UrdfArm {
+        chain: SerialChain {
+            joints: chain_joints,
+            tool_rotation: tool_pose.rotation,
+            tool_translation: tool_pose.translation,
+            gravity: Vector3::new(0.0, 0.0, -9.81),
+        },
+        joint_names: joints.iter().map(|(_, _, j)| j.name.clone()).collect(),
+        lower: limit(&|j| j.limit.lower),
+        upper: limit(&|j| j.limit.upper),
+        velocity: limit(&|j| j.limit.velocity),
+        effort: limit(&|j| j.limit.effort),
+    })
+}
+
+fn axis_of(j: &Joint) -> Result<Vector3<f64>, String> {
+    Unit::try_new(Vector3::from(*j.axis.xyz), 1e-12)
+        .map(|u| u.into_inner())
+        .ok_or_else(|| format!("joint '{}' has a zero axis", j.name))
+}
+
+/// The motion of a fixed joint (none) or of a locked one held at `value`.
+fn locked_motion(j: &Joint, value: f64) -> Result<Pose, String> {
+    Ok(match j.joint_type {
+        JointType::Fixed => Pose::identity(),
+        JointType::Revolute | JointType::Continuous => Pose {
+            rotation: *Rotation3::from_axis_angle(&Unit::new_normalize(axis_of(j)?), value).matrix(),
+            translation: Vector3::zeros(),
+        },
+        JointType::Prismatic => Pose { rotation: Matrix3::identity(), translation: axis_of(j)? * value },
+        ref other => return Err(format!("joint '{}' is {other:?}; it cannot be locked", j.name)),
+    })
+}
+
+/// The chain joint a link rides on, and the link's pose in that joint's link frame; `None`
+/// for a link fixed to the base. A link below a moving joint that is not on the chain is an
+/// error (a branch).
+fn owner_of(
+    link: &str,
+    parent_joint: &HashMap<&str, &Joint>,
+    chain_index: &HashMap<&str, usize>,
+    locked: &HashMap<&str, f64>,
+    base: &str,
+) -> Result<Option<(usize, Pose)>, String> {
+    let mut pose = Pose::identity();
+    let mut at = link;
+    // The first moving joint off the chain met on the way up, if any.
+    let mut branch: Option<&str> = None;
+    loop {
+        let Some(j) = parent_joint.get(at).filter(|_| at != base) else {
+            // The base, another root, or above the base: not carried by the chain.
+            return Ok(None);
+        };
+        if let Some(&i) = chain_index.get(j.name.as_str()) {
+            return match branch {
+                None => Ok(Some((i, pose))),
+                Some(joint) => Err(format!(
+                    "link '{link}' hangs off the chain through the moving joint '{joint}': lock it or choose another tool"
+                )),
+            };
+        }
+        let motion = match (&j.joint_type, locked.get(j.name.as_str())) {
+            (JointType::Fixed, _) => Pose::identity(),
+            (_, Some(&value)) => locked_motion(j, value)?,
+            _ => {
+                branch.get_or_insert(j.name.as_str());
+                Pose::identity()
+            }
+        };
+        pose = Pose::of(&j.origin).then(&motion).then(&pose);
+        at = j.parent.link.as_str();
+    }
+}
