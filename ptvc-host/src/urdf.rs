@@ -278,3 +278,94 @@ fn owner_of(
         at = j.parent.link.as_str();
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A two-link arm on a base link, then a tool; `extra` goes inside <robot>.
+    fn urdf(second: &str, extra: &str) -> urdf_rs::Robot {
+        let inertial = r#"<inertial><origin xyz="0.1 0 0" rpy="0 0 0"/><mass value="1.0"/>
+            <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.02" iyz="0" izz="0.03"/></inertial>"#;
+        let text = format!(
+            r#"<robot name="two">
+              <link name="base"/>
+              <link name="l1">{inertial}</link>
+              <link name="l2">{inertial}</link>
+              <link name="tool"/>
+              <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
+                <origin xyz="0 0 0.5" rpy="0 0 0"/><axis xyz="0 0 1"/>
+                <limit lower="-3" upper="3" effort="40" velocity="2"/></joint>
+              <joint name="j2" type="{second}"><parent link="l1"/><child link="l2"/>
+                <origin xyz="1 0 0" rpy="1.5707963267948966 0 0"/><axis xyz="0 0 1"/>
+                <limit lower="-2" upper="2" effort="30" velocity="3"/></joint>
+              <joint name="tool_joint" type="fixed"><parent link="l2"/><child link="tool"/>
+                <origin xyz="0.8 0 0" rpy="0 0 0"/></joint>
+              {extra}
+            </robot>"#
+        );
+        urdf_rs::read_from_string(&text).unwrap()
+    }
+
+    #[test]
+    fn reads_the_chain_its_limits_and_folds_fixed_joints() {
+        let arm = from_robot::<2>(&urdf("revolute", ""), None, "tool", &[]).unwrap();
+        assert_eq!(arm.joint_names, ["j1", "j2"]);
+        assert_eq!((arm.lower[1], arm.upper[1], arm.velocity[1], arm.effort[0]), (-2.0, 2.0, 3.0, 40.0));
+        assert_eq!(arm.chain.tool_translation, Vector3::new(0.8, 0.0, 0.0));
+        // At q = 0 the tool is 0.5 up, 1 + 0.8 along x.
+        let (_, x) = arm.chain.tool_pose(&SVector::zeros());
+        assert!((x - Vector3::new(1.8, 0.0, 0.5)).norm() < 1e-12);
+    }
+
+    #[test]
+    fn a_link_fixed_to_a_moving_link_is_merged_into_it() {
+        let extra = r#"<link name="weight"><inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="2.0"/>
+            <inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial></link>
+            <joint name="w" type="fixed"><parent link="l2"/><child link="weight"/><origin xyz="0.4 0 0" rpy="0 0 0"/></joint>"#;
+        let arm = from_robot::<2>(&urdf("revolute", extra), None, "tool", &[]).unwrap();
+        let body = &arm.chain.joints[1];
+        assert!((body.mass - 3.0).abs() < 1e-12);
+        // (1 kg at 0.1 + 2 kg at 0.4) / 3 kg.
+        assert!((body.com - Vector3::new(0.3, 0.0, 0.0)).norm() < 1e-12);
+    }
+
+    #[test]
+    fn refuses_what_the_model_cannot_carry() {
+        let err = |r: Result<UrdfArm<2>, String>| r.unwrap_err();
+        assert!(err(from_robot(&urdf("prismatic", ""), None, "tool", &[])).contains("'j2' is Prismatic"));
+        assert!(err(from_robot(&urdf("continuous", "").clone_without_limits(), None, "tool", &[]))
+            .contains("continuous without position limits"));
+        assert!(err(from_robot(&urdf("revolute", ""), None, "nowhere", &[])).contains("no link 'nowhere'"));
+        assert!(err(from_robot(&urdf("revolute", ""), Some("l2"), "l1", &[])).contains("not below the base"));
+        assert!(from_robot::<3>(&urdf("revolute", ""), None, "tool", &[])
+            .unwrap_err()
+            .contains("has 2 moving joints, not 3"));
+        let branch = r#"<link name="finger"><inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="0.1"/>
+            <inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial></link>
+            <joint name="f" type="revolute"><parent link="l2"/><child link="finger"/><origin xyz="0 0 0" rpy="0 0 0"/>
+            <axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>"#;
+        assert!(err(from_robot(&urdf("revolute", branch), None, "tool", &[])).contains("hangs off the chain"));
+        // Locked, the branch is a rigid part of link 2.
+        let locked = from_robot::<2>(&urdf("revolute", branch), None, "tool", &[("f", 0.3)]).unwrap();
+        assert!((locked.chain.joints[1].mass - 1.1).abs() < 1e-12);
+        // A prismatic joint locked is folded too: the chain has one joint left.
+        let one = from_robot::<1>(&urdf("prismatic", ""), None, "tool", &[("j2", 0.2)]).unwrap();
+        assert_eq!(one.joint_names, ["j1"]);
+    }
+
+    trait WithoutLimits {
+        fn clone_without_limits(&self) -> Self;
+    }
+    impl WithoutLimits for urdf_rs::Robot {
+        fn clone_without_limits(&self) -> Self {
+            let mut r = self.clone();
+            for j in &mut r.joints {
+                if j.joint_type == JointType::Continuous {
+                    j.limit = urdf_rs::JointLimit::default();
+                }
+            }
+            r
+        }
+    }
+}

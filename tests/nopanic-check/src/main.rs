@@ -1,14 +1,16 @@
 //! Instantiates `Table::from_bytes`, `Tracker::tick` and `Tracker::sample_missing` (all
 //! carrying `#[no_panic]` under the core's `no-panic` feature) for both paper robots, f32 and
-//! f64, with inputs the optimiser cannot see through. If any path to a panic survived optimisation, this fails to link.
+//! f64, and for the generic serial chain (N = 6 in f32, N = 7 in f64), with inputs the
+//! optimiser cannot see through. If any path to a panic survived optimisation, this fails to link.
 //!
 //! Run: `ptvc-nopanic-check TABLE...` loads each table with every instantiation (the one that
 //! matches the table's robot, N and scalar accepts it), then ticks it in all three modes with
 //! the robot held at the path's start, and prints how many tables and ticks were run.
 use core::hint::black_box;
 use nalgebra::SVector;
+use nalgebra::{Matrix3, Vector3};
 use ptvc_core::limits::TorqueLimits;
-use ptvc_core::robot::{Anthropomorphic3, Planar2, Robot};
+use ptvc_core::robot::{Anthropomorphic3, ChainJoint, Planar2, Robot, SerialChain};
 use ptvc_core::table::Table;
 use ptvc_core::tracker::{Measurement, Mode, Tracker, TrackerConfig};
 use ptvc_core::Real;
@@ -39,6 +41,25 @@ fn exercise<T: Real, R: Robot<T, N> + Copy, const N: usize>(robot: R, bytes: &[u
     Some(ticks)
 }
 
+/// A generic chain (N = 6 and 7 below) whose numbers the optimiser cannot see: joints
+/// alternating between z and y axes, links 0.3 m along x.
+fn chain<T: Real, const N: usize>() -> SerialChain<T, N> {
+    let k = black_box(1.0);
+    SerialChain {
+        joints: core::array::from_fn(|i| ChainJoint {
+            rotation: Matrix3::identity(),
+            translation: Vector3::new(T::of(0.3 * k), T::zero(), T::zero()),
+            axis: if i % 2 == 0 { Vector3::z() } else { Vector3::y() },
+            mass: T::of(k),
+            com: Vector3::new(T::of(0.15 * k), T::zero(), T::zero()),
+            inertia: Matrix3::identity() * T::of(0.01 * k),
+        }),
+        tool_rotation: Matrix3::identity(),
+        tool_translation: Vector3::new(T::of(0.1 * k), T::zero(), T::zero()),
+        gravity: Vector3::new(T::zero(), T::zero(), T::of(-9.81 * k)),
+    }
+}
+
 fn main() {
     let mut tables = 0;
     let mut ticks = 0;
@@ -55,6 +76,9 @@ fn main() {
             exercise::<f64, _, 2>(Planar2::<f64>::paper(), &bytes),
             exercise::<f32, _, 3>(Anthropomorphic3::<f32>::paper(), &bytes),
             exercise::<f64, _, 3>(Anthropomorphic3::<f64>::paper(), &bytes),
+            // The generic chain: instantiated (and so proved) though no table here is its own.
+            exercise::<f32, _, 6>(chain::<f32, 6>(), &bytes),
+            exercise::<f64, _, 7>(chain::<f64, 7>(), &bytes),
         ];
         match runs.iter().flatten().next() {
             Some(n) => {

@@ -1,7 +1,7 @@
 //! Proof that ptvc-core is `no_std` and allocation-free: this binary has no std, no alloc,
 //! no C runtime and no global allocator. It builds a table in a stack buffer, validates it,
-//! and ticks a PTVC tracker for both paper robots in f32 against an ideal plant, then exits
-//! with status 0 if both reached the end of their path.
+//! and ticks a PTVC tracker for both paper robots and a generic serial chain in f32 against an
+//! ideal plant, then exits with status 0 if all three reached the end of their path.
 #![no_std]
 #![no_main]
 
@@ -35,7 +35,8 @@ pub extern "C" fn _start() -> ! {
 extern "C" fn entry() -> ! {
     let planar = planar_run();
     let spatial = spatial_run();
-    exit(if planar && spatial { 0 } else { 1 })
+    let chain = chain_run();
+    exit(if planar && spatial && chain { 0 } else { 1 })
 }
 
 /// A straight joint-space move of joint `joint` by 0.3 rad from `start`, bang-bang profile.
@@ -100,6 +101,33 @@ fn planar_run() -> bool {
 fn spatial_run() -> bool {
     let robot = Anthropomorphic3::<f32>::paper();
     let start = [0.1, 0.6, -1.2];
+    let mut buffer = [0u8; table_bytes(3, 3, 4)];
+    if write_table(&mut buffer, robot.fingerprint(), &rows(&robot, start, 1)).is_err() {
+        return false;
+    }
+    track(robot, &buffer, start, 1)
+}
+
+/// The generic serial chain (RNEA, composite rigid bodies): an arm like the anthropomorphic
+/// one (joint 1 about z, joints 2 and 3 about y, links along x).
+fn chain_run() -> bool {
+    use nalgebra::Matrix3;
+    use ptvc_core::robot::{ChainJoint, SerialChain};
+    let joint = |axis: Vector3<f32>, x: f32| ChainJoint {
+        rotation: Matrix3::identity(),
+        translation: Vector3::new(x, 0.0, 0.0),
+        axis,
+        mass: 1.0,
+        com: Vector3::new(0.5, 0.0, 0.0),
+        inertia: Matrix3::identity() * 0.05,
+    };
+    let robot = SerialChain {
+        joints: [joint(Vector3::z(), 0.0), joint(Vector3::y(), 0.2), joint(Vector3::y(), 1.0)],
+        tool_rotation: Matrix3::identity(),
+        tool_translation: Vector3::new(1.0, 0.0, 0.0),
+        gravity: Vector3::new(0.0, 0.0, -9.81),
+    };
+    let start = [0.1, -0.6, 1.2];
     let mut buffer = [0u8; table_bytes(3, 3, 4)];
     if write_table(&mut buffer, robot.fingerprint(), &rows(&robot, start, 1)).is_err() {
         return false;
