@@ -122,8 +122,20 @@ impl<T: Real> Inertia<T> {
 /// Rotation by `angle` about the unit `axis` (Rodrigues), with the core's sin/cos.
 fn axis_angle<T: Real>(axis: &Vector3<T>, angle: T) -> Matrix3<T> {
     let (s, c) = angle.sincos();
-    let k = axis.cross_matrix();
-    Matrix3::identity() + k * s + k * k * (T::one() - c)
+    let t = T::one() - c;
+    let (x, y, z) = (axis.x, axis.y, axis.z);
+    // R = c 1 + s [a]× + (1 − c) a aᵀ, element by element.
+    Matrix3::new(
+        c + t * x * x,
+        t * x * y - s * z,
+        t * x * z + s * y,
+        t * x * y + s * z,
+        c + t * y * y,
+        t * y * z - s * x,
+        t * x * z - s * y,
+        t * y * z + s * x,
+        c + t * z * z,
+    )
 }
 
 impl<T: Real, const N: usize> SerialChain<T, N> {
@@ -189,11 +201,12 @@ impl<T: Real, const N: usize> SerialChain<T, N> {
 
     /// M(q) by the composite-rigid-body algorithm: M_ij = S_i · (I^c_j S_j) for i ≤ j.
     fn mass_at(&self, at: &Placement<T, N>, composite: &[Inertia<T>; N]) -> JointMatrix<T, N> {
+        let twists: [Spatial<T>; N] = core::array::from_fn(|i| Spatial::twist(&at.s[i], &at.p[i]));
         let mut m = JointMatrix::zeros();
         for j in 0..N {
-            let force = composite[j].apply(&Spatial::twist(&at.s[j], &at.p[j]));
-            for i in 0..=j {
-                let v = Spatial::twist(&at.s[i], &at.p[i]).dot(&force);
+            let force = composite[j].apply(&twists[j]);
+            for (i, twist) in twists.iter().enumerate().take(j + 1) {
+                let v = twist.dot(&force);
                 m[(i, j)] = v;
                 m[(j, i)] = v;
             }
@@ -312,6 +325,69 @@ impl<T: Real, const N: usize> SerialChain<T, N> {
     }
 }
 
+impl<T: Real> SerialChain<T, 2> {
+    /// The paper's planar arm as a chain: both joints about z, joint 2 at l1 along x, the
+    /// tool at l2 beyond it, gravity along −y (the plane of motion is x–y).
+    pub fn planar2(r: &super::Planar2<T>) -> Self {
+        let z = T::zero();
+        let joint = |translation: Vector3<T>, mass: T, c: T, i: T| ChainJoint {
+            rotation: Matrix3::identity(),
+            translation,
+            axis: Vector3::z(),
+            mass,
+            com: Vector3::new(c, z, z),
+            inertia: Matrix3::from_diagonal(&Vector3::new(z, z, i)),
+        };
+        SerialChain {
+            joints: [
+                joint(Vector3::zeros(), r.m1, r.c1, r.i1),
+                joint(Vector3::new(r.l1, z, z), r.m2, r.c2, r.i2),
+            ],
+            tool_rotation: Matrix3::identity(),
+            tool_translation: Vector3::new(r.l2, z, z),
+            gravity: Vector3::new(z, -r.g, z),
+        }
+    }
+}
+
+impl<T: Real> SerialChain<T, 3> {
+    /// The anthropomorphic arm as a chain, from its standard DH table: DH frame i is the
+    /// chain's link frame i (joint i turned) followed by Trans_x(a_i) Rot_x(α_i), which becomes
+    /// joint i + 1's origin; link 1's inertia, given in DH frame 1, turns by Rot_x(π/2).
+    pub fn anthropomorphic3(r: &super::Anthropomorphic3<T>) -> Self {
+        let (z, one) = (T::zero(), T::one());
+        let diag = |v: [T; 3]| Matrix3::from_diagonal(&Vector3::new(v[0], v[1], v[2]));
+        // Rot_x(π/2).
+        let alpha1 = Matrix3::new(one, z, z, z, z, -one, z, one, z);
+        let joint =
+            |rotation: Matrix3<T>, translation: Vector3<T>, mass: T, com: Vector3<T>, inertia: Matrix3<T>| {
+                ChainJoint { rotation, translation, axis: Vector3::z(), mass, com, inertia }
+            };
+        SerialChain {
+            joints: [
+                joint(
+                    Matrix3::identity(),
+                    Vector3::zeros(),
+                    z,
+                    Vector3::zeros(),
+                    alpha1 * diag(r.inertia1) * alpha1.transpose(),
+                ),
+                joint(alpha1, Vector3::zeros(), r.m2, Vector3::new(r.c2, z, z), diag(r.inertia2)),
+                joint(
+                    Matrix3::identity(),
+                    Vector3::new(r.a2, z, z),
+                    r.m3,
+                    Vector3::new(r.c3, z, z),
+                    diag(r.inertia3),
+                ),
+            ],
+            tool_rotation: Matrix3::identity(),
+            tool_translation: Vector3::new(r.a3, z, z),
+            gravity: Vector3::new(z, z, -r.g),
+        }
+    }
+}
+
 impl<T: Real, const N: usize> Robot<T, N> for SerialChain<T, N> {
     fn mass_matrix(&self, q: &JointVector<T, N>) -> JointMatrix<T, N> {
         let at = self.place(q);
@@ -396,31 +472,12 @@ impl<T: Real, const N: usize> Robot<T, N> for SerialChain<T, N> {
 mod tests {
     use super::*;
     use crate::robot::{Anthropomorphic3, Planar2};
-    use nalgebra::{Rotation3, Vector2, Vector3 as V3};
-
-    /// The paper's planar arm as a chain: both joints about z, link 2's joint 2 m along x.
-    fn planar_chain(r: &Planar2<f64>) -> SerialChain<f64, 2> {
-        let joint = |translation: V3<f64>, mass: f64, c: f64, i: f64| ChainJoint {
-            rotation: Matrix3::identity(),
-            translation,
-            axis: V3::z(),
-            mass,
-            com: V3::new(c, 0.0, 0.0),
-            inertia: Matrix3::from_diagonal(&V3::new(0.0, 0.0, i)),
-        };
-        SerialChain {
-            joints: [joint(V3::zeros(), r.m1, r.c1, r.i1), joint(V3::new(r.l1, 0.0, 0.0), r.m2, r.c2, r.i2)],
-            tool_rotation: Matrix3::identity(),
-            tool_translation: V3::new(r.l2, 0.0, 0.0),
-            // The planar arm's gravity acts along −y.
-            gravity: V3::new(0.0, -r.g, 0.0),
-        }
-    }
+    use nalgebra::{Vector2, Vector3 as V3};
 
     #[test]
     fn the_chain_of_the_planar_arm_equals_its_closed_form() {
         let r = Planar2 { m1: 1.3, m2: 0.7, c1: 0.9, c2: 1.1, i1: 0.4, i2: 0.6, ..Planar2::<f64>::paper() };
-        let chain = planar_chain(&r);
+        let chain = SerialChain::planar2(&r);
         for (q, qd) in [
             (Vector2::new(0.4, -1.1), Vector2::new(0.7, -0.3)),
             (Vector2::new(-2.0, 2.5), Vector2::new(-1.5, 2.0)),
@@ -434,41 +491,6 @@ mod tests {
             );
             assert!((chain.tool_position(&q) - r.tool_position(&q)).amax() < 1e-12);
             assert!((chain.position_jacobian(&q) - r.position_jacobian(&q)).amax() < 1e-12);
-        }
-    }
-
-    /// The anthropomorphic arm as a chain, from its standard DH table: DH frame i is the
-    /// chain's link frame i (joint i turned) followed by Trans_x(a_i) Rot_x(α_i), which
-    /// becomes joint i + 1's origin.
-    fn anthropomorphic_chain(r: &Anthropomorphic3<f64>) -> SerialChain<f64, 3> {
-        let diag = |v: [f64; 3]| Matrix3::from_diagonal(&V3::from(v));
-        let alpha1 = *Rotation3::from_axis_angle(&V3::x_axis(), core::f64::consts::FRAC_PI_2).matrix();
-        let joint =
-            |rotation: Matrix3<f64>, translation: V3<f64>, mass: f64, com: V3<f64>, inertia: Matrix3<f64>| {
-                ChainJoint { rotation, translation, axis: V3::z(), mass, com, inertia }
-            };
-        SerialChain {
-            joints: [
-                // Link 1's CoM is on the joint-1 axis; its inertia is given in DH frame 1.
-                joint(
-                    Matrix3::identity(),
-                    V3::zeros(),
-                    0.0,
-                    V3::zeros(),
-                    alpha1 * diag(r.inertia1) * alpha1.transpose(),
-                ),
-                joint(alpha1, V3::zeros(), r.m2, V3::new(r.c2, 0.0, 0.0), diag(r.inertia2)),
-                joint(
-                    Matrix3::identity(),
-                    V3::new(r.a2, 0.0, 0.0),
-                    r.m3,
-                    V3::new(r.c3, 0.0, 0.0),
-                    diag(r.inertia3),
-                ),
-            ],
-            tool_rotation: Matrix3::identity(),
-            tool_translation: V3::new(r.a3, 0.0, 0.0),
-            gravity: V3::new(0.0, 0.0, -r.g),
         }
     }
 
@@ -486,7 +508,7 @@ mod tests {
             inertia3: [0.4, 0.6, 0.8],
             ..Anthropomorphic3::<f64>::paper()
         };
-        let chain = anthropomorphic_chain(&r);
+        let chain = SerialChain::anthropomorphic3(&r);
         for (q, qd, qdd) in [
             (V3::new(0.4, -1.1, 0.7), V3::new(0.7, -0.3, 1.2), V3::new(0.9, -2.2, 0.4)),
             (V3::new(-2.0, 2.5, -0.3), V3::new(-1.5, 2.0, -0.8), V3::new(-0.6, 1.1, 2.3)),
@@ -505,7 +527,7 @@ mod tests {
     #[test]
     fn the_coriolis_matrix_matches_rnea_and_m_dot_minus_2c_is_skew() {
         let r = Anthropomorphic3::<f64>::paper();
-        let chain = anthropomorphic_chain(&r);
+        let chain = SerialChain::anthropomorphic3(&r);
         let (q, qd) = (V3::new(0.3, 0.8, -1.4), V3::new(1.1, -0.6, 0.9));
         let cqd = chain.coriolis_matrix(&q, &qd) * qd;
         let bias = chain.dynamics(&q, &qd).bias - chain.gravity(&q);

@@ -1,0 +1,78 @@
+//! The cost of the model the tick evaluates — M, C q̇ + G, the tool point and the 3 × N
+//! Jacobian at one state (`Robot::dynamics_and_kinematics`) — for the paper robots' closed
+//! forms, the generic serial chain built from the same parameters, and the chains of the UR5
+//! (N = 6) and the Panda (N = 7) read from their URDFs. Counted by callgrind in
+//! `scripts/chain-instructions`; `chain_cost MODEL SCALAR` runs 1 000 evaluations.
+
+use nalgebra::SVector;
+use ptvc_core::robot::{Anthropomorphic3, Dynamics, Planar2, PositionJacobian, Robot, SerialChain};
+use ptvc_core::Real;
+use std::hint::black_box;
+use std::path::Path;
+
+const EVALUATIONS: usize = 1000;
+
+/// One evaluation (never inlined, so that callgrind counts only these calls).
+#[inline(never)]
+fn evaluate<T: Real, R: Robot<T, N>, const N: usize>(
+    robot: &R,
+    q: &SVector<T, N>,
+    qd: &SVector<T, N>,
+) -> (Dynamics<T, N>, nalgebra::Vector3<T>, PositionJacobian<T, N>) {
+    robot.dynamics_and_kinematics(q, qd)
+}
+
+fn run<T: Real, R: Robot<T, N>, const N: usize>(robot: R) {
+    // Deterministic states spread over ±2 rad and ±2 rad/s.
+    let mut seed = 0x2545_f491_4f6c_dd1du64;
+    let mut next = || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        T::of((seed >> 11) as f64 / (1u64 << 53) as f64 * 4.0 - 2.0)
+    };
+    let mut sink = T::zero();
+    for _ in 0..EVALUATIONS {
+        let q = SVector::<T, N>::from_fn(|_, _| next());
+        let qd = SVector::<T, N>::from_fn(|_, _| next());
+        let (d, x, _) = evaluate(black_box(&robot), black_box(&q), black_box(&qd));
+        sink += d.mass[(0, 0)] + d.bias[0] + x[0];
+    }
+    println!("evaluations: {EVALUATIONS} ({sink:?})");
+}
+
+fn urdf<const N: usize>(name: &str, tool: &str, locked: &[(&str, f64)]) -> SerialChain<f64, N> {
+    let path = format!("{}/../tests/golden/urdf/{name}.urdf", env!("CARGO_MANIFEST_DIR"));
+    ptvc_host::urdf::load::<N>(Path::new(&path), None, tool, locked).unwrap().chain
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let (model, scalar) =
+        (args.first().map_or("", String::as_str), args.get(1).map_or("f64", String::as_str));
+    let planar = Planar2::<f64>::paper();
+    let spatial = Anthropomorphic3::<f64>::paper();
+    let panda_locked = [("panda_finger_joint1", 0.0), ("panda_finger_joint2", 0.0)];
+    match (model, scalar) {
+        ("planar2-closed", "f32") => run::<f32, _, 2>(planar.cast::<f32>()),
+        ("planar2-closed", _) => run::<f64, _, 2>(planar),
+        ("planar2-chain", "f32") => run::<f32, _, 2>(SerialChain::planar2(&planar).cast::<f32>()),
+        ("planar2-chain", _) => run::<f64, _, 2>(SerialChain::planar2(&planar)),
+        ("anthropomorphic3-closed", "f32") => run::<f32, _, 3>(spatial.cast::<f32>()),
+        ("anthropomorphic3-closed", _) => run::<f64, _, 3>(spatial),
+        ("anthropomorphic3-chain", "f32") => {
+            run::<f32, _, 3>(SerialChain::anthropomorphic3(&spatial).cast::<f32>())
+        }
+        ("anthropomorphic3-chain", _) => run::<f64, _, 3>(SerialChain::anthropomorphic3(&spatial)),
+        ("ur5-chain", "f32") => run::<f32, _, 6>(urdf::<6>("ur5_robot", "tool0", &[]).cast::<f32>()),
+        ("ur5-chain", _) => run::<f64, _, 6>(urdf::<6>("ur5_robot", "tool0", &[])),
+        ("panda-chain", "f32") => {
+            run::<f32, _, 7>(urdf::<7>("panda", "panda_hand_tcp", &panda_locked).cast::<f32>())
+        }
+        ("panda-chain", _) => run::<f64, _, 7>(urdf::<7>("panda", "panda_hand_tcp", &panda_locked)),
+        _ => {
+            eprintln!("usage: chain_cost planar2-closed|planar2-chain|anthropomorphic3-closed|anthropomorphic3-chain|ur5-chain|panda-chain f32|f64");
+            std::process::exit(2);
+        }
+    }
+}
