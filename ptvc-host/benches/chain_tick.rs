@@ -121,7 +121,7 @@ fn bench_arm<const N: usize>(
             || s32.clone(),
             |s| {
                 s.iter_mut().for_each(|(t, m)| {
-                    black_box(t.tick(black_box(m), 1e-3));
+                    let _ = black_box(t.tick(black_box(m), 1e-3));
                 })
             },
             BatchSize::SmallInput,
@@ -132,7 +132,7 @@ fn bench_arm<const N: usize>(
             || s64.clone(),
             |s| {
                 s.iter_mut().for_each(|(t, m)| {
-                    black_box(t.tick(black_box(m), 1e-3));
+                    let _ = black_box(t.tick(black_box(m), 1e-3));
                 })
             },
             BatchSize::SmallInput,
