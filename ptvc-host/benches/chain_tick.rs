@@ -6,70 +6,21 @@
 //! `cargo bench -p ptvc-host --bench chain_tick`.
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
-use nalgebra::{SVector, Vector3};
-use ptvc_core::frame::NaturalFrame;
+use nalgebra::SVector;
 use ptvc_core::limits::TorqueLimits;
-use ptvc_core::robot::{Robot, SerialChain};
-use ptvc_core::table::{table_bytes, write_table, Row, Table};
+use ptvc_core::robot::SerialChain;
+use ptvc_core::table::Table;
 use ptvc_core::tracker::{Measurement, Mode, Tracker, TrackerConfig};
 use ptvc_core::Real;
+use ptvc_host::urdf::straight_move_table;
 use std::hint::black_box;
 use std::path::Path;
 
 const STATES: usize = 64;
-const ROWS: usize = 201;
 
 fn chain<const N: usize>(name: &str, tool: &str, locked: &[(&str, f64)]) -> SerialChain<f64, N> {
     let path = format!("{}/../tests/golden/urdf/{name}.urdf", env!("CARGO_MANIFEST_DIR"));
     ptvc_host::urdf::load::<N>(Path::new(&path), None, tool, locked).unwrap().chain
-}
-
-/// A table for q(s) = q0 + s d (|d| = 1, s ∈ [0, 0.6] rad), a trapezoidal ṡ(s) at 0.5 rad/s²,
-/// the tool curve's points and frames from FK.
-fn table<T: Real, const N: usize>(
-    robot: &SerialChain<f64, N>,
-    q0: &SVector<f64, N>,
-    d: &SVector<f64, N>,
-) -> Vec<u8> {
-    let length = 0.6;
-    let (a, vmax) = (0.5f64, 0.4f64);
-    let b_at = |s: f64| (2.0 * a * s).min(vmax * vmax).min(2.0 * a * (length - s)).max(0.0);
-    let tool = |s: f64| robot.tool_position(&(q0 + d * s));
-    let h = 1e-4;
-    let rows: Vec<Row<T, N>> = (0..ROWS)
-        .map(|k| {
-            let s = length * k as f64 / (ROWS - 1) as f64;
-            let (lo, hi) = ((s - h).max(0.0), (s + h).min(length));
-            let d1 = (tool(hi) - tool(lo)) / (hi - lo);
-            let mid = 0.5 * (lo + hi);
-            let d2 = (tool(hi) - tool(mid) * 2.0 + tool(lo)) / ((hi - mid) * (mid - lo));
-            let frame = NaturalFrame::from_derivatives(&d1, &d2, 1e-6, &Vector3::z()).unwrap();
-            let b = b_at(s);
-            // s̈ on the interval to the next row: (b_{k+1} − b_k) / (2 Δs), 0 on the last.
-            let step = length / (ROWS - 1) as f64;
-            let accel = if k + 1 < ROWS { (b_at(s + step) - b) / (2.0 * step) } else { 0.0 };
-            let c = |x: f64| T::of(x);
-            Row {
-                s: c(s),
-                b: c(b),
-                a: c(accel),
-                f: (q0 + d * s).map(c),
-                df: d.map(c),
-                ddf: SVector::zeros(),
-                p: tool(s).map(c),
-                frame: NaturalFrame {
-                    tangent: frame.tangent.map(c),
-                    normal: frame.normal.map(c),
-                    binormal: frame.binormal.map(c),
-                    curvature: c(frame.curvature),
-                },
-            }
-        })
-        .collect();
-    let model: SerialChain<T, N> = robot.cast();
-    let mut bytes = vec![0u8; table_bytes(ROWS, N, T::BYTES)];
-    write_table(&mut bytes, model.fingerprint(), &rows).unwrap();
-    bytes
 }
 
 /// A tracker as it was before a tick, and that tick's measurement.
@@ -112,8 +63,8 @@ fn bench_arm<const N: usize>(
 ) {
     let d = SVector::<f64, N>::from_fn(|i, _| if i % 2 == 0 { 1.0 } else { -0.5 }).normalize();
     let mut group = c.benchmark_group(format!("{name} PTVC tick ({STATES} states)"));
-    let bytes32 = table::<f32, N>(&robot, &q0, &d);
-    let bytes64 = table::<f64, N>(&robot, &q0, &d);
+    let bytes32 = straight_move_table::<f32, N>(&robot, &q0, &d);
+    let bytes64 = straight_move_table::<f64, N>(&robot, &q0, &d);
     let s32 = states(robot.cast::<f32>(), Table::<f32, N>::from_bytes(&bytes32).unwrap(), limit);
     let s64 = states(robot, Table::<f64, N>::from_bytes(&bytes64).unwrap(), limit);
     group.bench_function("f32", |b| {
@@ -143,6 +94,7 @@ fn bench_arm<const N: usize>(
 
 fn ticks(c: &mut Criterion) {
     let ur5 = chain::<6>("ur5_robot", "tool0", &[]);
+    // The start configurations of `examples/chain_cost.rs`.
     let q_ur5 = SVector::<f64, 6>::from_column_slice(&[0.3, -1.2, 1.4, -1.6, -1.5, 0.2]);
     bench_arm(c, "ur5 (N = 6)", ur5, q_ur5, 150.0);
     let panda =

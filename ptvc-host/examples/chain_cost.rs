@@ -3,14 +3,24 @@
 //! forms, the generic serial chain built from the same parameters, and the chains of the UR5
 //! (N = 6) and the Panda (N = 7) read from their URDFs. Counted by callgrind in
 //! `scripts/chain-instructions`; `chain_cost MODEL SCALAR` runs 1 000 evaluations.
+//!
+//! `chain_cost ur5-tick|panda-tick SCALAR` runs whole PTVC runs instead: the straight
+//! joint-space move of `ptvc_host::urdf::straight_move_table`, the robot on its reference,
+//! so that callgrind can count `Tracker::tick` per tick.
 
 use nalgebra::SVector;
+use ptvc_core::limits::TorqueLimits;
 use ptvc_core::robot::{Anthropomorphic3, Dynamics, Planar2, PositionJacobian, Robot, SerialChain};
+use ptvc_core::table::Table;
+use ptvc_core::tracker::{Measurement, Mode, Tracker, TrackerConfig};
 use ptvc_core::Real;
 use std::hint::black_box;
 use std::path::Path;
 
 const EVALUATIONS: usize = 1000;
+/// Start configurations of the tick runs (inside the joint limits, away from singularities).
+const UR5_START: [f64; 6] = [0.3, -1.2, 1.4, -1.6, -1.5, 0.2];
+const PANDA_START: [f64; 7] = [0.1, -0.4, 0.2, -2.0, 0.1, 1.8, 0.6];
 
 /// One evaluation (never inlined, so that callgrind counts only these calls).
 #[inline(never)]
@@ -39,6 +49,27 @@ fn run<T: Real, R: Robot<T, N>, const N: usize>(robot: R) {
         sink += d.mass[(0, 0)] + d.bias[0] + x[0];
     }
     println!("evaluations: {EVALUATIONS} ({sink:?})");
+}
+
+/// A whole PTVC run of the straight move with the robot on its reference; prints the ticks.
+fn tick_run<T: Real, const N: usize>(chain: &SerialChain<f64, N>, q0: &[f64], limit: f64) {
+    let q0 = SVector::<f64, N>::from_column_slice(q0);
+    let d = SVector::<f64, N>::from_fn(|i, _| if i % 2 == 0 { 1.0 } else { -0.5 }).normalize();
+    let bytes = ptvc_host::urdf::straight_move_table::<T, N>(chain, &q0, &d);
+    let table = Table::<T, N>::from_bytes(&bytes).unwrap();
+    let cfg = TrackerConfig::paper(Mode::Ptvc, T::of(10.0), TorqueLimits::symmetric(T::of(limit)));
+    let mut tracker = Tracker::new(chain.cast::<T>(), table, cfg).unwrap();
+    let row0 = table.row(0).unwrap();
+    let mut m = Measurement { q: row0.f, qd: SVector::zeros() };
+    let mut ticks = 0;
+    while !tracker.is_finished() && ticks < 20_000 {
+        let d = tracker.tick(black_box(&m), T::of(1e-3)).unwrap().diagnostics;
+        m.q = row0.f + row0.df * d.sigma;
+        m.qd = row0.df * d.sigma_dot;
+        ticks += 1;
+    }
+    assert!(tracker.is_finished(), "the run must finish");
+    println!("ticks: {ticks}");
 }
 
 fn urdf<const N: usize>(name: &str, tool: &str, locked: &[(&str, f64)]) -> SerialChain<f64, N> {
@@ -70,8 +101,16 @@ fn main() {
             run::<f32, _, 7>(urdf::<7>("panda", "panda_hand_tcp", &panda_locked).cast::<f32>())
         }
         ("panda-chain", _) => run::<f64, _, 7>(urdf::<7>("panda", "panda_hand_tcp", &panda_locked)),
+        ("ur5-tick", "f32") => tick_run::<f32, 6>(&urdf::<6>("ur5_robot", "tool0", &[]), &UR5_START, 150.0),
+        ("ur5-tick", _) => tick_run::<f64, 6>(&urdf::<6>("ur5_robot", "tool0", &[]), &UR5_START, 150.0),
+        ("panda-tick", "f32") => {
+            tick_run::<f32, 7>(&urdf::<7>("panda", "panda_hand_tcp", &panda_locked), &PANDA_START, 87.0)
+        }
+        ("panda-tick", _) => {
+            tick_run::<f64, 7>(&urdf::<7>("panda", "panda_hand_tcp", &panda_locked), &PANDA_START, 87.0)
+        }
         _ => {
-            eprintln!("usage: chain_cost planar2-closed|planar2-chain|anthropomorphic3-closed|anthropomorphic3-chain|ur5-chain|panda-chain f32|f64");
+            eprintln!("usage: chain_cost planar2-closed|planar2-chain|anthropomorphic3-closed|anthropomorphic3-chain|ur5-chain|panda-chain|ur5-tick|panda-tick f32|f64");
             std::process::exit(2);
         }
     }

@@ -16,7 +16,11 @@
 
 use crate::Error;
 use nalgebra::{Matrix3, Rotation3, SVector, Unit, Vector3};
+use ptvc_core::frame::NaturalFrame;
+use ptvc_core::robot::Robot;
 use ptvc_core::robot::{ChainJoint, SerialChain};
+use ptvc_core::table::{table_bytes, write_table, Row};
+use ptvc_core::Real;
 use std::collections::HashMap;
 use std::path::Path;
 use urdf_rs::{Joint, JointType};
@@ -218,6 +222,57 @@ pub fn from_robot<const N: usize>(
         velocity: limit(&|j| j.limit.velocity),
         effort: limit(&|j| j.limit.effort),
     })
+}
+
+/// A test and benchmark table for any chain: q(s) = q0 + s d (d a unit joint-space direction,
+/// s ∈ [0, 0.6] rad over 201 rows), a trapezoidal ṡ(s) (0.5 rad/s², 0.4 rad/s), the tool
+/// curve's points and natural frames from FK (a Cartesian table: the tick does FK, the
+/// Jacobian and (41)/(42)). Not a plan: no dynamics, no limits.
+pub fn straight_move_table<T: Real, const N: usize>(
+    robot: &SerialChain<f64, N>,
+    q0: &SVector<f64, N>,
+    d: &SVector<f64, N>,
+) -> Vec<u8> {
+    const ROWS: usize = 201;
+    let length = 0.6;
+    let (a, vmax) = (0.5f64, 0.4f64);
+    let b_at = |s: f64| (2.0 * a * s).min(vmax * vmax).min(2.0 * a * (length - s)).max(0.0);
+    let tool = |s: f64| robot.tool_position(&(q0 + d * s));
+    let h = 1e-4;
+    let rows: Vec<Row<T, N>> = (0..ROWS)
+        .map(|k| {
+            let s = length * k as f64 / (ROWS - 1) as f64;
+            let (lo, hi) = ((s - h).max(0.0), (s + h).min(length));
+            let d1 = (tool(hi) - tool(lo)) / (hi - lo);
+            let mid = 0.5 * (lo + hi);
+            let d2 = (tool(hi) - tool(mid) * 2.0 + tool(lo)) / ((hi - mid) * (mid - lo));
+            let frame = NaturalFrame::from_derivatives(&d1, &d2, 1e-6, &Vector3::z()).unwrap();
+            let b = b_at(s);
+            // s̈ on the interval to the next row: (b_{k+1} − b_k) / (2 Δs), 0 on the last.
+            let step = length / (ROWS - 1) as f64;
+            let accel = if k + 1 < ROWS { (b_at(s + step) - b) / (2.0 * step) } else { 0.0 };
+            let c = |x: f64| T::of(x);
+            Row {
+                s: c(s),
+                b: c(b),
+                a: c(accel),
+                f: (q0 + d * s).map(c),
+                df: d.map(c),
+                ddf: SVector::zeros(),
+                p: tool(s).map(c),
+                frame: NaturalFrame {
+                    tangent: frame.tangent.map(c),
+                    normal: frame.normal.map(c),
+                    binormal: frame.binormal.map(c),
+                    curvature: c(frame.curvature),
+                },
+            }
+        })
+        .collect();
+    let model: SerialChain<T, N> = robot.cast();
+    let mut bytes = vec![0u8; table_bytes(ROWS, N, T::BYTES)];
+    write_table(&mut bytes, model.fingerprint(), &rows).unwrap();
+    bytes
 }
 
 fn axis_of(j: &Joint) -> Result<Vector3<f64>, String> {
