@@ -54,6 +54,25 @@ fn states<'a, T: Real, const N: usize>(
     (0..STATES).map(|k| all[k * (n - 1) / (STATES - 1)].clone()).collect()
 }
 
+/// Ticks every state once per iteration, each from its own clone.
+fn bench_states<T: Real, const N: usize>(
+    group: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
+    label: &str,
+    states: &[State<'_, T, N>],
+) {
+    group.bench_function(label, |b| {
+        b.iter_batched_ref(
+            || states.to_vec(),
+            |s| {
+                s.iter_mut().for_each(|(t, m)| {
+                    let _ = black_box(t.tick(black_box(m), T::of(1e-3)));
+                })
+            },
+            BatchSize::SmallInput,
+        )
+    });
+}
+
 fn bench_arm<const N: usize>(
     c: &mut Criterion,
     name: &str,
@@ -61,34 +80,13 @@ fn bench_arm<const N: usize>(
     q0: SVector<f64, N>,
     limit: f64,
 ) {
-    let d = SVector::<f64, N>::from_fn(|i, _| if i % 2 == 0 { 1.0 } else { -0.5 }).normalize();
     let mut group = c.benchmark_group(format!("{name} PTVC tick ({STATES} states)"));
-    let bytes32 = straight_move_table::<f32, N>(&robot, &q0, &d);
-    let bytes64 = straight_move_table::<f64, N>(&robot, &q0, &d);
+    let bytes32 = straight_move_table::<f32, N>(&robot, &q0);
+    let bytes64 = straight_move_table::<f64, N>(&robot, &q0);
     let s32 = states(robot.cast::<f32>(), Table::<f32, N>::from_bytes(&bytes32).unwrap(), limit);
     let s64 = states(robot, Table::<f64, N>::from_bytes(&bytes64).unwrap(), limit);
-    group.bench_function("f32", |b| {
-        b.iter_batched_ref(
-            || s32.clone(),
-            |s| {
-                s.iter_mut().for_each(|(t, m)| {
-                    let _ = black_box(t.tick(black_box(m), 1e-3));
-                })
-            },
-            BatchSize::SmallInput,
-        )
-    });
-    group.bench_function("f64", |b| {
-        b.iter_batched_ref(
-            || s64.clone(),
-            |s| {
-                s.iter_mut().for_each(|(t, m)| {
-                    let _ = black_box(t.tick(black_box(m), 1e-3));
-                })
-            },
-            BatchSize::SmallInput,
-        )
-    });
+    bench_states(&mut group, "f32", &s32);
+    bench_states(&mut group, "f64", &s64);
     group.finish();
 }
 

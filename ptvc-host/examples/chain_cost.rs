@@ -54,8 +54,7 @@ fn run<T: Real, R: Robot<T, N>, const N: usize>(robot: R) {
 /// A whole PTVC run of the straight move with the robot on its reference; prints the ticks.
 fn tick_run<T: Real, const N: usize>(chain: &SerialChain<f64, N>, q0: &[f64], limit: f64) {
     let q0 = SVector::<f64, N>::from_column_slice(q0);
-    let d = SVector::<f64, N>::from_fn(|i, _| if i % 2 == 0 { 1.0 } else { -0.5 }).normalize();
-    let bytes = ptvc_host::urdf::straight_move_table::<T, N>(chain, &q0, &d);
+    let bytes = ptvc_host::urdf::straight_move_table::<T, N>(chain, &q0);
     let table = Table::<T, N>::from_bytes(&bytes).unwrap();
     let cfg = TrackerConfig::paper(Mode::Ptvc, T::of(10.0), TorqueLimits::symmetric(T::of(limit)));
     let mut tracker = Tracker::new(chain.cast::<T>(), table, cfg).unwrap();

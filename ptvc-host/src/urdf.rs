@@ -180,6 +180,9 @@ pub fn from_robot<const N: usize>(
         };
         let inertial = &l.inertial;
         let m = inertial.mass.value;
+        if !(m.is_finite() && m >= 0.0) {
+            return Err(format!("link '{}' has mass {m}", l.name));
+        }
         if m == 0.0 {
             continue;
         }
@@ -224,15 +227,16 @@ pub fn from_robot<const N: usize>(
     })
 }
 
-/// A test and benchmark table for any chain: q(s) = q0 + s d (d a unit joint-space direction,
-/// s ∈ [0, 0.6] rad over 201 rows), a trapezoidal ṡ(s) (0.5 rad/s², 0.4 rad/s), the tool
-/// curve's points and natural frames from FK (a Cartesian table: the tick does FK, the
-/// Jacobian and (41)/(42)). Not a plan: no dynamics, no limits.
+/// A test and benchmark table for any chain: q(s) = q0 + s d with the unit joint-space
+/// direction d ∝ (1, −½, 1, −½, …) (every joint moves), s ∈ [0, 0.6] rad over 201 rows, a
+/// trapezoidal ṡ(s) (0.5 rad/s², 0.4 rad/s), the tool curve's points and natural frames from
+/// FK (a Cartesian table: the tick does FK, the Jacobian and (41)/(42)). Not a plan: no
+/// dynamics, no limits.
 pub fn straight_move_table<T: Real, const N: usize>(
     robot: &SerialChain<f64, N>,
     q0: &SVector<f64, N>,
-    d: &SVector<f64, N>,
 ) -> Vec<u8> {
+    let d = &SVector::<f64, N>::from_fn(|i, _| if i % 2 == 0 { 1.0 } else { -0.5 }).normalize();
     const ROWS: usize = 201;
     let length = 0.6;
     let (a, vmax) = (0.5f64, 0.4f64);
@@ -404,6 +408,11 @@ mod tests {
         // Locked, the branch is a rigid part of link 2.
         let locked = from_robot::<2>(&urdf("revolute", branch), None, "tool", &[("f", 0.3)]).unwrap();
         assert!((locked.chain.joints[1].mass - 1.1).abs() < 1e-12);
+        let negative = r#"<link name="bad"><inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="-1.0"/>
+            <inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial></link>
+            <joint name="b" type="fixed"><parent link="l2"/><child link="bad"/><origin xyz="0 0 0" rpy="0 0 0"/></joint>"#;
+        assert!(err(from_robot(&urdf("revolute", negative), None, "tool", &[]))
+            .contains("link 'bad' has mass -1"));
         // A prismatic joint locked is folded too: the chain has one joint left.
         let one = from_robot::<1>(&urdf("prismatic", ""), None, "tool", &[("j2", 0.2)]).unwrap();
         assert_eq!(one.joint_names, ["j1"]);

@@ -139,6 +139,10 @@ fn axis_angle<T: Real>(axis: &Vector3<T>, angle: T) -> Matrix3<T> {
 }
 
 impl<T: Real, const N: usize> SerialChain<T, N> {
+    /// Evaluated where the fingerprint is taken: a chain of more than 7 joints does not
+    /// compile (the fingerprint's buffer, and the scope, end there).
+    const AT_MOST_SEVEN_JOINTS: () = assert!(N <= 7, "SerialChain supports at most 7 joints");
+
     /// The same chain in another scalar.
     pub fn cast<U: Real>(&self) -> SerialChain<U, N> {
         let v = |x: &Vector3<T>| x.map(|e| U::of(e.to_f64()));
@@ -413,6 +417,7 @@ impl<T: Real, const N: usize> Robot<T, N> for SerialChain<T, N> {
     }
 
     fn fingerprint(&self) -> u32 {
+        let () = Self::AT_MOST_SEVEN_JOINTS;
         // 28 numbers per joint, 12 for the tool, 3 for gravity; N ≤ 7.
         let mut params = [T::zero(); 7 * 28 + 15];
         let mut n = 0;
@@ -474,6 +479,22 @@ mod tests {
     use crate::robot::{Anthropomorphic3, Planar2};
     use nalgebra::{Vector2, Vector3 as V3};
 
+    /// M, C, G, τ, tool point and Jacobian of two models agree within 1e-12 at one state.
+    fn assert_same_model<const N: usize>(
+        a: &impl Robot<f64, N>,
+        b: &impl Robot<f64, N>,
+        q: &JointVector<f64, N>,
+        qd: &JointVector<f64, N>,
+        qdd: &JointVector<f64, N>,
+    ) {
+        assert!((a.mass_matrix(q) - b.mass_matrix(q)).amax() < 1e-12, "M");
+        assert!((a.gravity(q) - b.gravity(q)).amax() < 1e-12, "G");
+        assert!((a.coriolis_matrix(q, qd) - b.coriolis_matrix(q, qd)).amax() < 1e-12, "C");
+        assert!((a.inverse_dynamics(q, qd, qdd) - b.inverse_dynamics(q, qd, qdd)).amax() < 1e-12, "τ");
+        assert!((a.tool_position(q) - b.tool_position(q)).amax() < 1e-12, "tool point");
+        assert!((a.position_jacobian(q) - b.position_jacobian(q)).amax() < 1e-12, "Jacobian");
+    }
+
     #[test]
     fn the_chain_of_the_planar_arm_equals_its_closed_form() {
         let r = Planar2 { m1: 1.3, m2: 0.7, c1: 0.9, c2: 1.1, i1: 0.4, i2: 0.6, ..Planar2::<f64>::paper() };
@@ -483,14 +504,7 @@ mod tests {
             (Vector2::new(-2.0, 2.5), Vector2::new(-1.5, 2.0)),
         ] {
             let qdd = Vector2::new(0.9, -2.2);
-            assert!((chain.mass_matrix(&q) - r.mass_matrix(&q)).amax() < 1e-12);
-            assert!((chain.gravity(&q) - r.gravity(&q)).amax() < 1e-12);
-            assert!((chain.coriolis_matrix(&q, &qd) - r.coriolis_matrix(&q, &qd)).amax() < 1e-12);
-            assert!(
-                (chain.inverse_dynamics(&q, &qd, &qdd) - r.inverse_dynamics(&q, &qd, &qdd)).amax() < 1e-12
-            );
-            assert!((chain.tool_position(&q) - r.tool_position(&q)).amax() < 1e-12);
-            assert!((chain.position_jacobian(&q) - r.position_jacobian(&q)).amax() < 1e-12);
+            assert_same_model(&chain, &r, &q, &qd, &qdd);
         }
     }
 
@@ -513,14 +527,7 @@ mod tests {
             (V3::new(0.4, -1.1, 0.7), V3::new(0.7, -0.3, 1.2), V3::new(0.9, -2.2, 0.4)),
             (V3::new(-2.0, 2.5, -0.3), V3::new(-1.5, 2.0, -0.8), V3::new(-0.6, 1.1, 2.3)),
         ] {
-            assert!((chain.mass_matrix(&q) - r.mass_matrix(&q)).amax() < 1e-12);
-            assert!((chain.gravity(&q) - r.gravity(&q)).amax() < 1e-12);
-            assert!((chain.coriolis_matrix(&q, &qd) - r.coriolis_matrix(&q, &qd)).amax() < 1e-12);
-            assert!(
-                (chain.inverse_dynamics(&q, &qd, &qdd) - r.inverse_dynamics(&q, &qd, &qdd)).amax() < 1e-12
-            );
-            assert!((chain.tool_position(&q) - r.tool_position(&q)).amax() < 1e-12);
-            assert!((chain.position_jacobian(&q) - r.position_jacobian(&q)).amax() < 1e-12);
+            assert_same_model(&chain, &r, &q, &qd, &qdd);
         }
     }
 
