@@ -20,6 +20,7 @@
 //! | [`linalg`] | fixed-work Cholesky for the small SPD systems |
 //! | [`math`] | single-precision sin, cos and √ that an FPU-only-f32 target computes in hardware |
 //! | [`observer`] | the momentum observer of the torque the model misses |
+//! | [`adaptation`] | online estimation of the model's parameters (payload, link masses) |
 //! | [`supervision`] | sensor checks and latched faults |
 //! | [`tracker`] | the tick: measurement in, torque out (Figure 2) |
 //! | [`scalar`] | the [`Real`] scalar trait (f32 / f64 and their byte encoding) |
@@ -80,6 +81,7 @@
 // `!(a > b)` is used on purpose: it is true for NaN, which must fail every check.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+pub mod adaptation;
 pub mod control;
 pub mod frame;
 pub mod limits;

@@ -12,6 +12,11 @@ pub use anthropomorphic3::Anthropomorphic3;
 pub use chain::{ChainJoint, SerialChain};
 pub use planar2::Planar2;
 
+/// Keeps `x` at or above `floor` (the projection's lower bounds).
+fn at_least<T: Real>(x: &mut T, floor: T) {
+    *x = (*x).larger(floor);
+}
+
 use crate::scalar::Real;
 use nalgebra::{SMatrix, SVector, Vector3};
 
@@ -21,6 +26,58 @@ pub type JointVector<T, const N: usize> = SVector<T, N>;
 pub type JointMatrix<T, const N: usize> = SMatrix<T, N, N>;
 /// Position Jacobian of the tool point (3 × N).
 pub type PositionJacobian<T, const N: usize> = SMatrix<T, 3, N>;
+
+/// The most dynamic parameters a model exposes for adaptation ([`Robot::parameters`]).
+pub const MAX_PARAMETERS: usize = 10;
+
+/// The dynamic parameters θ of a model that enter (24) linearly, τ = Y(q, q̇, q̈) θ: per link
+/// its mass m, first moment h = m c and inertias about the joint J = I + m c², reduced to the
+/// combinations the model's dynamics depend on (its base parameters). For online adaptation
+/// ([`crate::adaptation`]).
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Parameters<T> {
+    /// θ; entries from `len` on are zero.
+    pub values: [T; MAX_PARAMETERS],
+    /// A magnitude per parameter in its own unit (kg, kg m, kg m²): how far an error of the
+    /// model is measured, e.g. m·l for a first moment of a link of mass m and length l.
+    pub scales: [T; MAX_PARAMETERS],
+    /// Parameters used (0: the model cannot be adapted).
+    pub len: usize,
+    /// Bit j set: θ_j belongs to the last link, which a payload at the tool changes.
+    pub last_link: u16,
+}
+
+impl<T: Real> Parameters<T> {
+    /// No adaptable parameters.
+    pub fn none() -> Self {
+        Parameters {
+            values: [T::zero(); MAX_PARAMETERS],
+            scales: [T::one(); MAX_PARAMETERS],
+            len: 0,
+            last_link: 0,
+        }
+    }
+}
+
+/// The regressor of the generalised momentum and of its drift, column j for θ_j:
+/// p = M(q) q̇ = Σ θ_j `momentum`_j and Cᵀ(q, q̇) q̇ − G(q) = Σ θ_j `drift`_j, so that the
+/// dynamics (24) in momentum form, ṗ = τ + Cᵀq̇ − G, are linear in θ and need no q̈.
+/// Columns from [`Parameters::len`] on are zero.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MomentumRegressor<T: Real, const N: usize> {
+    /// ∂p/∂θ (N × [`MAX_PARAMETERS`]).
+    pub momentum: SMatrix<T, N, MAX_PARAMETERS>,
+    /// ∂(Cᵀq̇ − G)/∂θ; row i is ½ q̇ᵀ (∂M_j/∂q_i) q̇ − G_j,i.
+    pub drift: SMatrix<T, N, MAX_PARAMETERS>,
+}
+
+impl<T: Real, const N: usize> MomentumRegressor<T, N> {
+    /// All columns zero.
+    pub fn zeros() -> Self {
+        MomentumRegressor { momentum: SMatrix::zeros(), drift: SMatrix::zeros() }
+    }
+}
 
 /// The inertia matrix and the velocity/gravity terms of (24) at one state.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -54,6 +111,23 @@ pub trait Robot<T: Real, const N: usize> {
     /// table planned for one robot is refused by a tracker built for another. Computed from
     /// the parameters rounded to `f32`, so the f32 and f64 builds of one robot agree.
     fn fingerprint(&self) -> u32;
+
+    /// The model's linearly entering dynamic parameters, for online adaptation; none unless
+    /// the model says otherwise (then adaptation is refused, see [`crate::adaptation`]).
+    fn parameters(&self) -> Parameters<T> {
+        Parameters::none()
+    }
+    /// Sets the parameters (as [`Robot::parameters`] returns them, possibly changed): the
+    /// model's dynamics from then on are those of θ. Models without parameters ignore it.
+    fn set_parameters(&mut self, _theta: &Parameters<T>) {}
+    /// Moves θ into the set of physically consistent parameters this model can represent
+    /// with M(q) positive definite (e.g. J ≥ h²/m for a link whose mass is a parameter).
+    fn project_parameters(&self, _theta: &mut Parameters<T>) {}
+    /// The momentum regressor at (q, q̇) ([`MomentumRegressor`]); zero unless the model has
+    /// parameters.
+    fn momentum_regressor(&self, _q: &JointVector<T, N>, _qd: &JointVector<T, N>) -> MomentumRegressor<T, N> {
+        MomentumRegressor::zeros()
+    }
 
     /// M(q) and C q̇ + D q̇ + G together. Models may override it to share trigonometry.
     fn dynamics(&self, q: &JointVector<T, N>, qd: &JointVector<T, N>) -> Dynamics<T, N> {
@@ -179,7 +253,51 @@ mod tests {
         }
     }
 
+    /// The model with parameters θ' (the nominal's, each × its factor) has the momentum and
+    /// drift that the nominal's regressor predicts for θ': the regressor is exact and
+    /// `set_parameters` represents θ' faithfully.
+    fn check_regressor<R: Robot<f64, N> + Clone, const N: usize>(
+        r: &R,
+        q: JointVector<f64, N>,
+        qd: JointVector<f64, N>,
+        factors: &[f64],
+    ) {
+        let mut theta = r.parameters();
+        assert!(theta.len > 0);
+        for (v, f) in theta.values.iter_mut().zip(factors).take(theta.len) {
+            *v *= f;
+        }
+        r.project_parameters(&mut theta);
+        let mut adapted = r.clone();
+        adapted.set_parameters(&theta);
+        let back = adapted.parameters();
+        for j in 0..theta.len {
+            assert!((back.values[j] - theta.values[j]).abs() < 1e-12, "θ_{j} round trip");
+        }
+        let reg = r.momentum_regressor(&q, &qd);
+        let th = nalgebra::SVector::<f64, MAX_PARAMETERS>::from(theta.values);
+        let p = adapted.mass_matrix(&q) * qd;
+        let drift = adapted.coriolis_matrix(&q, &qd).transpose() * qd - adapted.gravity(&q);
+        assert!((reg.momentum * th - p).amax() < 1e-10, "momentum {} vs {p}", reg.momentum * th);
+        assert!((reg.drift * th - drift).amax() < 1e-10, "drift {} vs {drift}", reg.drift * th);
+        assert!(adapted.mass_matrix(&q).cholesky().is_some(), "projected θ keeps M positive definite");
+    }
+
     proptest! {
+        #[test]
+        fn planar2_regressor(q in prop::array::uniform2(-3.0..3.0f64), v in prop::array::uniform2(-3.0..3.0f64),
+                             f in prop::array::uniform5(0.2..3.0f64)) {
+            check_regressor(&Planar2::paper(), Vector2::from(q), Vector2::from(v), &f);
+            check_regressor(&odd_planar(), Vector2::from(q), Vector2::from(v), &f);
+        }
+
+        #[test]
+        fn anthropomorphic3_regressor(q in prop::array::uniform3(-3.0..3.0f64), v in prop::array::uniform3(-3.0..3.0f64),
+                                      f in prop::array::uniform10(0.2..3.0f64)) {
+            check_regressor(&Anthropomorphic3::paper(), V3::from(q), V3::from(v), &f);
+            check_regressor(&odd_anthropomorphic(), V3::from(q), V3::from(v), &f);
+        }
+
         #[test]
         fn planar2_properties(q1 in -3.0..3.0f64, q2 in -3.0..3.0f64, v1 in -3.0..3.0f64, v2 in -3.0..3.0f64) {
             let (q, qd) = (Vector2::new(q1, q2), Vector2::new(v1, v2));

@@ -7,6 +7,7 @@
 //! σ and σ̇ over the tick. Sensor supervision is in [`crate::supervision`], the law in
 //! [`crate::control`].
 
+use crate::adaptation::{Adaptation, AdaptationConfig, Estimator};
 use crate::control::{
     acceleration_bounds, computed_torque, desired_acceleration, joint_transversal_velocity, parametrise,
     path_acceleration, scaling_rate, transversal_velocity, AccelerationBounds, EmptyBoundsRule, Gains,
@@ -100,6 +101,10 @@ pub struct Extensions<T> {
     /// back in joint space ([`joint_transversal_velocity`]) instead of through (41)/(42) on
     /// the FK curve, whose frames degenerate where the tool stands still.
     pub joint_space_transversal: bool,
+    /// Online adaptation of the model's parameters ([`crate::adaptation`]): in PVC and PTVC
+    /// the estimate replaces the model in (36) and (47) along the path; it is frozen at the
+    /// end point.
+    pub adaptation: AdaptationConfig<T>,
 }
 
 /// Controller parameters: the paper's gains, this implementation's extensions, and the
@@ -154,6 +159,7 @@ impl<T: Real, const N: usize> TrackerConfig<T, N> {
                 disturbance_observer: None,
                 observer_in_tracking: false,
                 joint_space_transversal: true,
+                adaptation: AdaptationConfig::off(),
             },
             supervision: SupervisionConfig::standard(),
         }
@@ -187,6 +193,7 @@ impl<T: Real, const N: usize> TrackerConfig<T, N> {
             && ext.stop_deceleration.finite()
             && ext.stop_deceleration > T::zero()
             && ext.disturbance_observer.is_none_or(|k| k.finite() && k > T::zero())
+            && ext.adaptation.is_valid()
             && self.supervision.is_valid()
     }
 }
@@ -270,6 +277,9 @@ pub enum ConfigError {
     },
     /// A gain or limit is negative, not finite, or otherwise unusable.
     InvalidParameter,
+    /// Adaptation was asked for, but the model exposes no parameters
+    /// ([`Robot::parameters`]).
+    NotAdaptable,
 }
 
 impl fmt::Display for ConfigError {
@@ -279,6 +289,9 @@ impl fmt::Display for ConfigError {
                 write!(f, "table was planned for robot {table:#010x}, this robot is {robot:#010x}")
             }
             ConfigError::InvalidParameter => f.write_str("a gain or limit is negative or not finite"),
+            ConfigError::NotAdaptable => {
+                f.write_str("adaptation asked for, but the model has no parameters to adapt")
+            }
         }
     }
 }
@@ -344,6 +357,8 @@ pub struct Tracker<'a, T: Real, R: Robot<T, N>, const N: usize> {
     supervisor: Supervisor<T, N>,
     /// The momentum observer of [`Extensions::disturbance_observer`].
     observer: Option<MomentumObserver<T, N>>,
+    /// The parameter estimator of [`Extensions::adaptation`].
+    estimator: Option<Estimator<T, N>>,
     /// Where the path must end early (see [`Tracker::set_limits`]).
     stop_at: Option<T>,
     empty_bound_ticks: u32,
@@ -365,6 +380,11 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
             return Err(ConfigError::InvalidParameter);
         }
         let start = table.row(0).map_or(JointVector::zeros(), |r| r.f);
+        let adaptation = config.extensions.adaptation;
+        let estimator = Estimator::new(adaptation, robot.parameters());
+        if adaptation.mode != Adaptation::Off && estimator.is_none() {
+            return Err(ConfigError::NotAdaptable);
+        }
         Ok(Tracker {
             robot,
             table,
@@ -376,6 +396,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
             finished: false,
             supervisor: Supervisor::new(config.supervision, start),
             observer: config.extensions.disturbance_observer.map(MomentumObserver::new),
+            estimator,
             stop_at: None,
             empty_bound_ticks: 0,
             feedback_scaled_ticks: 0,
@@ -398,9 +419,13 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
     pub fn table(&self) -> &Table<'a, T, N> {
         &self.table
     }
-    /// The model used by the law.
+    /// The model used by the law (with adaptation, the adapted one).
     pub fn robot(&self) -> &R {
         &self.robot
+    }
+    /// The parameter estimator, when adaptation is on.
+    pub fn estimator(&self) -> Option<&Estimator<T, N>> {
+        self.estimator.as_ref()
     }
     /// The configuration.
     pub fn config(&self) -> &TrackerConfig<T, N> {
@@ -477,6 +502,12 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
                 Err(_) => o.reset(),
             }
         }
+        if let Some(e) = self.estimator.as_mut() {
+            match &result {
+                Ok(c) => e.applied(&c.torque),
+                Err(_) => e.restart(),
+            }
+        }
         result
     }
 
@@ -497,12 +528,19 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         let good_dt = dt.finite() && dt > T::zero();
         let predicted = if good_dt { self.supervisor.missing_sample(dt) } else { None };
         let missing = self.supervisor.missing_samples();
+        if let Some(e) = self.estimator.as_mut() {
+            // A dead-reckoned state is no data to learn from.
+            e.restart();
+        }
         if let Some(state) = predicted {
             // Through `tick` (not its inlined body again: one copy of the law in flash).
             let result = self.tick(&state, dt);
             self.supervisor.set_missing_samples(missing);
             if let Some(o) = self.observer.as_mut() {
                 o.reset();
+            }
+            if let Some(e) = self.estimator.as_mut() {
+                e.restart();
             }
             return match result {
                 Ok(safe) => TickError { fault: TickFault::MissingSample, safe },
@@ -545,6 +583,20 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         }
     }
 
+    /// One sample into the parameter estimator (PVC and PTVC along the path), and its
+    /// estimate into the model once the estimator has settled.
+    fn adapt(&mut self, m: &Measurement<T, N>, range: &JointVector<T, N>, dt: T) {
+        if self.config.mode == Mode::TrajectoryTracking {
+            return;
+        }
+        if let Some(e) = self.estimator.as_mut() {
+            e.update(&self.robot, &m.q, &m.qd, dt, range);
+            if e.settled(dt) {
+                self.robot.set_parameters(e.estimate());
+            }
+        }
+    }
+
     // Inlined into `tick`, so that its result is written in place, not copied out.
     #[inline(always)]
     fn run_tick(&mut self, m: &Measurement<T, N>, dt: T) -> Result<Command<T, N>, TickError<T, N>> {
@@ -569,6 +621,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         if self.finished {
             return Ok(self.hold(m, &lower, &upper, dt));
         }
+        self.adapt(m, &(upper - lower), dt);
         let cfg = self.config;
         let Some(mut path) = self.cursor.sample(&self.table, self.sigma) else {
             return Err(self.refuse(TickFault::TableUnreadable));

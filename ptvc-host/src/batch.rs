@@ -8,7 +8,7 @@
 use crate::experiment::{prepare, simulate, Controller, RunOptions, RunSummary};
 use crate::generate::{self, PathKind};
 use crate::plots::{write_figure, Panel, Series};
-use crate::scenario::{RobotKind, Scenario};
+use crate::scenario::{AdaptationSpec, ControllerSpec, RobotKind, Scenario};
 use crate::{with_arm, Error, Result};
 use plotters::style::RGBColor;
 use rayon::prelude::*;
@@ -180,11 +180,18 @@ pub struct Settings {
     pub forward_only: bool,
     /// `controller.joint_space_transversal`.
     pub joint_space_transversal: bool,
+    /// `controller.adaptation`.
+    pub adaptation: AdaptationSpec,
 }
 
 impl Default for Settings {
     fn default() -> Self {
-        Settings { observer: Observer::End, forward_only: true, joint_space_transversal: true }
+        Settings {
+            observer: Observer::End,
+            forward_only: true,
+            joint_space_transversal: true,
+            adaptation: ControllerSpec::default().adaptation,
+        }
     }
 }
 
@@ -195,6 +202,7 @@ fn run_case(seed: u64, index: usize, settings: Settings, out: Option<&Path>) -> 
         settings.observer.apply(&mut sc);
         sc.controller.forward_only = settings.forward_only;
         sc.controller.joint_space_transversal = settings.joint_space_transversal;
+        sc.controller.adaptation = settings.adaptation;
         match run_scenario(&sc) {
             Ok(runs) => {
                 if let Some(dir) = out {

@@ -7,7 +7,7 @@ use crate::joint_path::{JointCurve, SplineEnds};
 use crate::pipeline::{self, DENSE_POINTS};
 use crate::planner::{self, JointBounds};
 use crate::scenario::Solver;
-use crate::scenario::{ScalarKind, Scenario};
+use crate::scenario::{AdaptationSpec, ScalarKind, Scenario};
 use crate::{with_arm, Error, Result};
 use clap::{Parser, Subcommand};
 use nalgebra::SVector;
@@ -110,6 +110,10 @@ enum Command {
         /// robot and scalar).
         #[arg(long)]
         firmware: Option<PathBuf>,
+        /// Online adaptation of the model in PVC and PTVC (`controller.adaptation`; default:
+        /// the scenario's).
+        #[arg(long, value_enum)]
+        adaptation: Option<AdaptationSpec>,
         /// With `--target qemu`: corrupt one bit of every k-th sample frame on the link.
         #[arg(long)]
         corrupt_every: Option<u32>,
@@ -216,6 +220,10 @@ enum Command {
         /// (`controller.joint_space_transversal = false`).
         #[arg(long)]
         no_joint_space_transversal: bool,
+        /// Online adaptation of the model in PVC and PTVC in every scenario
+        /// (`controller.adaptation`; default: the controller's default).
+        #[arg(long, value_enum)]
+        adaptation: Option<AdaptationSpec>,
         /// Print the figures as JSON.
         #[arg(long)]
         json: bool,
@@ -347,6 +355,7 @@ fn run(cli: Cli) -> Result<()> {
             faults,
             target,
             firmware,
+            adaptation,
             corrupt_every,
         } => {
             let board = (target == Target::Qemu).then_some(BoardChoice { firmware, corrupt_every });
@@ -361,6 +370,7 @@ fn run(cli: Cli) -> Result<()> {
                     log.as_deref(),
                     faults,
                     board,
+                    adaptation,
                 ),
             )
         }
@@ -400,12 +410,14 @@ fn run(cli: Cli) -> Result<()> {
             observer,
             no_forward_only,
             no_joint_space_transversal,
+            adaptation,
             json,
         } => {
             let settings = crate::batch::Settings {
                 observer,
                 forward_only: !no_forward_only,
                 joint_space_transversal: !no_joint_space_transversal,
+                adaptation: adaptation.unwrap_or(crate::batch::Settings::default().adaptation),
             };
             let (_, figures) = crate::batch::tracking(seed, count, settings, &out, !json)?;
             if json {
@@ -741,8 +753,12 @@ fn simulate_cmd(
     log: Option<&Path>,
     faults: Vec<Fault>,
     board: Option<BoardChoice>,
+    adaptation: Option<AdaptationSpec>,
 ) -> Result<()> {
-    let sc = Scenario::load(path)?;
+    let mut sc = Scenario::load(path)?;
+    if let Some(a) = adaptation {
+        sc.controller.adaptation = a;
+    }
     let table = match table {
         Some(t) => Some(std::fs::read(t).map_err(|e| Error::Io(format!("{}: {e}", t.display())))?),
         None => None,

@@ -6,9 +6,10 @@ use crate::arm::Arm;
 use crate::joint_path::Curve;
 use crate::pipeline::{plan, plan_with_law, Planned};
 use crate::planner::travel_time;
-use crate::scenario::{EmptyBounds, LimitLaw, ScalarKind, Scenario};
+use crate::scenario::{AdaptationSpec, EmptyBounds, LimitLaw, ScalarKind, Scenario};
 use crate::{Error, Result};
 use nalgebra::SVector;
+use ptvc_core::adaptation::Adaptation;
 use ptvc_core::control::{EmptyBoundsRule, Gains, SigmaPolicy, TransversalGains};
 use ptvc_core::limits::TorqueLimits;
 use ptvc_core::robot::Robot;
@@ -153,6 +154,9 @@ pub struct RunSummary {
     /// What the board reported, when the core ran as firmware in QEMU.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub board: Option<BoardFigures>,
+    /// With adaptation: the parameters learnt, against the model's and the true robot's.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub adaptation: Option<ParameterEstimate>,
 }
 
 /// A run's figures from the firmware on the emulated Cortex-M4F.
@@ -261,6 +265,11 @@ pub fn tracker_config<T: Real, const N: usize>(
     cfg.extensions.disturbance_observer = off_if_zero(c.disturbance_observer);
     cfg.extensions.observer_in_tracking = c.observer_in_tracking;
     cfg.extensions.joint_space_transversal = c.joint_space_transversal;
+    cfg.extensions.adaptation.mode = match c.adaptation {
+        AdaptationSpec::Off => Adaptation::Off,
+        AdaptationSpec::Payload => Adaptation::Payload,
+        AdaptationSpec::Full => Adaptation::Full,
+    };
     cfg.supervision = SupervisionConfig {
         max_joint_speed: T::of(sup.max_joint_speed),
         consistency_tolerance: off_if_zero(sup.consistency_tolerance),
@@ -290,6 +299,34 @@ pub struct RunOptions {
     /// Run the core as firmware on the emulated Cortex-M4F (QEMU), the plant over its UART,
     /// instead of in this process.
     pub board: Option<ptvc_sim_target::qemu::QemuOptions>,
+}
+
+/// The model's parameters θ (`ptvc_core::robot::Parameters`) as adaptation left them at the
+/// end of a run, with the model's and the true robot's.
+#[derive(Clone, Debug, Serialize)]
+pub struct ParameterEstimate {
+    /// θ̂ at the end of the run.
+    pub estimate: Vec<f64>,
+    /// θ of the model the run started from.
+    pub model: Vec<f64>,
+    /// θ of the true robot (with the run's payload fault).
+    pub truth: Vec<f64>,
+    /// The scale of each parameter (its unit of error).
+    pub scales: Vec<f64>,
+    /// Bit j set: θ_j belongs to the last link.
+    pub last_link: u16,
+    /// Rows of data used.
+    pub updates: u32,
+}
+
+impl ParameterEstimate {
+    /// Largest |θ̂_j − θ_j| / |θ_j| over the parameters in `mask` (true values not 0).
+    pub fn relative_error(&self, mask: u16) -> f64 {
+        (0..self.truth.len())
+            .filter(|&j| mask & (1 << j) != 0 && self.truth[j] != 0.0)
+            .map(|j| ((self.estimate[j] - self.truth[j]) / self.truth[j]).abs())
+            .fold(0.0, f64::max)
+    }
 }
 
 /// Simulates one controller on a prepared scenario.
@@ -390,10 +427,26 @@ where
             bounds_empty: d.bounds_empty,
         });
     };
+    let mut adaptation = None;
     let (outcome, board) = match &options.board {
         None => {
             let mut tracker = Tracker::new(model, table, cfg).map_err(|e| Error::Table(e.to_string()))?;
-            (ptvc_sim_target::run(&mut tracker, &setup, observe), None)
+            let outcome = ptvc_sim_target::run(&mut tracker, &setup, observe);
+            adaptation = tracker.estimator().map(|e| {
+                let v = |p: &ptvc_core::robot::Parameters<T>| {
+                    p.values[..p.len].iter().map(|x| x.to_f64()).collect()
+                };
+                let truth = setup.truth.parameters();
+                ParameterEstimate {
+                    estimate: v(e.estimate()),
+                    model: v(e.nominal()),
+                    truth: truth.values[..truth.len].to_vec(),
+                    scales: e.nominal().scales[..e.nominal().len].iter().map(|x| x.to_f64()).collect(),
+                    last_link: e.nominal().last_link,
+                    updates: e.updates(),
+                }
+            });
+            (outcome, None)
         }
         Some(board) => {
             let qemu = |e: ptvc_sim_target::qemu::QemuError| Error::Input(e.to_string());
@@ -440,6 +493,7 @@ where
         faults: faults.iter().map(|f| f.to_string()).collect(),
         stopped: outcome.stopped.as_ref().map(|s| s.to_string()),
         board,
+        adaptation,
     };
     Ok(Run { summary, log })
 }

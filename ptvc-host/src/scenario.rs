@@ -326,6 +326,23 @@ pub struct ControllerSpec {
     /// On a joint-space path, PTVC steers back in joint space (not through the FK curve).
     #[serde(default = "d_true")]
     pub joint_space_transversal: bool,
+    /// Online adaptation of the model's parameters in PVC and PTVC (`ptvc_core::adaptation`):
+    /// off, the last link's (a payload), or every parameter.
+    #[serde(default)]
+    pub adaptation: AdaptationSpec,
+}
+
+/// Which model parameters PVC and PTVC learn on the way (see `ptvc_core::adaptation`).
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum AdaptationSpec {
+    /// The model as given.
+    #[default]
+    Off,
+    /// The last link's mass, first moment and inertias: a payload at the tool.
+    Payload,
+    /// Every parameter of the model (per link mass, first moment, inertias).
+    Full,
 }
 
 /// Sensor supervision of the core (see `ptvc_core::supervision`); a bound of 0 turns its
@@ -441,6 +458,7 @@ impl Default for ControllerSpec {
             disturbance_observer: d_observer(),
             observer_in_tracking: false,
             joint_space_transversal: true,
+            adaptation: AdaptationSpec::default(),
         }
     }
 }

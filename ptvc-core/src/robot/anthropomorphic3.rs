@@ -9,7 +9,10 @@
 //! The closed form below comes from the Lagrangian: ω₂ = (q̇1 sin q2, q̇1 cos q2, q̇2) and
 //! ω₃ = (q̇1 sin q23, q̇1 cos q23, q̇2 + q̇3) in frames 2 and 3.
 
-use super::{christoffel, fingerprint_of, Dynamics, JointMatrix, JointVector, PositionJacobian, Robot};
+use super::{
+    at_least, christoffel, fingerprint_of, Dynamics, JointMatrix, JointVector, MomentumRegressor, Parameters,
+    PositionJacobian, Robot,
+};
 use crate::scalar::Real;
 use nalgebra::{Matrix3, Vector3};
 
@@ -212,6 +215,121 @@ impl<T: Real> Robot<T, 3> for Anthropomorphic3<T> {
         let a = Angles::of(q);
         let (x, jac) = self.kinematics_at(q[0].sincos(), &a);
         (self.dynamics_at(&a, qd), x, jac)
+    }
+
+    /// θ = (I1yy, I2xx, J2yy, J2zz, h2, m3, h3, I3xx, J3yy, J3zz), with h_i = m_i c_i and
+    /// J = I + m c² about the joint's own axes. In them
+    /// M11 = I1yy + I2xx s2² + J2yy c2² + I3xx s23² + J3yy c23² + m3 a2² c2² + 2 a2 h3 c2 c23,
+    /// M22 = J2zz + m3 a2² + 2 a2 h3 cos q3 + J3zz, M23 = J3zz + a2 h3 cos q3, M33 = J3zz,
+    /// G2 = g (h2 + m3 a2) c2 + g h3 c23, G3 = g h3 c23; m2 enters only through h2 and the J2.
+    fn parameters(&self) -> Parameters<T> {
+        let (h2, h3) = (self.m2 * self.c2, self.m3 * self.c3);
+        let (j2, j3) = (h2 * self.c2, h3 * self.c3);
+        let values = [
+            self.inertia1[1],
+            self.inertia2[0],
+            self.inertia2[1] + j2,
+            self.inertia2[2] + j2,
+            h2,
+            self.m3,
+            h3,
+            self.inertia3[0],
+            self.inertia3[1] + j3,
+            self.inertia3[2] + j3,
+        ];
+        let (m2a2, m3a3) = (self.m2 * self.a2, self.m3 * self.a3);
+        let (i2, i3) = (m2a2 * self.a2, m3a3 * self.a3);
+        let mut p = Parameters::none();
+        p.values = values;
+        p.scales = [i2, i2, i2, i2, m2a2, self.m3, m3a3, i3, i3, i3];
+        p.len = 10;
+        p.last_link = 0b11_1110_0000;
+        p
+    }
+
+    fn set_parameters(&mut self, theta: &Parameters<T>) {
+        let [i1yy, i2xx, j2yy, j2zz, h2, m3, h3, i3xx, j3yy, j3zz] = theta.values;
+        // m2 is not a parameter (any positive m2 gives the same dynamics): keep it.
+        if !(self.m2 > T::zero()) {
+            self.m2 = T::one();
+        }
+        self.inertia1[1] = i1yy;
+        self.c2 = h2 / self.m2;
+        let j2 = h2 * self.c2;
+        self.inertia2 = [i2xx, j2yy - j2, j2zz - j2];
+        if m3 > T::zero() {
+            self.m3 = m3;
+            self.c3 = h3 / m3;
+            let j3 = h3 * self.c3;
+            self.inertia3 = [i3xx, j3yy - j3, j3zz - j3];
+        }
+    }
+
+    fn project_parameters(&self, theta: &mut Parameters<T>) {
+        let small = T::of(1e-3);
+        let (v, s) = (&mut theta.values, &theta.scales);
+        // The inertias I1yy, I2xx, I3xx and the mass m3 (set_parameters divides by it)
+        // positive; then M is positive definite at every q when the two quadratic forms
+        // (J2yy + m3 a2²) c2² + 2 a2 h3 c2 c23 + J3yy c23² (in M11) and the 2–3 block, whose
+        // determinant is ≥ (J2zz + m3 a2²) J3zz − a2² h3², are: both need
+        // (J2• + m3 a2²) J3• > a2² h3². Only identifiable combinations enter (m3 alone is not).
+        for j in [0, 1, 5, 7] {
+            at_least(&mut v[j], small * s[j]);
+        }
+        let a2sq = self.a2 * self.a2;
+        let h3sq = v[6] * v[6] * a2sq;
+        for (outer, inner) in [(2, 8), (3, 9)] {
+            let floor = small * (s[outer] + s[5] * a2sq);
+            if v[outer] + v[5] * a2sq < floor {
+                v[outer] = floor - v[5] * a2sq;
+            }
+            let a = v[outer] + v[5] * a2sq;
+            at_least(&mut v[inner], (T::one() + small) * h3sq / a + small * s[inner]);
+        }
+    }
+
+    fn momentum_regressor(&self, q: &JointVector<T, 3>, qd: &JointVector<T, 3>) -> MomentumRegressor<T, 3> {
+        let a = Angles::of(q);
+        let (a2, g) = (self.a2, self.g);
+        let (w1, w2, w3) = (qd[0], qd[1], qd[2]);
+        let w23 = w2 + w3;
+        let half_w1sq = T::of(0.5) * w1 * w1;
+        let two = T::of(2.0);
+        let sin_2q2 = two * a.s2 * a.c2;
+        let sin_2q23 = two * a.s23 * a.c23;
+        let z = T::zero();
+        let mut r = MomentumRegressor::zeros();
+        let mut col = |j: usize, p: [T; 3], d: [T; 3]| {
+            for i in 0..3 {
+                r.momentum[(i, j)] = p[i];
+                r.drift[(i, j)] = d[i];
+            }
+        };
+        // Row i of a drift column: ½ q̇ᵀ ∂M_j/∂q_i q̇ − G_j,i (M depends on q2 and q3 only).
+        col(0, [w1, z, z], [z, z, z]);
+        col(1, [a.s2 * a.s2 * w1, z, z], [z, half_w1sq * sin_2q2, z]);
+        col(2, [a.c2 * a.c2 * w1, z, z], [z, -half_w1sq * sin_2q2, z]);
+        col(3, [z, w2, z], [z, z, z]);
+        col(4, [z, z, z], [z, -g * a.c2, z]);
+        col(
+            5,
+            [a2 * a2 * a.c2 * a.c2 * w1, a2 * a2 * w2, z],
+            [z, -half_w1sq * a2 * a2 * sin_2q2 - g * a2 * a.c2, z],
+        );
+        let sin_2q2_q3 = a.s2 * a.c23 + a.c2 * a.s23;
+        col(
+            6,
+            [two * a2 * a.c2 * a.c23 * w1, a2 * a.c3 * (two * w2 + w3), a2 * a.c3 * w2],
+            [
+                z,
+                -a2 * w1 * w1 * sin_2q2_q3 - g * a.c23,
+                -a2 * w1 * w1 * a.c2 * a.s23 - a2 * a.s3 * w2 * w23 - g * a.c23,
+            ],
+        );
+        col(7, [a.s23 * a.s23 * w1, z, z], [z, half_w1sq * sin_2q23, half_w1sq * sin_2q23]);
+        col(8, [a.c23 * a.c23 * w1, z, z], [z, -half_w1sq * sin_2q23, -half_w1sq * sin_2q23]);
+        col(9, [z, w23, w23], [z, z, z]);
+        r
     }
 
     fn fingerprint(&self) -> u32 {

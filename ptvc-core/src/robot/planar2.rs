@@ -6,7 +6,10 @@
 //! links with the CoM at l/2; here they are in the general form (CoM at distance `c_i` from
 //! joint i, inertia `i_i` about the CoM), which reduces to the paper's for c_i = l/2.
 
-use super::{fingerprint_of, Dynamics, JointMatrix, JointVector, PositionJacobian, Robot};
+use super::{
+    at_least, fingerprint_of, Dynamics, JointMatrix, JointVector, MomentumRegressor, Parameters,
+    PositionJacobian, Robot,
+};
 use crate::scalar::Real;
 use nalgebra::{Matrix2, Vector2, Vector3};
 
@@ -111,6 +114,79 @@ impl<T: Real> Robot<T, 2> for Planar2<T> {
             b"planar2",
             &[self.l1, self.l2, self.m1, self.m2, self.c1, self.c2, self.i1, self.i2, self.g],
         )
+    }
+
+    /// θ = (J1, h1, m2, h2, J2) with h_i = m_i c_i and J_i = i_i + m_i c_i²: (59)–(66) are
+    /// M11 = J1 + m2 l1² + J2 + 2 h2 l1 cos q2, M12 = J2 + h2 l1 cos q2, M22 = J2,
+    /// G1 = (h1 + m2 l1) g cos q1 + h2 g cos(q1 + q2), G2 = h2 g cos(q1 + q2); m1 enters only
+    /// through h1 and J1.
+    fn parameters(&self) -> Parameters<T> {
+        let mut p = Parameters::none();
+        let (h1, h2) = (self.m1 * self.c1, self.m2 * self.c2);
+        let values = [self.i1 + h1 * self.c1, h1, self.m2, h2, self.i2 + h2 * self.c2];
+        let (m1l1, m2l2) = (self.m1 * self.l1, self.m2 * self.l2);
+        let scales = [m1l1 * self.l1, m1l1, self.m2, m2l2, m2l2 * self.l2];
+        p.values[..5].copy_from_slice(&values);
+        p.scales[..5].copy_from_slice(&scales);
+        p.len = 5;
+        p.last_link = 0b11100;
+        p
+    }
+
+    fn set_parameters(&mut self, theta: &Parameters<T>) {
+        let [j1, h1, m2, h2, j2, ..] = theta.values;
+        // m1 is not a parameter (any positive m1 gives the same dynamics): keep it.
+        if !(self.m1 > T::zero()) {
+            self.m1 = T::one();
+        }
+        self.c1 = h1 / self.m1;
+        self.i1 = j1 - h1 * self.c1;
+        if m2 > T::zero() {
+            self.m2 = m2;
+            self.c2 = h2 / m2;
+            self.i2 = j2 - h2 * self.c2;
+        }
+    }
+
+    fn project_parameters(&self, theta: &mut Parameters<T>) {
+        let small = T::of(1e-3);
+        let (v, s) = (&mut theta.values, &theta.scales);
+        // m2 > 0 (set_parameters divides by it), J1 + m2 l1² > 0 and J2 > 0, and
+        // det M = (J1 + m2 l1²) J2 − h2² l1² cos² q2 + … ≥ (J1 + m2 l1²) J2 − h2² l1² > 0: M
+        // positive definite at every q. Only identifiable combinations enter (m2 alone is
+        // not: J1 + m2 l1² and h1 + m2 l1 are).
+        at_least(&mut v[2], small * s[2]);
+        let l1sq = self.l1 * self.l1;
+        let pi1_min = small * (s[0] + s[2] * l1sq);
+        if v[0] + v[2] * l1sq < pi1_min {
+            v[0] = pi1_min - v[2] * l1sq;
+        }
+        let pi1 = v[0] + v[2] * l1sq;
+        let j2_min = (T::one() + small) * v[3] * v[3] * l1sq / pi1 + small * s[4];
+        at_least(&mut v[4], j2_min);
+    }
+
+    fn momentum_regressor(&self, q: &JointVector<T, 2>, qd: &JointVector<T, 2>) -> MomentumRegressor<T, 2> {
+        let (cos2, sin2, cos1, cos12) = self.terms(q);
+        let (l1, g) = (self.l1, self.g);
+        let (w1, w2) = (qd[0], qd[1]);
+        let w12 = w1 + w2;
+        let mut r = MomentumRegressor::zeros();
+        let col = |r: &mut MomentumRegressor<T, 2>, j: usize, p: [T; 2], d: [T; 2]| {
+            r.momentum[(0, j)] = p[0];
+            r.momentum[(1, j)] = p[1];
+            r.drift[(0, j)] = d[0];
+            r.drift[(1, j)] = d[1];
+        };
+        let z = T::zero();
+        col(&mut r, 0, [w1, z], [z, z]);
+        col(&mut r, 1, [z, z], [-g * cos1, z]);
+        col(&mut r, 2, [l1 * l1 * w1, z], [-l1 * g * cos1, z]);
+        let l1c2 = l1 * cos2;
+        // ½ q̇ᵀ ∂M_h2/∂q2 q̇ = −l1 sin q2 q̇1 (q̇1 + q̇2), on joint 2.
+        col(&mut r, 3, [l1c2 * (w1 + w12), l1c2 * w1], [-g * cos12, -l1 * sin2 * w1 * w12 - g * cos12]);
+        col(&mut r, 4, [w12, w12], [z, z]);
+        r
     }
 
     fn dynamics(&self, q: &JointVector<T, 2>, qd: &JointVector<T, 2>) -> Dynamics<T, 2> {

@@ -1,0 +1,467 @@
+//! Online adaptation of the model's dynamic parameters (not in the paper): the tracker learns
+//! the true arm's masses, first moments and inertias — a payload at the tool among them — on
+//! the way, and uses them in the computed torque (36) and the σ̈ bounds (47), so that the
+//! admissible set the law works with approaches the true robot's.
+//!
+//! The dynamics (24) are linear in the parameters θ ([`Parameters`]). In momentum form,
+//! p = M(q) q̇ and ṗ = τ + Cᵀ(q, q̇) q̇ − G(q), both sides are linear in θ through the
+//! momentum regressor ([`MomentumRegressor`]: p = Y_p θ, Cᵀq̇ − G = Y_d θ), and no q̈ is
+//! needed. Over one period, with the torque τ_k held from sample k to k + 1,
+//!
+//!   u_k θ = τ_k,  u_k = (Y_p,k+1 − Y_p,k)/Δt − (Y_d,k + Y_d,k+1)/2   (the trapezoid rule),
+//!
+//! and both sides pass through the same first-order low-pass filter of bandwidth λ (the
+//! difference quotient of a noisy q̇ is only usable filtered). A filter is linear and starts at
+//! zero on both sides, so the filtered relation holds from the first sample on. The estimate
+//! is a recursive least-squares fit of θ to it, one joint's row per tick in turn:
+//!
+//! - **prior**: θ starts at the model's values with a standard deviation of
+//!   [`AdaptationConfig::prior`] × its scale; a row's residual is weighted by a noise of
+//!   [`AdaptationConfig::torque_noise`] × the joint's torque range;
+//! - **forgetting** with the time constant [`AdaptationConfig::memory`], so that a changed
+//!   load is learnt again, and never above the prior's covariance (the trace is bounded:
+//!   without excitation the estimator does not wind up);
+//! - **excitation**: a row that tells less than a thousandth of its noise about θ
+//!   (φᵀPφ < 10⁻³) is skipped, and the model takes the estimate only after the filter's
+//!   settling time 3/λ;
+//! - **projection** into [`AdaptationConfig::range`] of the model's values and into the
+//!   parameters the model can represent with M positive definite
+//!   ([`Robot::project_parameters`]).
+//!
+//! Per tick: the regressor, 3·N·P filter updates and one rank-one update of the P × P
+//! covariance (P ≤ [`MAX_PARAMETERS`]); no allocation, no panic.
+
+use crate::robot::{JointVector, MomentumRegressor, Parameters, Robot, MAX_PARAMETERS};
+use crate::scalar::Real;
+use nalgebra::SMatrix;
+
+/// Which parameters are adapted.
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Adaptation {
+    /// The model as given (the paper's law).
+    Off,
+    /// The last link's parameters only: what a payload at the tool changes.
+    Payload,
+    /// Every parameter the model exposes.
+    Full,
+}
+
+/// Settings of the estimator.
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct AdaptationConfig<T> {
+    /// What is adapted.
+    pub mode: Adaptation,
+    /// Bandwidth λ (1/s) of the filter on both sides of the momentum relation.
+    pub filter_bandwidth: T,
+    /// Forgetting time constant (s): data older than this weigh less than 1/e.
+    pub memory: T,
+    /// Standard deviation of the model's error, per parameter, as a fraction of its scale.
+    pub prior: T,
+    /// Standard deviation of a filtered row's residual, as a fraction of the joint's torque
+    /// range (what the estimator cannot explain: sensor noise, unmodelled friction).
+    pub torque_noise: T,
+    /// The estimate of θ_j stays within θ̂_j ∈ θ_j + (k − 1) scale_j for k ∈ `range`.
+    pub range: [T; 2],
+}
+
+impl<T: Real> AdaptationConfig<T> {
+    /// Off, with the defaults used when it is turned on: λ = 20 rad/s (above the position
+    /// loop's 8 rad/s, so the estimate follows what the loop does), a memory of 2 s, a prior
+    /// of 50% of each parameter's scale, a residual of 1% of the torque range, and a range of
+    /// ¼ to 4 times the model.
+    pub fn off() -> Self {
+        AdaptationConfig {
+            mode: Adaptation::Off,
+            filter_bandwidth: T::of(20.0),
+            memory: T::of(2.0),
+            prior: T::of(0.5),
+            torque_noise: T::of(0.01),
+            range: [T::of(0.25), T::of(4.0)],
+        }
+    }
+
+    /// True when the settings are usable (positive, finite, a non-empty range around 1).
+    pub fn is_valid(&self) -> bool {
+        let pos = |x: T| x.finite() && x > T::zero();
+        pos(self.filter_bandwidth)
+            && pos(self.memory)
+            && pos(self.prior)
+            && pos(self.torque_noise)
+            && self.range[0].finite()
+            && self.range[1].finite()
+            && self.range[0] <= T::one()
+            && self.range[1] >= T::one()
+    }
+}
+
+/// The recursive least-squares estimator of θ.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Estimator<T: Real, const N: usize> {
+    config: AdaptationConfig<T>,
+    /// The model's parameters (the prior mean).
+    nominal: Parameters<T>,
+    /// The current estimate θ̂.
+    estimate: Parameters<T>,
+    /// Covariance of x = (θ − θ_model) / scale.
+    covariance: SMatrix<T, MAX_PARAMETERS, MAX_PARAMETERS>,
+    /// Its trace at the start (the bound of the forgetting).
+    prior_trace: T,
+    /// Regressor at the previous sample, for the difference quotient.
+    previous: Option<MomentumRegressor<T, N>>,
+    /// Torque applied since the previous sample.
+    pending: Option<JointVector<T, N>>,
+    /// The filtered u (N × P) and τ.
+    filtered: SMatrix<T, N, MAX_PARAMETERS>,
+    filtered_torque: JointVector<T, N>,
+    /// Filtered samples since the start, saturating.
+    samples: u32,
+    /// The joint whose row updates next.
+    joint: usize,
+    /// Rows used so far.
+    updates: u32,
+}
+
+impl<T: Real, const N: usize> Estimator<T, N> {
+    /// An estimator of the parameters `nominal` (a model's [`Robot::parameters`]); `None`
+    /// when adaptation is off or the model has no parameters.
+    pub fn new(config: AdaptationConfig<T>, nominal: Parameters<T>) -> Option<Self> {
+        let mask = match config.mode {
+            Adaptation::Off => return None,
+            Adaptation::Payload => nominal.last_link,
+            Adaptation::Full => u16::MAX,
+        };
+        if nominal.len == 0 {
+            return None;
+        }
+        let prior = config.prior * config.prior;
+        let covariance = SMatrix::<T, MAX_PARAMETERS, MAX_PARAMETERS>::from_fn(|i, j| {
+            if i == j && i < nominal.len && mask & (1 << i) != 0 {
+                prior
+            } else {
+                T::zero()
+            }
+        });
+        Some(Estimator {
+            config,
+            nominal,
+            estimate: nominal,
+            prior_trace: covariance.trace(),
+            covariance,
+            previous: None,
+            pending: None,
+            filtered: SMatrix::zeros(),
+            filtered_torque: JointVector::zeros(),
+            samples: 0,
+            joint: 0,
+            updates: 0,
+        })
+    }
+
+    /// The current estimate θ̂.
+    pub fn estimate(&self) -> &Parameters<T> {
+        &self.estimate
+    }
+
+    /// The model's parameters the estimate started from.
+    pub fn nominal(&self) -> &Parameters<T> {
+        &self.nominal
+    }
+
+    /// Standard deviation of θ̂_j in its own unit (the prior's until data arrive).
+    pub fn deviation(&self, j: usize) -> T {
+        let j = j.min(MAX_PARAMETERS - 1);
+        self.covariance[(j, j)].larger(T::zero()).square_root() * self.nominal.scales[j]
+    }
+
+    /// Rows of data the estimate has used.
+    pub fn updates(&self) -> u32 {
+        self.updates
+    }
+
+    /// True once the filter has settled (3/λ of consecutive samples): the estimate may
+    /// replace the model.
+    pub fn settled(&self, dt: T) -> bool {
+        T::of(self.samples as f64) * dt * self.config.filter_bandwidth >= T::of(3.0)
+    }
+
+    /// The torque applied from the last sample on (completes the period's relation).
+    pub fn applied(&mut self, torque: &JointVector<T, N>) {
+        self.pending = Some(*torque);
+    }
+
+    /// Forgets the motion history (after a refused or missing sample the torque applied no
+    /// longer matches the measured motion); the estimate and its covariance are kept.
+    pub fn restart(&mut self) {
+        self.previous = None;
+        self.pending = None;
+        self.filtered = SMatrix::zeros();
+        self.filtered_torque = JointVector::zeros();
+        self.samples = 0;
+    }
+
+    /// One sample (q, q̇), `dt` after the previous one; `range` is each joint's torque range
+    /// τ_max − τ_min. Updates the filters and one joint's row of the least-squares fit.
+    pub fn update<R: Robot<T, N>>(
+        &mut self,
+        robot: &R,
+        q: &JointVector<T, N>,
+        qd: &JointVector<T, N>,
+        dt: T,
+        range: &JointVector<T, N>,
+    ) {
+        let now = robot.momentum_regressor(q, qd);
+        let (previous, torque) = (self.previous.replace(now), self.pending.take());
+        let (Some(before), Some(torque)) = (previous, torque) else { return };
+        // u = ΔY_p/Δt − mean(Y_d), then both sides through λ/(s + λ) (backward Euler).
+        let a = self.config.filter_bandwidth * dt;
+        let a = a / (T::one() + a);
+        let inv_dt = T::one() / dt;
+        let half = T::of(0.5);
+        let len = self.nominal.len;
+        for j in 0..len {
+            for i in 0..N {
+                let u = (now.momentum[(i, j)] - before.momentum[(i, j)]) * inv_dt
+                    - half * (now.drift[(i, j)] + before.drift[(i, j)]);
+                let f = self.filtered[(i, j)];
+                self.filtered[(i, j)] = f + a * (u - f);
+            }
+        }
+        self.filtered_torque += (torque - self.filtered_torque) * a;
+        self.samples = self.samples.saturating_add(1);
+        let i = self.joint;
+        self.joint = if i + 1 >= N { 0 } else { i + 1 };
+        self.fit_row(robot, i, range[i], dt);
+    }
+
+    /// The rank-one least-squares update with joint i's filtered row.
+    // Index loops over the P parameters: the covariance, φ and g are indexed together.
+    #[allow(clippy::needless_range_loop)]
+    fn fit_row<R: Robot<T, N>>(&mut self, robot: &R, i: usize, range: T, dt: T) {
+        let len = self.nominal.len;
+        let noise = (self.config.torque_noise * range).larger(T::default_epsilon());
+        let weight = T::one() / noise;
+        // φ_j = u_ij scale_j / noise (for x = (θ − θ_model)/scale), residual e / noise.
+        let mut phi = [T::zero(); MAX_PARAMETERS];
+        let mut predicted = T::zero();
+        for j in 0..len {
+            phi[j] = self.filtered[(i, j)] * self.nominal.scales[j] * weight;
+            predicted += self.filtered[(i, j)] * self.estimate.values[j];
+        }
+        let residual = (self.filtered_torque[i] - predicted) * weight;
+        let mut g = [T::zero(); MAX_PARAMETERS];
+        let mut information = T::zero();
+        for r in 0..len {
+            let mut acc = T::zero();
+            for c in 0..len {
+                acc += self.covariance[(r, c)] * phi[c];
+            }
+            g[r] = acc;
+            information += phi[r] * acc;
+        }
+        if !(information >= T::of(1e-3)) {
+            return; // Not excited (or not finite): nothing to learn from this row.
+        }
+        let forgetting = T::one() - dt / self.config.memory;
+        let den = forgetting + information;
+        let step = residual / den;
+        // P ← (P − g gᵀ/den)/λ_f, symmetric, but never above the prior's trace: the trace
+        // after the update is trace P − |g|²/den.
+        let mut trace = T::zero();
+        let mut gg = T::zero();
+        for r in 0..len {
+            trace += self.covariance[(r, r)];
+            gg += g[r] * g[r];
+        }
+        let after = (trace - gg / den).larger(T::default_epsilon());
+        let rescale = (T::one() / forgetting).smaller(self.prior_trace / after).larger(T::one());
+        for r in 0..len {
+            for c in r..len {
+                let v = (self.covariance[(r, c)] - g[r] * g[c] / den) * rescale;
+                self.covariance[(r, c)] = v;
+                self.covariance[(c, r)] = v;
+            }
+            self.covariance[(r, r)] = self.covariance[(r, r)].larger(T::zero());
+        }
+        let mut theta = self.estimate;
+        let [lo, hi] = self.config.range;
+        for j in 0..len {
+            let (nom, scale) = (self.nominal.values[j], self.nominal.scales[j]);
+            let v = theta.values[j] + g[j] * step * scale;
+            theta.values[j] = v.larger(nom + (lo - T::one()) * scale).smaller(nom + (hi - T::one()) * scale);
+        }
+        robot.project_parameters(&mut theta);
+        if theta.values.iter().all(|v| v.finite()) && self.covariance.iter().all(|v| v.finite()) {
+            self.estimate = theta;
+            self.updates = self.updates.saturating_add(1);
+        } else {
+            // Round-off ran away: start again from the model.
+            *self = Self::new(self.config, self.nominal).unwrap_or(*self);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::robot::{Anthropomorphic3, Planar2};
+    use nalgebra::{SVector, Vector2};
+
+    /// q̈ of the true robot under τ.
+    fn accel<R: Robot<f64, N>, const N: usize>(
+        r: &R,
+        q: &SVector<f64, N>,
+        qd: &SVector<f64, N>,
+        tau: &SVector<f64, N>,
+    ) -> SVector<f64, N> {
+        let d = r.dynamics(q, qd);
+        d.mass.cholesky().expect("M positive definite").solve(&(tau - d.bias))
+    }
+
+    /// Drives `truth` along q_d(t) = q0 + a sin(ω t) (per joint ω) with the computed torque of
+    /// the nominal `model`, 1 kHz, RK4 with 10 substeps, the torque held over each period; the
+    /// estimator sees every sample (with `noise` rad of deterministic dither on q). Returns it
+    /// after `seconds`.
+    fn identify<R: Robot<f64, N> + Copy, const N: usize>(
+        model: R,
+        truth: R,
+        mode: Adaptation,
+        seconds: f64,
+        noise: f64,
+    ) -> Estimator<f64, N> {
+        let mut cfg = AdaptationConfig::off();
+        cfg.mode = mode;
+        let mut est = Estimator::new(cfg, model.parameters()).unwrap();
+        let dt = 1e-3;
+        let q0 = SVector::<f64, N>::from_fn(|i, _| 0.3 + 0.4 * i as f64);
+        let (mut q, mut qd) = (q0, SVector::<f64, N>::zeros());
+        let range = SVector::<f64, N>::repeat(80.0);
+        for k in 0..(seconds / dt) as usize {
+            let t = k as f64 * dt;
+            let dither =
+                SVector::<f64, N>::from_fn(|i, _| noise * (((k * 7 + i * 3) % 5) as f64 - 2.0) / 2.0);
+            est.update(&model, &(q + dither), &qd, dt, &range);
+            let w = |i: usize| 2.0 + 1.3 * i as f64;
+            let qr = SVector::<f64, N>::from_fn(|i, _| q0[i] + 0.8 * (w(i) * t).sin());
+            let qdr = SVector::<f64, N>::from_fn(|i, _| 0.8 * w(i) * (w(i) * t).cos());
+            let qddr = SVector::<f64, N>::from_fn(|i, _| -0.8 * w(i) * w(i) * (w(i) * t).sin());
+            let d = model.dynamics(&q, &qd);
+            let tau = d.mass * (qddr + (qdr - qd) * 16.0 + (qr - q) * 64.0) + d.bias;
+            est.applied(&tau);
+            let h = dt / 10.0;
+            for _ in 0..10 {
+                let k1v = accel(&truth, &q, &qd, &tau);
+                let (q2, v2) = (q + qd * (h / 2.0), qd + k1v * (h / 2.0));
+                let k2v = accel(&truth, &q2, &v2, &tau);
+                let (q3, v3) = (q + v2 * (h / 2.0), qd + k2v * (h / 2.0));
+                let k3v = accel(&truth, &q3, &v3, &tau);
+                let (q4, v4) = (q + v3 * h, qd + k3v * h);
+                let k4v = accel(&truth, &q4, &v4, &tau);
+                q += (qd + v2 * 2.0 + v3 * 2.0 + v4) * (h / 6.0);
+                qd += (k1v + k2v * 2.0 + k3v * 2.0 + k4v) * (h / 6.0);
+            }
+        }
+        est
+    }
+
+    fn heavier_planar() -> Planar2<f64> {
+        // Links 1.3× and 1.2× heavier, and a payload of 0.5 kg at the tool (folded into link 2).
+        let p = Planar2::<f64>::paper();
+        let (m2, mp) = (p.m2 * 1.2, 0.5);
+        let c2 = (m2 * p.c2 + mp * p.l2) / (m2 + mp);
+        let i2 = p.i2 * 1.2 + m2 * (p.c2 - c2).powi(2) + mp * (p.l2 - c2).powi(2);
+        Planar2 { m1: p.m1 * 1.3, i1: p.i1 * 1.3, m2: m2 + mp, c2, i2, ..p }
+    }
+
+    /// The identifiable combinations of the planar arm's θ: J1 + m2 l1², h1 + m2 l1, h2, J2.
+    fn planar_base(theta: &[f64], l1: f64) -> [f64; 4] {
+        [theta[0] + theta[2] * l1 * l1, theta[1] + theta[2] * l1, theta[3], theta[4]]
+    }
+
+    #[test]
+    fn the_planar_arm_is_identified_within_two_percent() {
+        let (model, truth) = (Planar2::<f64>::paper(), heavier_planar());
+        for noise in [0.0, 1e-4] {
+            let est = identify(model, truth, Adaptation::Full, 3.0, noise);
+            let got = planar_base(&est.estimate().values, model.l1);
+            let want = planar_base(&truth.parameters().values, model.l1);
+            for (g, w) in got.iter().zip(&want) {
+                assert!((g - w).abs() <= 0.02 * w.abs(), "noise {noise}: {got:?} vs {want:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn payload_mode_learns_the_last_link_and_leaves_the_rest() {
+        let model = Planar2::<f64>::paper();
+        let truth = Planar2 { m2: 1.5, c2: 1.2, i2: 1.1, ..model };
+        let est = identify(model, truth, Adaptation::Payload, 3.0, 0.0);
+        let (got, want) = (est.estimate().values, truth.parameters().values);
+        for j in 0..5 {
+            if est.nominal().last_link & (1 << j) != 0 {
+                assert!((got[j] - want[j]).abs() <= 0.02 * want[j].abs(), "θ_{j}: {got:?} vs {want:?}");
+            } else {
+                assert_eq!(got[j], model.parameters().values[j], "θ_{j} is not the last link's");
+            }
+        }
+    }
+
+    #[test]
+    fn the_anthropomorphic_arm_predicts_the_true_torques() {
+        let model = Anthropomorphic3::<f64>::paper();
+        let truth = Anthropomorphic3 { m2: 1.3, m3: 1.6, c3: 1.25, inertia3: [0.8, 1.3, 1.2], ..model };
+        let est = identify(model, truth, Adaptation::Full, 4.0, 1e-4);
+        let mut adapted = model;
+        adapted.set_parameters(est.estimate());
+        // Where it matters: the inverse dynamics on states the motion did not visit exactly.
+        let mut worst: f64 = 0.0;
+        for k in 0..50 {
+            let x = k as f64;
+            let q = SVector::<f64, 3>::new(
+                (x * 0.37).sin(),
+                0.7 + 0.6 * (x * 0.53).cos(),
+                0.9 + 0.7 * (x * 0.29).sin(),
+            );
+            let qd = SVector::<f64, 3>::new((x * 0.41).cos(), (x * 0.23).sin(), (x * 0.61).cos()) * 2.0;
+            let qdd = SVector::<f64, 3>::new((x * 0.17).sin(), (x * 0.71).cos(), (x * 0.13).sin()) * 5.0;
+            let (a, b) = (adapted.inverse_dynamics(&q, &qd, &qdd), truth.inverse_dynamics(&q, &qd, &qdd));
+            worst = worst.max((a - b).amax() / b.amax().max(1.0));
+        }
+        assert!(worst <= 0.05, "adapted torques within 5% of the true ones: {worst}");
+    }
+
+    #[test]
+    fn a_model_without_parameters_or_adaptation_off_has_no_estimator() {
+        let mut cfg = AdaptationConfig::<f64>::off();
+        assert!(Estimator::<f64, 2>::new(cfg, Planar2::paper().parameters()).is_none());
+        cfg.mode = Adaptation::Full;
+        assert!(Estimator::<f64, 2>::new(cfg, Parameters::none()).is_none());
+        assert!(Estimator::<f64, 2>::new(cfg, Planar2::paper().parameters()).is_some());
+    }
+
+    #[test]
+    fn without_excitation_the_estimate_stays_and_the_covariance_stays_bounded() {
+        let model = Planar2::<f64>::paper();
+        let mut cfg = AdaptationConfig::off();
+        cfg.mode = Adaptation::Full;
+        let mut est = Estimator::<f64, 2>::new(cfg, model.parameters()).unwrap();
+        let (q, qd) = (Vector2::new(0.4, 0.9), Vector2::zeros());
+        let g = model.gravity(&q);
+        for _ in 0..20_000 {
+            est.update(&model, &q, &qd, 1e-3, &Vector2::repeat(80.0));
+            est.applied(&g);
+        }
+        // At rest under the model's own gravity torque: nothing to correct, and 20 s of
+        // forgetting (10 memories) did not wind the covariance up beyond the prior's trace.
+        let p = model.parameters();
+        let mut trace = 0.0;
+        for j in 0..5 {
+            assert!((est.estimate().values[j] - p.values[j]).abs() < 1e-9);
+            trace += (est.deviation(j) / p.scales[j]).powi(2);
+        }
+        assert!(trace <= 5.0 * cfg.prior * cfg.prior * (1.0 + 1e-9), "trace {trace}");
+    }
+}
