@@ -10,7 +10,7 @@
 //!
 //!   u_k θ = τ_k,  u_k = (Y_p,k+1 − Y_p,k)/Δt − (Y_d,k + Y_d,k+1)/2   (the trapezoid rule),
 //!
-//! and both sides pass through the same first-order low-pass filter of bandwidth λ (the
+//! and both sides pass through the same second-order low-pass filter (λ/(s + λ))² (the
 //! difference quotient of a noisy q̇ is only usable filtered). A filter is linear and starts at
 //! zero on both sides, so the filtered relation holds from the first sample on. The estimate
 //! is a recursive least-squares fit of θ to it, one joint's row per tick in turn:
@@ -23,7 +23,10 @@
 //!   without excitation the estimator does not wind up);
 //! - **excitation**: a row that tells less than a thousandth of its noise about θ
 //!   (φᵀPφ < 10⁻³) is skipped, and the model takes the estimate only after the filter's
-//!   settling time 3/λ;
+//!   settling time 5/λ;
+//! - **validation**: the estimate replaces the model only as far as it explains the measured
+//!   torque better than the model does on the same rows ([`Estimator::trust`]), so an
+//!   estimate led astray by noise, delay or an effect outside the model is not used;
 //! - **projection** into [`AdaptationConfig::range`] of the model's values and into the
 //!   parameters the model can represent with M positive definite
 //!   ([`Robot::project_parameters`]).
@@ -69,17 +72,18 @@ pub struct AdaptationConfig<T> {
 }
 
 impl<T: Real> AdaptationConfig<T> {
-    /// Off, with the defaults used when it is turned on: λ = 20 rad/s (above the position
-    /// loop's 8 rad/s, so the estimate follows what the loop does), a memory of 2 s, a prior
-    /// of 50% of each parameter's scale, a residual of 1% of the torque range, and a range of
-    /// ¼ to 4 times the model.
+    /// Off, with the defaults used when it is turned on: λ = 40 rad/s per stage (the two
+    /// stages pass ≈ 26 rad/s, three times the position loop's ω0 = 8 rad/s, so the estimate
+    /// follows the motion the loop makes; the second stage keeps the q̇ noise it passes
+    /// bounded), a memory of 2 s, a prior of 50% of each parameter's scale, a residual of 1%
+    /// of the torque range, and a range of ¼ to 4 times the model.
     pub fn off() -> Self {
         AdaptationConfig {
             mode: Adaptation::Off,
-            filter_bandwidth: T::of(20.0),
+            filter_bandwidth: T::of(40.0),
             memory: T::of(2.0),
             prior: T::of(0.5),
-            torque_noise: T::of(0.01),
+            torque_noise: T::of(0.03),
             range: [T::of(0.25), T::of(4.0)],
         }
     }
@@ -104,8 +108,11 @@ pub struct Estimator<T: Real, const N: usize> {
     config: AdaptationConfig<T>,
     /// The model's parameters (the prior mean).
     nominal: Parameters<T>,
-    /// The current estimate θ̂.
+    /// The least-squares estimate, unconstrained (clipping the recursion's own state would
+    /// leave its covariance describing another estimate: it then drives into the bounds).
     estimate: Parameters<T>,
+    /// The estimate projected into the range and onto consistent parameters: θ̂.
+    projected: Parameters<T>,
     /// Covariance of x = (θ − θ_model) / scale.
     covariance: SMatrix<T, MAX_PARAMETERS, MAX_PARAMETERS>,
     /// Its trace at the start (the bound of the forgetting).
@@ -114,7 +121,9 @@ pub struct Estimator<T: Real, const N: usize> {
     previous: Option<MomentumRegressor<T, N>>,
     /// Torque applied since the previous sample.
     pending: Option<JointVector<T, N>>,
-    /// The filtered u (N × P) and τ.
+    /// u (N × P) and τ through the first stage of the filter, then through both.
+    stage: SMatrix<T, N, MAX_PARAMETERS>,
+    stage_torque: JointVector<T, N>,
     filtered: SMatrix<T, N, MAX_PARAMETERS>,
     filtered_torque: JointVector<T, N>,
     /// Filtered samples since the start, saturating.
@@ -123,6 +132,10 @@ pub struct Estimator<T: Real, const N: usize> {
     joint: usize,
     /// Rows used so far.
     updates: u32,
+    /// Running mean (over the memory) of the squared, noise-weighted residual of the
+    /// estimate and of the model on the same rows.
+    residual_estimate: T,
+    residual_model: T,
 }
 
 impl<T: Real, const N: usize> Estimator<T, N> {
@@ -149,21 +162,26 @@ impl<T: Real, const N: usize> Estimator<T, N> {
             config,
             nominal,
             estimate: nominal,
+            projected: nominal,
             prior_trace: covariance.trace(),
             covariance,
             previous: None,
             pending: None,
+            stage: SMatrix::zeros(),
+            stage_torque: JointVector::zeros(),
             filtered: SMatrix::zeros(),
             filtered_torque: JointVector::zeros(),
             samples: 0,
             joint: 0,
             updates: 0,
+            residual_estimate: T::zero(),
+            residual_model: T::zero(),
         })
     }
 
-    /// The current estimate θ̂.
+    /// The current estimate θ̂ (in the range, and parameters the model can represent).
     pub fn estimate(&self) -> &Parameters<T> {
-        &self.estimate
+        &self.projected
     }
 
     /// The model's parameters the estimate started from.
@@ -182,10 +200,34 @@ impl<T: Real, const N: usize> Estimator<T, N> {
         self.updates
     }
 
-    /// True once the filter has settled (3/λ of consecutive samples): the estimate may
-    /// replace the model.
+    /// True once the filter has settled (5/λ of consecutive samples, the two stages'
+    /// settling): the estimate may replace the model.
     pub fn settled(&self, dt: T) -> bool {
-        T::of(self.samples as f64) * dt * self.config.filter_bandwidth >= T::of(3.0)
+        T::of(self.samples as f64) * dt * self.config.filter_bandwidth >= T::of(5.0)
+    }
+
+    /// How far the estimate is trusted, w ∈ [0, 1]: the model to use is θ + w (θ̂ − θ).
+    /// The estimate must earn it on the data: with ρ the ratio of the RMS residuals of the
+    /// estimate and of the model over the same rows (the memory), w = 0 for ρ ≥ 1 (the
+    /// estimate explains the torque no better than the model) rising to 1 at ρ ≤ ½ (twice
+    /// as well). An estimate led astray (noise on the regressor, delayed samples, an
+    /// unmodelled effect) is not used; 0 until the filter has settled.
+    pub fn trust(&self, dt: T) -> T {
+        if !self.settled(dt) || !(self.residual_model > T::zero()) {
+            return T::zero();
+        }
+        let rho = (self.residual_estimate / self.residual_model).square_root();
+        (T::of(2.0) * (T::one() - rho)).larger(T::zero()).smaller(T::one())
+    }
+
+    /// The parameters to use: the model's, moved towards the estimate by [`Self::trust`].
+    pub fn blended(&self, dt: T) -> Parameters<T> {
+        let w = self.trust(dt);
+        let mut p = self.projected;
+        for j in 0..self.nominal.len.min(MAX_PARAMETERS) {
+            p.values[j] = self.nominal.values[j] + w * (self.projected.values[j] - self.nominal.values[j]);
+        }
+        p
     }
 
     /// The torque applied from the last sample on (completes the period's relation).
@@ -198,6 +240,8 @@ impl<T: Real, const N: usize> Estimator<T, N> {
     pub fn restart(&mut self) {
         self.previous = None;
         self.pending = None;
+        self.stage = SMatrix::zeros();
+        self.stage_torque = JointVector::zeros();
         self.filtered = SMatrix::zeros();
         self.filtered_torque = JointVector::zeros();
         self.samples = 0;
@@ -216,7 +260,9 @@ impl<T: Real, const N: usize> Estimator<T, N> {
         let now = robot.momentum_regressor(q, qd);
         let (previous, torque) = (self.previous.replace(now), self.pending.take());
         let (Some(before), Some(torque)) = (previous, torque) else { return };
-        // u = ΔY_p/Δt − mean(Y_d), then both sides through λ/(s + λ) (backward Euler).
+        // u = ΔY_p/Δt − mean(Y_d), then both sides through (λ/(s + λ))², two first-order
+        // stages (backward Euler). The second stage matters: the difference quotient of a
+        // noisy q̇ leaves one stage with a gain λ up to the Nyquist rate, two roll it off.
         let a = self.config.filter_bandwidth * dt;
         let a = a / (T::one() + a);
         let inv_dt = T::one() / dt;
@@ -226,11 +272,14 @@ impl<T: Real, const N: usize> Estimator<T, N> {
             for i in 0..N {
                 let u = (now.momentum[(i, j)] - before.momentum[(i, j)]) * inv_dt
                     - half * (now.drift[(i, j)] + before.drift[(i, j)]);
+                let first = self.stage[(i, j)] + a * (u - self.stage[(i, j)]);
+                self.stage[(i, j)] = first;
                 let f = self.filtered[(i, j)];
-                self.filtered[(i, j)] = f + a * (u - f);
+                self.filtered[(i, j)] = f + a * (first - f);
             }
         }
-        self.filtered_torque += (torque - self.filtered_torque) * a;
+        self.stage_torque += (torque - self.stage_torque) * a;
+        self.filtered_torque += (self.stage_torque - self.filtered_torque) * a;
         self.samples = self.samples.saturating_add(1);
         let i = self.joint;
         self.joint = if i + 1 >= N { 0 } else { i + 1 };
@@ -246,12 +295,22 @@ impl<T: Real, const N: usize> Estimator<T, N> {
         let weight = T::one() / noise;
         // φ_j = u_ij scale_j / noise (for x = (θ − θ_model)/scale), residual e / noise.
         let mut phi = [T::zero(); MAX_PARAMETERS];
-        let mut predicted = T::zero();
+        let (mut predicted, mut used, mut modelled) = (T::zero(), T::zero(), T::zero());
         for j in 0..len {
-            phi[j] = self.filtered[(i, j)] * self.nominal.scales[j] * weight;
-            predicted += self.filtered[(i, j)] * self.estimate.values[j];
+            let u = self.filtered[(i, j)];
+            phi[j] = u * self.nominal.scales[j] * weight;
+            predicted += u * self.estimate.values[j];
+            used += u * self.projected.values[j];
+            modelled += u * self.nominal.values[j];
         }
         let residual = (self.filtered_torque[i] - predicted) * weight;
+        let missed_used = (self.filtered_torque[i] - used) * weight;
+        let missed = (self.filtered_torque[i] - modelled) * weight;
+        let forgetting = T::one() - dt / self.config.memory;
+        let keep = forgetting.larger(T::zero());
+        self.residual_estimate =
+            keep * self.residual_estimate + (T::one() - keep) * missed_used * missed_used;
+        self.residual_model = keep * self.residual_model + (T::one() - keep) * missed * missed;
         let mut g = [T::zero(); MAX_PARAMETERS];
         let mut information = T::zero();
         for r in 0..len {
@@ -265,7 +324,6 @@ impl<T: Real, const N: usize> Estimator<T, N> {
         if !(information >= T::of(1e-3)) {
             return; // Not excited (or not finite): nothing to learn from this row.
         }
-        let forgetting = T::one() - dt / self.config.memory;
         let den = forgetting + information;
         let step = residual / den;
         // P ← (P − g gᵀ/den)/λ_f, symmetric, but never above the prior's trace: the trace
@@ -287,15 +345,22 @@ impl<T: Real, const N: usize> Estimator<T, N> {
             self.covariance[(r, r)] = self.covariance[(r, r)].larger(T::zero());
         }
         let mut theta = self.estimate;
+        for j in 0..len {
+            theta.values[j] += g[j] * step * self.nominal.scales[j];
+        }
+        let mut projected = theta;
         let [lo, hi] = self.config.range;
         for j in 0..len {
             let (nom, scale) = (self.nominal.values[j], self.nominal.scales[j]);
-            let v = theta.values[j] + g[j] * step * scale;
-            theta.values[j] = v.larger(nom + (lo - T::one()) * scale).smaller(nom + (hi - T::one()) * scale);
+            let v = projected.values[j];
+            projected.values[j] =
+                v.larger(nom + (lo - T::one()) * scale).smaller(nom + (hi - T::one()) * scale);
         }
-        robot.project_parameters(&mut theta);
-        if theta.values.iter().all(|v| v.finite()) && self.covariance.iter().all(|v| v.finite()) {
+        robot.project_parameters(&mut projected);
+        let finite = |p: &Parameters<T>| p.values.iter().all(|v| v.finite());
+        if finite(&theta) && finite(&projected) && self.covariance.iter().all(|v| v.finite()) {
             self.estimate = theta;
+            self.projected = projected;
             self.updates = self.updates.saturating_add(1);
         } else {
             // Round-off ran away: start again from the model.

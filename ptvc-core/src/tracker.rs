@@ -105,6 +105,19 @@ pub struct Extensions<T> {
     /// the estimate replaces the model in (36) and (47) along the path; it is frozen at the
     /// end point.
     pub adaptation: AdaptationConfig<T>,
+    /// Horizon (s of nominal motion ahead of σ) of the viability look-ahead, or `None` for
+    /// the paper's law: γ (48) learns that the scaled nominal is too fast only once σ̈
+    /// saturates, and then the state may already be one the true robot cannot brake from.
+    /// Each tick the look-ahead checks one row ahead of σ, sweeping the rows within the
+    /// horizon: at row k the scaled nominal needs τ = γ² A_k + G(f_k) with
+    /// A_k = M (f′ s̈ + f″ ṡ²) + C(f, f′ṡ) f′ṡ, so the model and the limits give the largest
+    /// γ_k that the row allows. The smallest over the last sweep caps γ in (49), before the
+    /// robot gets there. It acts wherever the model or the limits differ from the plan's:
+    /// with adaptation, with new limits from [`Tracker::set_limits`], or with
+    /// velocity-dependent actuator limits the plan did not use. The horizon should cover
+    /// the time the law needs to take a new speed: the settling of the position loop (36),
+    /// a few 1/ω0.
+    pub lookahead: Option<T>,
 }
 
 /// Controller parameters: the paper's gains, this implementation's extensions, and the
@@ -160,6 +173,7 @@ impl<T: Real, const N: usize> TrackerConfig<T, N> {
                 observer_in_tracking: false,
                 joint_space_transversal: true,
                 adaptation: AdaptationConfig::off(),
+                lookahead: None,
             },
             supervision: SupervisionConfig::standard(),
         }
@@ -194,6 +208,7 @@ impl<T: Real, const N: usize> TrackerConfig<T, N> {
             && ext.stop_deceleration > T::zero()
             && ext.disturbance_observer.is_none_or(|k| k.finite() && k > T::zero())
             && ext.adaptation.is_valid()
+            && ext.lookahead.is_none_or(|h| h.finite() && h > T::zero())
             && self.supervision.is_valid()
     }
 }
@@ -208,7 +223,7 @@ pub struct Diagnostics<T: Real, const N: usize> {
     pub sigma_dot: T,
     /// σ̈ chosen (m/s²).
     pub sigma_ddot: T,
-    /// Trajectory scaling γ after this tick.
+    /// Trajectory scaling γ after this tick, capped by the look-ahead (the γ that (49) uses).
     pub gamma: T,
     /// Nominal path velocity ṡ(σ).
     pub s_dot_nominal: T,
@@ -341,6 +356,36 @@ mod log_formats {
     }
 }
 
+/// The state of the viability look-ahead ([`Extensions::lookahead`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Lookahead<T> {
+    /// The row checked next.
+    row: usize,
+    /// Nominal time from σ to that row (s).
+    ahead: T,
+    /// √b of the row checked last (for the time of the interval up to the next).
+    last_s_dot: T,
+    /// The smallest γ_hi of the sweep so far.
+    sweep: T,
+    /// The largest γ_lo of the sweep so far.
+    floor: T,
+    /// The smallest γ_k of the last complete sweep: the cap on γ.
+    cap: T,
+}
+
+impl<T: Real> Lookahead<T> {
+    fn new() -> Self {
+        Lookahead {
+            row: 0,
+            ahead: T::zero(),
+            last_s_dot: T::zero(),
+            sweep: T::one(),
+            floor: T::zero(),
+            cap: T::one(),
+        }
+    }
+}
+
 /// The tracker: a validated table, the model, the gains and the state (σ, σ̇, γ).
 ///
 /// Its size is fixed by `T`, `N` and `R`; it never allocates. Cloning it snapshots the state.
@@ -359,6 +404,8 @@ pub struct Tracker<'a, T: Real, R: Robot<T, N>, const N: usize> {
     observer: Option<MomentumObserver<T, N>>,
     /// The parameter estimator of [`Extensions::adaptation`].
     estimator: Option<Estimator<T, N>>,
+    /// The viability look-ahead of [`Extensions::lookahead`].
+    lookahead: Lookahead<T>,
     /// Where the path must end early (see [`Tracker::set_limits`]).
     stop_at: Option<T>,
     empty_bound_ticks: u32,
@@ -397,6 +444,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
             supervisor: Supervisor::new(config.supervision, start),
             observer: config.extensions.disturbance_observer.map(MomentumObserver::new),
             estimator,
+            lookahead: Lookahead::new(),
             stop_at: None,
             empty_bound_ticks: 0,
             feedback_scaled_ticks: 0,
@@ -583,17 +631,61 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         }
     }
 
+    /// One row of the viability look-ahead ([`Extensions::lookahead`]); returns the cap on γ
+    /// (1 when off).
+    fn look_ahead(&mut self) -> T {
+        let Some(horizon) = self.config.extensions.lookahead else { return T::one() };
+        let here = self.cursor.locate(&self.table, self.sigma);
+        let la = &mut self.lookahead;
+        if la.row <= here {
+            // σ passed the sweep (or it starts): restart it at the next row.
+            *la = Lookahead { row: here + 1, ahead: T::zero(), last_s_dot: self.sigma_dot, ..*la };
+        }
+        let Some(row) = self.table.row(la.row) else {
+            return la.cap;
+        };
+        let range = row_gamma(&self.robot, &self.config.limits, &row, la.cap.smaller(self.gamma));
+        let la = &mut self.lookahead;
+        // A row that no scaling passes, or only one below γ_min, is left to (47) and (48):
+        // capping γ for it would stop the path.
+        if let Some((lo, hi)) = range.filter(|&(_, hi)| hi >= self.config.path_velocity.gamma_min) {
+            la.sweep = la.sweep.smaller(hi);
+            la.floor = la.floor.larger(lo);
+        }
+        // Nominal time of the interval up to this row: 2 Δs / (ṡ_k−1 + ṡ_k).
+        let s_dot = row.b.larger(T::zero()).square_root();
+        let ds = row.s - self.table.s(la.row - 1).unwrap_or(row.s);
+        let v = la.last_s_dot + s_dot;
+        la.ahead += if v > T::zero() { T::of(2.0) * ds / v } else { horizon };
+        la.last_s_dot = s_dot;
+        if la.ahead >= horizon || la.row + 1 >= self.table.rows() {
+            // One scaling for the whole horizon, if there is one: where a row ahead needs
+            // more speed (γ_lo) than another allows (γ_hi), no uniform scaling passes them
+            // both, and capping γ would only take the speed the first one needs.
+            la.cap = if la.floor <= la.sweep { la.sweep } else { T::one() };
+            *la = Lookahead {
+                row: here + 1,
+                ahead: T::zero(),
+                last_s_dot: self.sigma_dot,
+                sweep: T::one(),
+                floor: T::zero(),
+                ..*la
+            };
+        } else {
+            la.row += 1;
+        }
+        self.lookahead.cap
+    }
+
     /// One sample into the parameter estimator (PVC and PTVC along the path), and its
-    /// estimate into the model once the estimator has settled.
+    /// estimate into the model as far as it is trusted ([`Estimator::trust`]).
     fn adapt(&mut self, m: &Measurement<T, N>, range: &JointVector<T, N>, dt: T) {
         if self.config.mode == Mode::TrajectoryTracking {
             return;
         }
         if let Some(e) = self.estimator.as_mut() {
             e.update(&self.robot, &m.q, &m.qd, dt, range);
-            if e.settled(dt) {
-                self.robot.set_parameters(e.estimate());
-            }
+            self.robot.set_parameters(&e.blended(dt));
         }
     }
 
@@ -645,6 +737,10 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         // τ = (36) − r̂: the torque the model misses enters the law and (47) alike.
         law.beta2 -= self.model_error(m, &model.mass, dt);
 
+        // The look-ahead caps γ in (49) (PVC and PTVC).
+        if cfg.mode != Mode::TrajectoryTracking {
+            self.look_ahead();
+        }
         // σ̈ from (47)–(50).
         let bounds = acceleration_bounds(&law, &lower, &upper);
         let mut choice = match cfg.mode {
@@ -657,8 +753,9 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
             },
             Mode::Ptvc | Mode::Pvc => {
                 let pv = &cfg.path_velocity;
-                let u_r = desired_acceleration(self.gamma, path.s_dot, path.s_ddot, self.sigma_dot, pv.xi_fb);
-                let too_fast = self.sigma_dot > self.gamma * path.s_dot;
+                let gamma = self.gamma.smaller(self.lookahead.cap);
+                let u_r = desired_acceleration(gamma, path.s_dot, path.s_ddot, self.sigma_dot, pv.xi_fb);
+                let too_fast = self.sigma_dot > gamma * path.s_dot;
                 path_acceleration(&mut law, &bounds, u_r, too_fast, &lower, &upper, &cfg.extensions.sigma)
             }
         };
@@ -681,7 +778,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
             sigma: self.sigma,
             sigma_dot: self.sigma_dot,
             sigma_ddot: choice.sigma_ddot,
-            gamma: self.gamma,
+            gamma: self.gamma.smaller(self.lookahead.cap),
             s_dot_nominal: path.s_dot,
             bounds,
             bounds_empty: choice.bounds_empty,
@@ -865,6 +962,39 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
 
 /// Clips τ into [lower, upper] per joint with `max`/`min` (NaN-free for finite bounds); also
 /// replaces a non-finite τ_i by 0 clipped. Returns whether anything changed.
+/// The range [γ_lo, γ_hi] ⊂ [0, 1] of scalings for which row `row`'s nominal, scaled by γ
+/// (ṡ → γṡ, s̈ → γ²s̈), fits the torque limits on the model `robot`: τ = γ² A + G(f) with
+/// A = M(f)(f′ s̈ + f″ ṡ²) + C(f, f′ṡ) f′ṡ, the limits taken at the joint speed f′ṡ γ_guess.
+/// γ_lo > 0 where the row cannot be held at low speed; `None` when no γ fits.
+fn row_gamma<T: Real, R: Robot<T, N>, const N: usize>(
+    robot: &R,
+    limits: &TorqueLimits<T, N>,
+    row: &crate::table::Row<T, N>,
+    gamma_guess: T,
+) -> Option<(T, T)> {
+    let b = row.b.larger(T::zero());
+    let qd = row.df * b.square_root();
+    let d = robot.dynamics(&row.f, &qd);
+    let g = robot.gravity(&row.f);
+    let a = d.mass * (row.df * row.a + row.ddf * b) + d.bias - g;
+    let (lower, upper) = limits.at(&(qd * gamma_guess));
+    // γ² ∈ [lo, hi] per joint from lower ≤ γ² a_i + g_i ≤ upper.
+    let (mut lo, mut hi) = (T::zero(), T::one());
+    for i in 0..N {
+        let (from, to) = (lower[i] - g[i], upper[i] - g[i]);
+        if a[i] > T::zero() {
+            hi = hi.smaller(to / a[i]);
+            lo = lo.larger(from / a[i]);
+        } else if a[i] < T::zero() {
+            hi = hi.smaller(from / a[i]);
+            lo = lo.larger(to / a[i]);
+        } else if !(from <= T::zero() && to >= T::zero()) {
+            return None; // G alone is outside the limits and no motion changes it.
+        }
+    }
+    (hi >= lo && hi > T::zero()).then(|| (lo.square_root(), hi.square_root()))
+}
+
 fn clip<T: Real, const N: usize>(
     tau: &JointVector<T, N>,
     lower: &JointVector<T, N>,

@@ -55,6 +55,10 @@ pub struct Case {
     pub path: PathKind,
     /// PTVC, PVC and trajectory tracking, in that order.
     pub runs: Vec<RunSummary>,
+    /// The true robot can hold every grid point of the path at rest within its limits. Where
+    /// it cannot, the path is passable only in motion: a controller that slows down there
+    /// (as PVC and PTVC do when they learn that the robot is heavier) sags off it.
+    pub held_at_rest: bool,
 }
 
 impl Case {
@@ -172,7 +176,7 @@ impl Figures {
 
 /// Generates scenario `index` of `seed` whose nominal plan succeeds, and runs it.
 /// Controller settings a batch applies to every scenario (to measure what each rule buys).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct Settings {
     /// The disturbance observer.
     pub observer: Observer,
@@ -182,6 +186,8 @@ pub struct Settings {
     pub joint_space_transversal: bool,
     /// `controller.adaptation`.
     pub adaptation: AdaptationSpec,
+    /// `controller.lookahead` (s; `None`: the scenario's default).
+    pub lookahead: Option<f64>,
 }
 
 impl Default for Settings {
@@ -191,6 +197,7 @@ impl Default for Settings {
             forward_only: true,
             joint_space_transversal: true,
             adaptation: ControllerSpec::default().adaptation,
+            lookahead: ControllerSpec::default().lookahead,
         }
     }
 }
@@ -203,8 +210,11 @@ fn run_case(seed: u64, index: usize, settings: Settings, out: Option<&Path>) -> 
         sc.controller.forward_only = settings.forward_only;
         sc.controller.joint_space_transversal = settings.joint_space_transversal;
         sc.controller.adaptation = settings.adaptation;
-        match run_scenario(&sc) {
-            Ok(runs) => {
+        if settings.lookahead.is_some() {
+            sc.controller.lookahead = settings.lookahead;
+        }
+        match run_scenario(&sc).and_then(|runs| Ok((runs, held_at_rest(&sc)?))) {
+            Ok((runs, held_at_rest)) => {
                 if let Some(dir) = out {
                     let text = toml::to_string(&sc).map_err(|e| Error::Io(e.to_string()))?;
                     let file = dir.join(format!("{}.toml", sc.name));
@@ -212,12 +222,26 @@ fn run_case(seed: u64, index: usize, settings: Settings, out: Option<&Path>) -> 
                 }
                 let path =
                     if sc.path.joint_waypoints.is_some() { PathKind::Joint } else { PathKind::Cartesian };
-                return Ok(Case { name: sc.name.clone(), robot: sc.robot.kind, path, runs });
+                return Ok(Case { name: sc.name.clone(), robot: sc.robot.kind, path, runs, held_at_rest });
             }
             Err(e) => last = Some(e),
         }
     }
     Err(last.unwrap_or_else(|| Error::Plan("no draw could be planned".into())))
+}
+
+/// Whether the true robot of `sc` holds every grid point of the planned path at rest:
+/// G_true(f(s_k)) within the actuator limits at q̇ = 0.
+pub fn held_at_rest(sc: &Scenario) -> Result<bool> {
+    fn holds<A: crate::arm::Arm<N>, const N: usize>(prep: &crate::experiment::Prepared<A, N>) -> bool {
+        let limits = crate::experiment::actuator_limits::<f64, N>(&prep.scenario);
+        let (lower, upper) = limits.at(&nalgebra::SVector::zeros());
+        prep.planned.samples.iter().all(|p| {
+            let g = prep.truth.gravity(&p.q);
+            (0..N).all(|i| g[i] >= lower[i] && g[i] <= upper[i])
+        })
+    }
+    with_arm!(sc, arm => Ok(holds(&prepare(sc, arm)?)))
 }
 
 /// PTVC, PVC and trajectory tracking on one scenario.

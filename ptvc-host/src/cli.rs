@@ -224,6 +224,10 @@ enum Command {
         /// (`controller.adaptation`; default: the controller's default).
         #[arg(long, value_enum)]
         adaptation: Option<AdaptationSpec>,
+        /// Horizon (s) of the viability look-ahead in every scenario (`controller.lookahead`;
+        /// 0 = off; default: the controller's default).
+        #[arg(long)]
+        lookahead: Option<f64>,
         /// Print the figures as JSON.
         #[arg(long)]
         json: bool,
@@ -411,6 +415,7 @@ fn run(cli: Cli) -> Result<()> {
             no_forward_only,
             no_joint_space_transversal,
             adaptation,
+            lookahead,
             json,
         } => {
             let settings = crate::batch::Settings {
@@ -418,6 +423,7 @@ fn run(cli: Cli) -> Result<()> {
                 forward_only: !no_forward_only,
                 joint_space_transversal: !no_joint_space_transversal,
                 adaptation: adaptation.unwrap_or(crate::batch::Settings::default().adaptation),
+                lookahead,
             };
             let (_, figures) = crate::batch::tracking(seed, count, settings, &out, !json)?;
             if json {

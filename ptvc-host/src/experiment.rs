@@ -237,6 +237,11 @@ fn limit_law<T: Real, const N: usize>(law: &LimitLaw, factor: f64) -> TorqueLimi
     }
 }
 
+/// The actuators' limit law of a scenario (without trajectory tracking's margin).
+pub fn actuator_limits<T: Real, const N: usize>(scenario: &Scenario) -> TorqueLimits<T, N> {
+    limit_law(&scenario.limits.actuator, 1.0)
+}
+
 /// Tracker configuration of a scenario for a controller.
 pub fn tracker_config<T: Real, const N: usize>(
     scenario: &Scenario,
@@ -265,6 +270,7 @@ pub fn tracker_config<T: Real, const N: usize>(
     cfg.extensions.disturbance_observer = off_if_zero(c.disturbance_observer);
     cfg.extensions.observer_in_tracking = c.observer_in_tracking;
     cfg.extensions.joint_space_transversal = c.joint_space_transversal;
+    cfg.extensions.lookahead = off_if_zero(c.lookahead_horizon());
     cfg.extensions.adaptation.mode = match c.adaptation {
         AdaptationSpec::Off => Adaptation::Off,
         AdaptationSpec::Payload => Adaptation::Payload,

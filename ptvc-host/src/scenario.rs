@@ -327,21 +327,34 @@ pub struct ControllerSpec {
     #[serde(default = "d_true")]
     pub joint_space_transversal: bool,
     /// Online adaptation of the model's parameters in PVC and PTVC (`ptvc_core::adaptation`):
-    /// off, the last link's (a payload), or every parameter.
+    /// off, the last link's (a payload), or every parameter (the default).
     #[serde(default)]
     pub adaptation: AdaptationSpec,
+    /// Horizon (s of nominal motion) over which PVC and PTVC check that the scaled nominal
+    /// fits the model and the limits ahead, capping γ before the robot gets there
+    /// (`ptvc_core::tracker::Extensions::lookahead`); 0 = off. Default: 4/ω0, the settling
+    /// time scale of the critically damped position loop (36) (0.5 s at ω0 = 8 rad/s).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lookahead: Option<f64>,
+}
+
+impl ControllerSpec {
+    /// The look-ahead horizon in force (s; 0 = off).
+    pub fn lookahead_horizon(&self) -> f64 {
+        self.lookahead.unwrap_or(4.0 / self.omega0)
+    }
 }
 
 /// Which model parameters PVC and PTVC learn on the way (see `ptvc_core::adaptation`).
 #[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
 pub enum AdaptationSpec {
-    /// The model as given.
-    #[default]
+    /// The model as given (the paper's law).
     Off,
     /// The last link's mass, first moment and inertias: a payload at the tool.
     Payload,
-    /// Every parameter of the model (per link mass, first moment, inertias).
+    /// Every parameter of the model (per link mass, first moment, inertias); the default.
+    #[default]
     Full,
 }
 
@@ -459,6 +472,7 @@ impl Default for ControllerSpec {
             observer_in_tracking: false,
             joint_space_transversal: true,
             adaptation: AdaptationSpec::default(),
+            lookahead: None,
         }
     }
 }
@@ -697,6 +711,9 @@ impl Scenario {
             "controller",
             &[c.omega0, c.xi_sc, c.xi_fb, c.k_perp, c.kappa_low, c.dls_threshold, c.dls_damping],
         )?;
+        if !(c.lookahead_horizon() >= 0.0 && c.lookahead_horizon().is_finite()) {
+            return Err("controller.lookahead must be a horizon ≥ 0 (s; 0 = off)".into());
+        }
         if !(c.disturbance_observer >= 0.0 && c.disturbance_observer.is_finite()) {
             return Err("controller.disturbance_observer must be a bandwidth ≥ 0 (1/s; 0 = off)".into());
         }
