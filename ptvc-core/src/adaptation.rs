@@ -110,7 +110,7 @@ pub struct Estimator<T: Real, const N: usize> {
     nominal: Parameters<T>,
     /// The least-squares estimate, unconstrained (clipping the recursion's own state would
     /// leave its covariance describing another estimate: it then drives into the bounds).
-    estimate: Parameters<T>,
+    least_squares: Parameters<T>,
     /// The estimate projected into the range and onto consistent parameters: θ̂.
     projected: Parameters<T>,
     /// Covariance of x = (θ − θ_model) / scale.
@@ -161,7 +161,7 @@ impl<T: Real, const N: usize> Estimator<T, N> {
         Some(Estimator {
             config,
             nominal,
-            estimate: nominal,
+            least_squares: nominal,
             projected: nominal,
             prior_trace: covariance.trace(),
             covariance,
@@ -299,7 +299,7 @@ impl<T: Real, const N: usize> Estimator<T, N> {
         for j in 0..len {
             let u = self.filtered[(i, j)];
             phi[j] = u * self.nominal.scales[j] * weight;
-            predicted += u * self.estimate.values[j];
+            predicted += u * self.least_squares.values[j];
             used += u * self.projected.values[j];
             modelled += u * self.nominal.values[j];
         }
@@ -344,7 +344,7 @@ impl<T: Real, const N: usize> Estimator<T, N> {
             }
             self.covariance[(r, r)] = self.covariance[(r, r)].larger(T::zero());
         }
-        let mut theta = self.estimate;
+        let mut theta = self.least_squares;
         for j in 0..len {
             theta.values[j] += g[j] * step * self.nominal.scales[j];
         }
@@ -359,7 +359,7 @@ impl<T: Real, const N: usize> Estimator<T, N> {
         robot.project_parameters(&mut projected);
         let finite = |p: &Parameters<T>| p.values.iter().all(|v| v.finite());
         if finite(&theta) && finite(&projected) && self.covariance.iter().all(|v| v.finite()) {
-            self.estimate = theta;
+            self.least_squares = theta;
             self.projected = projected;
             self.updates = self.updates.saturating_add(1);
         } else {
