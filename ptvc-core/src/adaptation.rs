@@ -31,12 +31,17 @@
 //!   parameters the model can represent with M positive definite
 //!   ([`Robot::project_parameters`]).
 //!
-//! Per tick: the regressor, 3·N·P filter updates and one rank-one update of the P × P
-//! covariance (P ≤ [`MAX_PARAMETERS`]); no allocation, no panic.
+//! Work: every [`STRIDE`]-th tick the regressor and 4·N·P filter updates, and on the tick
+//! halfway between one rank-one update of the P × P covariance (P ≤ [`MAX_PARAMETERS`]);
+//! other ticks add the torque to a sum. No allocation, no panic.
 
 use crate::robot::{JointVector, MomentumRegressor, Parameters, Robot, MAX_PARAMETERS};
 use crate::scalar::Real;
 use nalgebra::SMatrix;
+
+/// Ticks per sample of the estimator: at a 1 kHz tick it samples at 250 Hz, forty times the
+/// filter's 6.4 Hz (λ = 40 rad/s), and its cost is spread over the stride.
+pub const STRIDE: usize = 4;
 
 /// Which parameters are adapted.
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
@@ -119,8 +124,13 @@ pub struct Estimator<T: Real, const N: usize> {
     prior_trace: T,
     /// Regressor at the previous sample, for the difference quotient.
     previous: Option<MomentumRegressor<T, N>>,
-    /// Torque applied since the previous sample.
-    pending: Option<JointVector<T, N>>,
+    /// Σ of the torques applied since the previous sample, and how many.
+    torque_sum: JointVector<T, N>,
+    torques: usize,
+    /// Position of this tick in the stride ([`STRIDE`]).
+    phase: usize,
+    /// This tick fitted a row.
+    fitted: bool,
     /// u (N × P) and τ through the first stage of the filter, then through both.
     stage: SMatrix<T, N, MAX_PARAMETERS>,
     stage_torque: JointVector<T, N>,
@@ -147,7 +157,7 @@ impl<T: Real, const N: usize> Estimator<T, N> {
             Adaptation::Payload => nominal.last_link,
             Adaptation::Full => u16::MAX,
         };
-        if nominal.len == 0 {
+        if nominal.len == 0 || nominal.len > MAX_PARAMETERS {
             return None;
         }
         let prior = config.prior * config.prior;
@@ -166,7 +176,10 @@ impl<T: Real, const N: usize> Estimator<T, N> {
             prior_trace: covariance.trace(),
             covariance,
             previous: None,
-            pending: None,
+            torque_sum: JointVector::zeros(),
+            torques: 0,
+            phase: 0,
+            fitted: false,
             stage: SMatrix::zeros(),
             stage_torque: JointVector::zeros(),
             filtered: SMatrix::zeros(),
@@ -203,7 +216,7 @@ impl<T: Real, const N: usize> Estimator<T, N> {
     /// True once the filter has settled (5/λ of consecutive samples, the two stages'
     /// settling): the estimate may replace the model.
     pub fn settled(&self, dt: T) -> bool {
-        T::of(self.samples as f64) * dt * self.config.filter_bandwidth >= T::of(5.0)
+        T::of((self.samples as usize * STRIDE) as f64) * dt * self.config.filter_bandwidth >= T::of(5.0)
     }
 
     /// How far the estimate is trusted, w ∈ [0, 1]: the model to use is θ + w (θ̂ − θ).
@@ -230,16 +243,24 @@ impl<T: Real, const N: usize> Estimator<T, N> {
         p
     }
 
-    /// The torque applied from the last sample on (completes the period's relation).
+    /// True when the last [`Estimator::update`] completed a round of the N joints' rows.
+    pub fn round_complete(&self) -> bool {
+        self.fitted && self.joint == 0
+    }
+
+    /// The torque applied from this tick's sample on, to the next.
     pub fn applied(&mut self, torque: &JointVector<T, N>) {
-        self.pending = Some(*torque);
+        self.torque_sum += torque;
+        self.torques += 1;
     }
 
     /// Forgets the motion history (after a refused or missing sample the torque applied no
     /// longer matches the measured motion); the estimate and its covariance are kept.
     pub fn restart(&mut self) {
         self.previous = None;
-        self.pending = None;
+        self.torque_sum = JointVector::zeros();
+        self.torques = 0;
+        self.phase = 0;
         self.stage = SMatrix::zeros();
         self.stage_torque = JointVector::zeros();
         self.filtered = SMatrix::zeros();
@@ -247,8 +268,10 @@ impl<T: Real, const N: usize> Estimator<T, N> {
         self.samples = 0;
     }
 
-    /// One sample (q, q̇), `dt` after the previous one; `range` is each joint's torque range
-    /// τ_max − τ_min. Updates the filters and one joint's row of the least-squares fit.
+    /// One tick's sample (q, q̇), `dt` after the previous tick; `range` is each joint's
+    /// torque range τ_max − τ_min. Every [`STRIDE`]-th tick the sample enters the filters;
+    /// halfway between, one joint's row enters the least-squares fit (so that no tick pays
+    /// for both).
     pub fn update<R: Robot<T, N>>(
         &mut self,
         robot: &R,
@@ -257,17 +280,38 @@ impl<T: Real, const N: usize> Estimator<T, N> {
         dt: T,
         range: &JointVector<T, N>,
     ) {
+        let phase = self.phase;
+        self.phase = if phase + 1 >= STRIDE { 0 } else { phase + 1 };
+        self.fitted = false;
+        let step = dt * T::of(STRIDE as f64);
+        // Phases 0 and 2 of 4: the tracker's look-ahead works on the odd ones.
+        if phase == STRIDE / 2 {
+            if self.samples > 0 {
+                let i = self.joint.min(N - 1);
+                self.joint = if i + 1 >= N { 0 } else { i + 1 };
+                self.fit_row(robot, i, range[i], step);
+                self.fitted = true;
+            }
+            return;
+        }
+        if phase != 0 {
+            return;
+        }
         let now = robot.momentum_regressor(q, qd);
-        let (previous, torque) = (self.previous.replace(now), self.pending.take());
-        let (Some(before), Some(torque)) = (previous, torque) else { return };
-        // u = ΔY_p/Δt − mean(Y_d), then both sides through (λ/(s + λ))², two first-order
+        let previous = self.previous.replace(now);
+        let torque = self.torque_sum / T::of(STRIDE as f64);
+        let whole = self.torques == STRIDE;
+        (self.torque_sum, self.torques) = (JointVector::zeros(), 0);
+        let Some(before) = previous.filter(|_| whole) else { return };
+        // u = ΔY_p/Δt − mean(Y_d) over the stride (the torque's mean over it is exact for a
+        // torque held over each tick), then both sides through (λ/(s + λ))², two first-order
         // stages (backward Euler). The second stage matters: the difference quotient of a
         // noisy q̇ leaves one stage with a gain λ up to the Nyquist rate, two roll it off.
-        let a = self.config.filter_bandwidth * dt;
+        let a = self.config.filter_bandwidth * step;
         let a = a / (T::one() + a);
-        let inv_dt = T::one() / dt;
+        let inv_dt = T::one() / step;
         let half = T::of(0.5);
-        let len = self.nominal.len;
+        let len = self.nominal.len.min(MAX_PARAMETERS);
         for j in 0..len {
             for i in 0..N {
                 let u = (now.momentum[(i, j)] - before.momentum[(i, j)]) * inv_dt
@@ -281,16 +325,14 @@ impl<T: Real, const N: usize> Estimator<T, N> {
         self.stage_torque += (torque - self.stage_torque) * a;
         self.filtered_torque += (self.stage_torque - self.filtered_torque) * a;
         self.samples = self.samples.saturating_add(1);
-        let i = self.joint;
-        self.joint = if i + 1 >= N { 0 } else { i + 1 };
-        self.fit_row(robot, i, range[i], dt);
     }
 
     /// The rank-one least-squares update with joint i's filtered row.
     // Index loops over the P parameters: the covariance, φ and g are indexed together.
     #[allow(clippy::needless_range_loop)]
     fn fit_row<R: Robot<T, N>>(&mut self, robot: &R, i: usize, range: T, dt: T) {
-        let len = self.nominal.len;
+        let i = i.min(N - 1);
+        let len = self.nominal.len.min(MAX_PARAMETERS);
         let noise = (self.config.torque_noise * range).larger(T::default_epsilon());
         let weight = T::one() / noise;
         // φ_j = u_ij scale_j / noise (for x = (θ − θ_model)/scale), residual e / noise.
@@ -357,8 +399,9 @@ impl<T: Real, const N: usize> Estimator<T, N> {
                 v.larger(nom + (lo - T::one()) * scale).smaller(nom + (hi - T::one()) * scale);
         }
         robot.project_parameters(&mut projected);
-        let finite = |p: &Parameters<T>| p.values.iter().all(|v| v.finite());
-        if finite(&theta) && finite(&projected) && self.covariance.iter().all(|v| v.finite()) {
+        // The covariance, θ and θ̂ are finite when g and the step are (P was before).
+        let finite = step.finite() && g[..len].iter().all(|v| v.finite());
+        if finite {
             self.least_squares = theta;
             self.projected = projected;
             self.updates = self.updates.saturating_add(1);

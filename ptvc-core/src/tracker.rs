@@ -108,8 +108,8 @@ pub struct Extensions<T> {
     /// Horizon (s of nominal motion ahead of σ) of the viability look-ahead, or `None` for
     /// the paper's law: γ (48) learns that the scaled nominal is too fast only once σ̈
     /// saturates, and then the state may already be one the true robot cannot brake from.
-    /// Each tick the look-ahead checks one row ahead of σ, sweeping the rows within the
-    /// horizon: at row k the scaled nominal needs τ = γ² A_k + G(f_k) with
+    /// Every other tick the look-ahead checks a row ahead of σ (every second row), sweeping
+    /// the rows within the horizon: at row k the scaled nominal needs τ = γ² A_k + G(f_k) with
     /// A_k = M (f′ s̈ + f″ ṡ²) + C(f, f′ṡ) f′ṡ, so the model and the limits give the largest
     /// γ_k that the row allows. The smallest over the last sweep caps γ in (49), before the
     /// robot gets there. It acts wherever the model or the limits differ from the plan's:
@@ -356,6 +356,10 @@ mod log_formats {
     }
 }
 
+/// Rows the look-ahead advances per check: with a check every other tick, it sweeps a row
+/// per tick, at half the cost.
+const LOOKAHEAD_STEP: usize = 2;
+
 /// The state of the viability look-ahead ([`Extensions::lookahead`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct Lookahead<T> {
@@ -367,6 +371,8 @@ struct Lookahead<T> {
     last_s_dot: T,
     /// The smallest γ_hi of the sweep so far.
     sweep: T,
+    /// Flips every tick: the look-ahead works on every other one.
+    odd: bool,
     /// The largest γ_lo of the sweep so far.
     floor: T,
     /// The smallest γ_k of the last complete sweep: the cap on γ.
@@ -380,6 +386,7 @@ impl<T: Real> Lookahead<T> {
             ahead: T::zero(),
             last_s_dot: T::zero(),
             sweep: T::one(),
+            odd: false,
             floor: T::zero(),
             cap: T::one(),
         }
@@ -654,11 +661,11 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         }
         // Nominal time of the interval up to this row: 2 Δs / (ṡ_k−1 + ṡ_k).
         let s_dot = row.b.larger(T::zero()).square_root();
-        let ds = row.s - self.table.s(la.row - 1).unwrap_or(row.s);
+        let ds = row.s - self.table.s(la.row.saturating_sub(LOOKAHEAD_STEP)).unwrap_or(row.s);
         let v = la.last_s_dot + s_dot;
         la.ahead += if v > T::zero() { T::of(2.0) * ds / v } else { horizon };
         la.last_s_dot = s_dot;
-        if la.ahead >= horizon || la.row + 1 >= self.table.rows() {
+        if la.ahead >= horizon || la.row + LOOKAHEAD_STEP >= self.table.rows() {
             // One scaling for the whole horizon, if there is one: where a row ahead needs
             // more speed (γ_lo) than another allows (γ_hi), no uniform scaling passes them
             // both, and capping γ would only take the speed the first one needs.
@@ -672,7 +679,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
                 ..*la
             };
         } else {
-            la.row += 1;
+            la.row += LOOKAHEAD_STEP;
         }
         self.lookahead.cap
     }
@@ -685,7 +692,10 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         }
         if let Some(e) = self.estimator.as_mut() {
             e.update(&self.robot, &m.q, &m.qd, dt, range);
-            self.robot.set_parameters(&e.blended(dt));
+            // Once per round of the N joints' rows: the estimate moves by a round at a time.
+            if e.round_complete() {
+                self.robot.set_parameters(&e.blended(dt));
+            }
         }
     }
 
@@ -737,8 +747,10 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         // τ = (36) − r̂: the torque the model misses enters the law and (47) alike.
         law.beta2 -= self.model_error(m, &model.mass, dt);
 
-        // The look-ahead caps γ in (49) (PVC and PTVC).
-        if cfg.mode != Mode::TrajectoryTracking {
+        // The look-ahead caps γ in (49) (PVC and PTVC). It checks a row every other tick: on
+        // the ticks between, the estimator does its work (adaptation::STRIDE is even).
+        self.lookahead.odd = !self.lookahead.odd;
+        if cfg.mode != Mode::TrajectoryTracking && self.lookahead.odd {
             self.look_ahead();
         }
         // σ̈ from (47)–(50).

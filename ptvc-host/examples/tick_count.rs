@@ -278,8 +278,18 @@ fn main() {
         return;
     }
     let (dir, name, mode, scalar) = (arg(0), arg(1), arg(2), arg(3));
+    // `…-adaptive`: with this project's defaults, adaptation and the look-ahead (the paper's
+    // scenarios run its law). The worst-case search is of the paper's law; with them, a tick
+    // adds one stage of the estimator's stride and one look-ahead row, both fixed work.
+    let adaptive = mode.ends_with("-adaptive");
+    let mode = mode.trim_end_matches("-adaptive").to_string();
     let qemu = arg(4) == "qemu";
-    let sc = scenario(&name);
+    let mut sc = scenario(&name);
+    if adaptive {
+        let defaults = ptvc_host::scenario::ControllerSpec::default();
+        sc.controller.adaptation = defaults.adaptation;
+        sc.controller.lookahead = defaults.lookahead;
+    }
     let bytes = std::fs::read(Path::new(&dir).join(format!("{name}.{scalar}.ptvc"))).unwrap();
     match (sc.robot.kind, scalar.as_str()) {
         (RobotKind::Planar2, "f32") => {

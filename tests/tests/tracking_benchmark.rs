@@ -43,36 +43,54 @@ fn tracking_benchmark_small() {
     std::fs::remove_dir_all(&out).ok();
 }
 
-/// The worst cases of the full run (seed 1), kept as files: PVC finishes them and PTVC does
-/// not, or PTVC's maximum deviation is 3–4× PVC's. Three are joint-space paths whose robot is
-/// far heavier than its model. They run without a torque outside the true limits; that PTVC
-/// finishes them is the open part of the robustness issue (`--ignored` runs it).
-fn hard_cases() -> Vec<ptvc_host::scenario::Scenario> {
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("cases");
+/// The worst cases of full runs (seed 1), kept as files: `cases/open/` holds those of the
+/// latest run that PVC finishes and PTVC does not, or where PTVC's maximum deviation is above
+/// 1.25× PVC's (mostly joint-space paths whose robot is far heavier than its model, some on
+/// paths the true robot cannot hold at rest); `cases/solved/` those of the run before that
+/// adaptation and the look-ahead solved. All run without a torque outside the true limits.
+fn cases(which: &str) -> Vec<ptvc_host::scenario::Scenario> {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("cases").join(which);
     let mut files: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().path()).collect();
     files.sort();
     files.iter().map(|f| ptvc_host::scenario::Scenario::load(f).unwrap()).collect()
 }
 
+fn finishes_no_worse_than_pvc(sc: &ptvc_host::scenario::Scenario) {
+    let runs = batch::run_scenario(sc).unwrap();
+    for r in &runs {
+        assert_eq!(r.torque_violations, 0, "{} {}", sc.name, r.controller.label());
+    }
+    assert!(batch::finished(&runs[0]), "{}: PTVC did not finish", sc.name);
+    assert!(
+        runs[0].max_path_error_m <= 1.25 * runs[1].max_path_error_m,
+        "{}: PTVC max {:.1} mm above 1.25 × PVC's {:.1} mm",
+        sc.name,
+        runs[0].max_path_error_m * 1e3,
+        runs[1].max_path_error_m * 1e3
+    );
+}
+
 #[test]
-fn the_hard_cases_run_within_the_limits() {
-    for sc in hard_cases() {
+fn the_open_cases_run_within_the_limits() {
+    for sc in cases("open") {
         for r in batch::run_scenario(&sc).unwrap() {
             assert_eq!(r.torque_violations, 0, "{} {}", sc.name, r.controller.label());
         }
     }
 }
 
+/// Regression: cases PTVC failed before adaptation and the look-ahead.
+#[test]
+fn ptvc_finishes_the_solved_cases_no_worse_than_pvc() {
+    for sc in cases("solved") {
+        finishes_no_worse_than_pvc(&sc);
+    }
+}
+
 #[test]
 #[ignore = "open (robustness issue): PTVC does not finish these generated cases that PVC finishes or does better on"]
-fn ptvc_finishes_the_hard_cases_no_worse_than_pvc() {
-    for sc in hard_cases() {
-        let runs = batch::run_scenario(&sc).unwrap();
-        assert!(batch::finished(&runs[0]), "{}: PTVC did not finish", sc.name);
-        assert!(
-            runs[0].max_path_error_m <= 1.25 * runs[1].max_path_error_m,
-            "{}: PTVC max above 1.25 × PVC's",
-            sc.name
-        );
+fn ptvc_finishes_the_open_cases_no_worse_than_pvc() {
+    for sc in cases("open") {
+        finishes_no_worse_than_pvc(&sc);
     }
 }

@@ -286,6 +286,7 @@ mod tests {
         let mut cfg = TrackerConfig::<f64, 7>::paper(Mode::Ptvc, 10.0, TorqueLimits::symmetric(40.0));
         cfg.extensions.disturbance_observer = Some(8.0);
         cfg.supervision.consistency_tolerance = Some(1e-3);
+        cfg.extensions.lookahead = Some(0.5);
         let n = encode(&ToBoard::<f64, 7>::Configure(cfg), &mut out).unwrap();
         let mut frame = out[..n - 1].to_vec();
         assert_eq!(decode::<ToBoard<f64, 7>>(&mut frame), Ok(ToBoard::Configure(cfg)));

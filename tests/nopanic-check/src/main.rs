@@ -4,11 +4,12 @@
 //! optimiser cannot see through. If any path to a panic survived optimisation, this fails to link.
 //!
 //! Run: `ptvc-nopanic-check TABLE...` loads each table with every instantiation (the one that
-//! matches the table's robot, N and scalar accepts it), then ticks it in all three modes with
-//! the robot held at the path's start, and prints how many tables and ticks were run.
+//! matches the table's robot, N and scalar accepts it), then ticks it in all three modes, with
+//! the paper's law and with adaptation and the look-ahead, the robot held at the path's start, and prints how many tables and ticks were run.
 use core::hint::black_box;
 use nalgebra::SVector;
 use nalgebra::{Matrix3, Vector3};
+use ptvc_core::adaptation::Adaptation;
 use ptvc_core::limits::TorqueLimits;
 use ptvc_core::robot::{Anthropomorphic3, ChainJoint, Planar2, Robot, SerialChain};
 use ptvc_core::table::Table;
@@ -23,8 +24,17 @@ fn exercise<T: Real, R: Robot<T, N> + Copy, const N: usize>(robot: R, bytes: &[u
     }
     let start = table.row(0)?.f;
     let mut ticks = 0;
-    for mode in [Mode::Ptvc, Mode::Pvc, Mode::TrajectoryTracking] {
-        let config = TrackerConfig::paper(mode, T::of(10.0), TorqueLimits::symmetric(T::of(40.0)));
+    let modes = [Mode::Ptvc, Mode::Pvc, Mode::TrajectoryTracking];
+    // The paper's law, then with adaptation (where the model has parameters) and the
+    // look-ahead.
+    for (mode, extended) in modes.into_iter().flat_map(|m| [(m, false), (m, true)]) {
+        let mut config = TrackerConfig::paper(mode, T::of(10.0), TorqueLimits::symmetric(T::of(40.0)));
+        if extended {
+            config.extensions.lookahead = Some(T::of(0.5));
+            if robot.parameters().len > 0 {
+                config.extensions.adaptation.mode = Adaptation::Full;
+            }
+        }
         let mut tracker = Tracker::new(robot, table, black_box(config)).ok()?;
         let m = Measurement { q: black_box(start), qd: black_box(SVector::<T, N>::zeros()) };
         for _ in 0..black_box(100) {
