@@ -397,26 +397,30 @@ impl<T: Real> Lookahead<T> {
 ///
 /// Its size is fixed by `T`, `N` and `R`; it never allocates. Cloning it snapshots the state.
 #[derive(Clone, Debug)]
+// Laid out in this order (the state the tick touches first, the estimator's kilobyte last): on
+// a Cortex-M4F a float load reaches 1 020 bytes from its base register, and the tick's fields
+// behind the estimator cost an address computation each (≈ 120 instructions per tick).
+#[repr(C)]
 pub struct Tracker<'a, T: Real, R: Robot<T, N>, const N: usize> {
-    robot: R,
-    table: Table<'a, T, N>,
-    config: TrackerConfig<T, N>,
     sigma: T,
     sigma_dot: T,
     gamma: T,
-    cursor: Cursor<T, N>,
     finished: bool,
+    /// Where the path must end early (see [`Tracker::set_limits`]).
+    stop_at: Option<T>,
+    empty_bound_ticks: u32,
+    feedback_scaled_ticks: u32,
+    /// The viability look-ahead of [`Extensions::lookahead`].
+    lookahead: Lookahead<T>,
+    robot: R,
+    table: Table<'a, T, N>,
+    cursor: Cursor<T, N>,
+    config: TrackerConfig<T, N>,
     supervisor: Supervisor<T, N>,
     /// The momentum observer of [`Extensions::disturbance_observer`].
     observer: Option<MomentumObserver<T, N>>,
     /// The parameter estimator of [`Extensions::adaptation`].
     estimator: Option<Estimator<T, N>>,
-    /// The viability look-ahead of [`Extensions::lookahead`].
-    lookahead: Lookahead<T>,
-    /// Where the path must end early (see [`Tracker::set_limits`]).
-    stop_at: Option<T>,
-    empty_bound_ticks: u32,
-    feedback_scaled_ticks: u32,
 }
 
 impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
@@ -724,7 +728,9 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
             return Ok(self.hold(m, &lower, &upper, dt));
         }
         self.adapt(m, &(upper - lower), dt);
-        let cfg = self.config;
+        // The parts of the configuration the law reads (not the whole of it: a copy per tick).
+        let (mode, gains, pv, sigma_policy) =
+            (self.config.mode, self.config.gains, self.config.path_velocity, self.config.extensions.sigma);
         let Some(mut path) = self.cursor.sample(&self.table, self.sigma) else {
             return Err(self.refuse(TickFault::TableUnreadable));
         };
@@ -733,7 +739,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         }
         if let Some(stop) = self.stop_at {
             // Ending early: the nominal brakes at a_stop to rest at the stop point.
-            let a_stop = cfg.extensions.stop_deceleration;
+            let a_stop = self.config.extensions.stop_deceleration;
             let cap = (T::of(2.0) * a_stop * (stop - self.sigma).larger(T::zero())).square_root();
             if cap < path.s_dot {
                 path.s_dot = cap;
@@ -743,19 +749,19 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         // References (43)–(45), with the transversal term (41)/(42) in PTVC.
         let point = PathPoint { f: path.f, df: path.df, ddf: path.ddf };
         let (model, transversal) = self.model_and_transversal(m, Some(&path));
-        let mut law = parametrise(&model, m, &point, self.sigma_dot, &transversal, &cfg.gains);
+        let mut law = parametrise(&model, m, &point, self.sigma_dot, &transversal, &gains);
         // τ = (36) − r̂: the torque the model misses enters the law and (47) alike.
         law.beta2 -= self.model_error(m, &model.mass, dt);
 
         // The look-ahead caps γ in (49) (PVC and PTVC). It checks a row every other tick: on
         // the ticks between, the estimator does its work (adaptation::STRIDE is even).
         self.lookahead.odd = !self.lookahead.odd;
-        if cfg.mode != Mode::TrajectoryTracking && self.lookahead.odd {
+        if mode != Mode::TrajectoryTracking && self.lookahead.odd {
             self.look_ahead();
         }
         // σ̈ from (47)–(50).
         let bounds = acceleration_bounds(&law, &lower, &upper);
-        let mut choice = match cfg.mode {
+        let mut choice = match mode {
             Mode::TrajectoryTracking => PathAcceleration {
                 sigma_ddot: path.s_ddot,
                 saturated: false,
@@ -764,11 +770,10 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
                 feedback_rule: false,
             },
             Mode::Ptvc | Mode::Pvc => {
-                let pv = &cfg.path_velocity;
                 let gamma = self.gamma.smaller(self.lookahead.cap);
                 let u_r = desired_acceleration(gamma, path.s_dot, path.s_ddot, self.sigma_dot, pv.xi_fb);
                 let too_fast = self.sigma_dot > gamma * path.s_dot;
-                path_acceleration(&mut law, &bounds, u_r, too_fast, &lower, &upper, &cfg.extensions.sigma)
+                path_acceleration(&mut law, &bounds, u_r, too_fast, &lower, &upper, &sigma_policy)
             }
         };
         if choice.bounds_empty {
@@ -777,13 +782,12 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         if choice.feedback_rule {
             self.feedback_scaled_ticks = self.feedback_scaled_ticks.saturating_add(1);
         }
-        if cfg.extensions.sigma.forward_only {
+        if sigma_policy.forward_only {
             choice.sigma_ddot = choice.sigma_ddot.larger(-self.sigma_dot / dt);
         }
         let (torque, torque_clipped) = clip(&law.torque(choice.sigma_ddot), &lower, &upper);
 
         // γ (48), then σ̇, σ over the tick (σ̈ held, σ̇ ≥ 0).
-        let pv = &cfg.path_velocity;
         let gamma_rate = scaling_rate(self.gamma, path.s_dot, self.sigma_dot, choice.saturated, pv.xi_sc);
         self.gamma = (self.gamma + gamma_rate * dt).larger(pv.gamma_min).smaller(T::one());
         let diagnostics = Diagnostics {
