@@ -13,7 +13,7 @@
 //! and both sides pass through the same second-order low-pass filter (λ/(s + λ))² (the
 //! difference quotient of a noisy q̇ is only usable filtered). A filter is linear and starts at
 //! zero on both sides, so the filtered relation holds from the first sample on. The estimate
-//! is a recursive least-squares fit of θ to it, one joint's row per tick in turn:
+//! is a recursive least-squares fit of θ to it, one joint's row per [`STRIDE`] ticks in turn:
 //!
 //! - **prior**: θ starts at the model's values with a standard deviation of
 //!   [`AdaptationConfig::prior`] × its scale; a row's residual is weighted by a noise of
@@ -80,7 +80,7 @@ impl<T: Real> AdaptationConfig<T> {
     /// Off, with the defaults used when it is turned on: λ = 40 rad/s per stage (the two
     /// stages pass ≈ 26 rad/s, three times the position loop's ω0 = 8 rad/s, so the estimate
     /// follows the motion the loop makes; the second stage keeps the q̇ noise it passes
-    /// bounded), a memory of 2 s, a prior of 50% of each parameter's scale, a residual of 1%
+    /// bounded), a memory of 2 s, a prior of 50% of each parameter's scale, a residual of 3%
     /// of the torque range, and a range of ¼ to 4 times the model.
     pub fn off() -> Self {
         AdaptationConfig {
