@@ -131,6 +131,8 @@ pub struct Estimator<T: Real, const N: usize> {
     phase: usize,
     /// This tick fitted a row.
     fitted: bool,
+    /// This tick's phase was one without work.
+    rested: bool,
     /// u (N × P) and τ through the first stage of the filter, then through both.
     stage: SMatrix<T, N, MAX_PARAMETERS>,
     stage_torque: JointVector<T, N>,
@@ -180,6 +182,7 @@ impl<T: Real, const N: usize> Estimator<T, N> {
             torques: 0,
             phase: 0,
             fitted: false,
+            rested: false,
             stage: SMatrix::zeros(),
             stage_torque: JointVector::zeros(),
             filtered: SMatrix::zeros(),
@@ -243,6 +246,12 @@ impl<T: Real, const N: usize> Estimator<T, N> {
         p
     }
 
+    /// True when the last [`Estimator::update`] did no work: a tick between the sample and the
+    /// fitted row (every other tick).
+    pub fn resting(&self) -> bool {
+        self.rested
+    }
+
     /// True when the last [`Estimator::update`] completed a round of the N joints' rows.
     pub fn round_complete(&self) -> bool {
         self.fitted && self.joint == 0
@@ -283,8 +292,9 @@ impl<T: Real, const N: usize> Estimator<T, N> {
         let phase = self.phase;
         self.phase = if phase + 1 >= STRIDE { 0 } else { phase + 1 };
         self.fitted = false;
+        self.rested = phase != 0 && phase != STRIDE / 2;
         let step = dt * T::of(STRIDE as f64);
-        // Phases 0 and 2 of 4: the tracker's look-ahead works on the odd ones.
+        // Phases 0 and 2 of 4 work; the tracker's look-ahead takes the others (`resting`).
         if phase == STRIDE / 2 {
             if self.samples > 0 {
                 let i = self.joint.min(N - 1);

@@ -371,7 +371,7 @@ struct Lookahead<T> {
     last_s_dot: T,
     /// The smallest γ_hi of the sweep so far.
     sweep: T,
-    /// Flips every tick: the look-ahead works on every other one.
+    /// The look-ahead's turn this tick (every other one).
     odd: bool,
     /// The largest γ_lo of the sweep so far.
     floor: T,
@@ -753,9 +753,13 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         // τ = (36) − r̂: the torque the model misses enters the law and (47) alike.
         law.beta2 -= self.model_error(m, &model.mass, dt);
 
-        // The look-ahead caps γ in (49) (PVC and PTVC). It checks a row every other tick: on
-        // the ticks between, the estimator does its work (adaptation::STRIDE is even).
-        self.lookahead.odd = !self.lookahead.odd;
+        // The look-ahead caps γ in (49) (PVC and PTVC). It checks a row every other tick: the
+        // ticks the estimator rests on when there is one (so that no tick pays for both),
+        // else alternate ones.
+        self.lookahead.odd = match self.estimator.as_ref() {
+            Some(e) => e.resting(),
+            None => !self.lookahead.odd,
+        };
         if mode != Mode::TrajectoryTracking && self.lookahead.odd {
             self.look_ahead();
         }
