@@ -88,6 +88,7 @@ pub mod limits;
 pub mod linalg;
 pub mod math;
 pub mod observer;
+pub mod replan;
 pub mod robot;
 pub mod sample;
 pub mod scalar;

@@ -42,6 +42,21 @@ impl<T: Real, const N: usize> TorqueLimits<T, N> {
         }
     }
 
+    /// The law along a path with tangent f′, as (lower, upper, loss): at path speed ṡ the
+    /// limits are lower_i + loss_i ṡ ≤ τ_i ≤ upper_i − loss_i ṡ (loss = 0 for constant limits;
+    /// slope_i |f′_i| for back-EMF, whose q̇_i = f′_i ṡ).
+    pub fn along_path(
+        &self,
+        df: &JointVector<T, N>,
+    ) -> (JointVector<T, N>, JointVector<T, N>, JointVector<T, N>) {
+        match self {
+            TorqueLimits::Constant { lower, upper } => (*lower, *upper, JointVector::zeros()),
+            TorqueLimits::BackEmf { stall, slope } => {
+                (-*stall, *stall, JointVector::from_fn(|i, _| slope[i] * df[i].abs()))
+            }
+        }
+    }
+
     /// The same law with every torque multiplied by `factor` (e.g. 1.05 for the trajectory
     /// tracking margin, 0.9 for a planning reserve).
     pub fn scaled(&self, factor: T) -> Self {

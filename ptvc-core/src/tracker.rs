@@ -15,6 +15,7 @@ use crate::control::{
 };
 use crate::limits::TorqueLimits;
 use crate::observer::MomentumObserver;
+use crate::replan::{ReplanConfig, Replanner};
 use crate::robot::{JointVector, Robot};
 use crate::sample::{Cursor, PathSample};
 use crate::scalar::Real;
@@ -118,6 +119,11 @@ pub struct Extensions<T> {
     /// the time the law needs to take a new speed: the settling of the position loop (36),
     /// a few 1/ω0.
     pub lookahead: Option<T>,
+    /// Re-planning the rest of the path with the tracker's model (adapted, with adaptation)
+    /// and its limit law ([`crate::replan`]), or `None` to follow the table's nominal ṡ(s)
+    /// throughout. It needs a tracker with room for the table's rows (`P` ≥ rows) and calls
+    /// of [`Tracker::background`] between ticks; PVC and PTVC only.
+    pub replan: Option<ReplanConfig<T>>,
 }
 
 /// Controller parameters: the paper's gains, this implementation's extensions, and the
@@ -174,6 +180,7 @@ impl<T: Real, const N: usize> TrackerConfig<T, N> {
                 joint_space_transversal: true,
                 adaptation: AdaptationConfig::off(),
                 lookahead: None,
+                replan: None,
             },
             supervision: SupervisionConfig::standard(),
         }
@@ -209,6 +216,7 @@ impl<T: Real, const N: usize> TrackerConfig<T, N> {
             && ext.disturbance_observer.is_none_or(|k| k.finite() && k > T::zero())
             && ext.adaptation.is_valid()
             && ext.lookahead.is_none_or(|h| h.finite() && h > T::zero())
+            && ext.replan.is_none_or(|r| r.is_valid())
             && self.supervision.is_valid()
     }
 }
@@ -295,6 +303,13 @@ pub enum ConfigError {
     /// Adaptation was asked for, but the model exposes no parameters
     /// ([`Robot::parameters`]).
     NotAdaptable,
+    /// Re-planning was asked for, but the tracker has room for fewer rows than the table has.
+    ReplanCapacity {
+        /// Rows of the table.
+        rows: usize,
+        /// Rows the tracker can re-plan (its `P`).
+        capacity: usize,
+    },
 }
 
 impl fmt::Display for ConfigError {
@@ -307,6 +322,10 @@ impl fmt::Display for ConfigError {
             ConfigError::NotAdaptable => {
                 f.write_str("adaptation asked for, but the model has no parameters to adapt")
             }
+            ConfigError::ReplanCapacity { rows, capacity } => write!(
+                f,
+                "re-planning asked for, but the tracker holds {capacity} rows and the table has {rows}"
+            ),
         }
     }
 }
@@ -401,7 +420,7 @@ impl<T: Real> Lookahead<T> {
 // a Cortex-M4F a float load reaches 1 020 bytes from its base register, and the tick's fields
 // behind the estimator cost an address computation each (≈ 120 instructions per tick).
 #[repr(C)]
-pub struct Tracker<'a, T: Real, R: Robot<T, N>, const N: usize> {
+pub struct Tracker<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize = 0> {
     sigma: T,
     sigma_dot: T,
     gamma: T,
@@ -421,12 +440,28 @@ pub struct Tracker<'a, T: Real, R: Robot<T, N>, const N: usize> {
     observer: Option<MomentumObserver<T, N>>,
     /// The parameter estimator of [`Extensions::adaptation`].
     estimator: Option<Estimator<T, N>>,
+    /// The re-planned profile of [`Extensions::replan`] (`P` rows).
+    replan: Replanner<T, N, P>,
 }
 
 impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
     /// Builds a tracker at σ = 0 at rest, refusing a table planned for another robot or
-    /// unusable gains.
+    /// unusable gains. It holds no re-planned profile: with [`Extensions::replan`] set, build
+    /// it with [`Tracker::with_replanning`].
     pub fn new(robot: R, table: Table<'a, T, N>, config: TrackerConfig<T, N>) -> Result<Self, ConfigError> {
+        Self::with_replanning(robot, table, config)
+    }
+}
+
+impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T, R, N, P> {
+    /// [`Tracker::new`] with room for a re-planned profile of `P` rows
+    /// ([`Extensions::replan`]; `P` ≥ the table's rows, else
+    /// [`ConfigError::ReplanCapacity`]): `Tracker::<T, R, N, 1024>::with_replanning(…)`.
+    pub fn with_replanning(
+        robot: R,
+        table: Table<'a, T, N>,
+        config: TrackerConfig<T, N>,
+    ) -> Result<Self, ConfigError> {
         const { assert!(N > 0) };
         if robot.fingerprint() != table.fingerprint() {
             return Err(ConfigError::RobotMismatch {
@@ -443,6 +478,11 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         if adaptation.mode != Adaptation::Off && estimator.is_none() {
             return Err(ConfigError::NotAdaptable);
         }
+        let replan = match config.extensions.replan {
+            Some(_) if config.mode != Mode::TrajectoryTracking => Replanner::new(&table)
+                .ok_or(ConfigError::ReplanCapacity { rows: table.rows(), capacity: P })?,
+            _ => Replanner::unused(),
+        };
         Ok(Tracker {
             robot,
             table,
@@ -455,6 +495,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
             supervisor: Supervisor::new(config.supervision, start),
             observer: config.extensions.disturbance_observer.map(MomentumObserver::new),
             estimator,
+            replan,
             lookahead: Lookahead::new(),
             stop_at: None,
             empty_bound_ticks: 0,
@@ -518,6 +559,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
             return Err(ConfigError::InvalidParameter);
         }
         self.config.limits = limits;
+        self.replan.invalidate();
         let (lower, upper) = limits.at(&JointVector::zeros());
         let first = self.cursor.locate(&self.table, self.sigma);
         let mut holdable = self.sigma;
@@ -537,6 +579,29 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
     /// Where the tracker stops short of s_f, if new limits block the path.
     pub fn stop_point(&self) -> Option<T> {
         self.stop_at
+    }
+
+    /// Background work between ticks: up to `rows` rows of re-planning the rest of the path
+    /// ([`Extensions::replan`], [`crate::replan`]); returns the rows done (0 when there is
+    /// nothing to do: re-planning off, trajectory tracking, the path finished or a fault
+    /// latched, or no change of the model or the limits since the last plan). Each row costs
+    /// about one evaluation of the model's dynamics; call it from the firmware's idle loop
+    /// with what the time to the next tick allows. Never needed for correctness: without it
+    /// the tracker follows the last plan (at first, the table's).
+    #[cfg_attr(feature = "no-panic", no_panic::no_panic)]
+    pub fn background(&mut self, rows: usize) -> usize {
+        let Some(config) = self.config.extensions.replan else { return 0 };
+        if self.finished || self.supervisor.latched().is_some() || !self.replan.in_use() {
+            return 0;
+        }
+        let here = self.cursor.locate(&self.table, self.sigma);
+        let limits = self.config.limits.scaled(config.reserve);
+        self.replan.run(&self.robot, &self.table, &limits, &config, here, rows)
+    }
+
+    /// The re-planned profile ([`Extensions::replan`]).
+    pub fn replanner(&self) -> &Replanner<T, N, P> {
+        &self.replan
     }
 
     /// One control period: measurement in, torque out.
@@ -652,10 +717,23 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
             // σ passed the sweep (or it starts): restart it at the next row.
             *la = Lookahead { row: here + 1, ahead: T::zero(), last_s_dot: self.sigma_dot, ..*la };
         }
-        let Some(row) = self.table.row(la.row) else {
+        let Some(mut row) = self.table.row(la.row) else {
             return la.cap;
         };
-        let range = row_gamma(&self.robot, &self.config.limits, &row, la.cap.smaller(self.gamma));
+        // With re-planning, the rows the plan under way is rewriting hold no profile: they
+        // are skipped (the new plan fits the model there by construction).
+        let covered = match self.replan.interval(&self.table, la.row) {
+            Some((_, b, a)) => {
+                (row.b, row.a) = (b, a);
+                true
+            }
+            None => !self.replan.in_use(),
+        };
+        let range = if covered {
+            row_gamma(&self.robot, &self.config.limits, &row, la.cap.smaller(self.gamma))
+        } else {
+            None
+        };
         let la = &mut self.lookahead;
         // A row that no scaling passes, or only one below γ_min, is left to (47) and (48):
         // capping γ for it would stop the path.
@@ -699,6 +777,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
             // Once per round of the N joints' rows: the estimate moves by a round at a time.
             if e.round_complete() {
                 self.robot.set_parameters(&e.blended(dt));
+                self.replan.invalidate();
             }
         }
     }
@@ -736,6 +815,11 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
         };
         if self.supervisor.check_following(m, &path.f).is_err() {
             return Err(self.latched_hold(TickFault::FollowingError, m, T::zero()));
+        }
+        if let Some((s_dot, s_ddot)) = self.replan.nominal(&self.table, path.interval, self.sigma) {
+            // The re-planned nominal where it covers σ (else the table's).
+            path.s_dot = s_dot;
+            path.s_ddot = s_ddot;
         }
         if let Some(stop) = self.stop_at {
             // Ending early: the nominal brakes at a_stop to rest at the stop point.

@@ -19,7 +19,7 @@ use ptvc_core::table::Table;
 use ptvc_core::tracker::{Measurement, Tracker};
 use ptvc_core::Real;
 use ptvc_host::arm::{anthropomorphic3, planar2, Arm};
-use ptvc_host::experiment::{run_setup, table_time, tracker_config, true_robot, Controller};
+use ptvc_host::experiment::{run_setup, table_time, tracker_config, true_robot, Controller, REPLAN_ROWS};
 use ptvc_host::pipeline;
 use ptvc_host::scenario::{RobotKind, Scenario};
 use ptvc_sim_target::qemu::{default_firmware, QemuOptions, Remote};
@@ -73,8 +73,8 @@ fn setup<T: Real, A: Arm<N>, const N: usize>(
 
 /// One counted tick (never inlined, so callgrind counts only these calls).
 #[inline(never)]
-fn counted_tick<T: Real, R: Robot<T, N>, const N: usize>(
-    tracker: &mut Tracker<'_, T, R, N>,
+fn counted_tick<T: Real, R: Robot<T, N>, const N: usize, const P: usize>(
+    tracker: &mut Tracker<'_, T, R, N, P>,
     m: &Measurement<T, N>,
     dt: T,
 ) -> bool {
@@ -155,7 +155,8 @@ fn worst<T: Real, R: Robot<T, N> + Clone, A: Arm<N>, const N: usize>(
     case: Case,
 ) -> u64 {
     let table = Table::<T, N>::from_bytes(bytes).unwrap();
-    let mut tracker = Tracker::new(model, table, worst_config::<T, N>(sc)).unwrap();
+    let mut tracker =
+        Tracker::<T, R, N, REPLAN_ROWS>::with_replanning(model, table, worst_config::<T, N>(sc)).unwrap();
     let (m, dt) = adversarial(sc, &arm, &mut tracker, case);
     let mut ticks = 0;
     for _ in 0..REPS {
@@ -178,7 +179,9 @@ fn run<T: Real, R: Robot<T, N> + Clone, A: Arm<N>, const N: usize>(
 ) -> (u64, bool) {
     let floor_model = model.clone();
     let table = Table::<T, N>::from_bytes(bytes).unwrap();
-    let mut tracker = Tracker::new(model, table, tracker_config::<T, N>(sc, c)).unwrap();
+    let mut tracker =
+        Tracker::<T, R, N, REPLAN_ROWS>::with_replanning(model, table, tracker_config::<T, N>(sc, c))
+            .unwrap();
     let outcome = runner::run(&mut tracker, &setup(sc, &arm, &table, c), |s| {
         if floor {
             std::hint::black_box(floor_law(&floor_model, std::hint::black_box(&s.record.measurement)));
@@ -278,9 +281,11 @@ fn main() {
         return;
     }
     let (dir, name, mode, scalar) = (arg(0), arg(1), arg(2), arg(3));
-    // `…-adaptive`: with this project's defaults, adaptation and the look-ahead (the paper's
-    // scenarios run its law). The worst-case search is of the paper's law; with them, a tick
-    // adds one stage of the estimator's stride and one look-ahead row, both fixed work.
+    // `…-adaptive`: with this project's defaults, adaptation, the look-ahead and re-planning
+    // (the paper's scenarios run its law). The worst-case search is of the paper's law; with
+    // them, a tick adds one stage of the estimator's stride, one look-ahead row and the
+    // re-planned nominal's lookup, all fixed work (the re-planning itself runs between ticks,
+    // `Tracker::background`, and is not counted).
     let adaptive = mode.ends_with("-adaptive");
     let mode = mode.trim_end_matches("-adaptive").to_string();
     let qemu = arg(4) == "qemu";
@@ -289,6 +294,7 @@ fn main() {
         let defaults = ptvc_host::scenario::ControllerSpec::default();
         sc.controller.adaptation = defaults.adaptation;
         sc.controller.lookahead = defaults.lookahead;
+        sc.controller.replan = defaults.replan;
     }
     let bytes = std::fs::read(Path::new(&dir).join(format!("{name}.{scalar}.ptvc"))).unwrap();
     match (sc.robot.kind, scalar.as_str()) {

@@ -174,7 +174,6 @@ impl Figures {
     }
 }
 
-/// Generates scenario `index` of `seed` whose nominal plan succeeds, and runs it.
 /// Controller settings a batch applies to every scenario (to measure what each rule buys).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct Settings {
@@ -188,6 +187,10 @@ pub struct Settings {
     pub adaptation: AdaptationSpec,
     /// `controller.lookahead` (s; `None`: the scenario's default).
     pub lookahead: Option<f64>,
+    /// `controller.replan`.
+    pub replan: bool,
+    /// `controller.replan_speedup` (`None`: the scenario's default).
+    pub replan_speedup: Option<f64>,
 }
 
 impl Default for Settings {
@@ -198,6 +201,8 @@ impl Default for Settings {
             joint_space_transversal: true,
             adaptation: ControllerSpec::default().adaptation,
             lookahead: ControllerSpec::default().lookahead,
+            replan: ControllerSpec::default().replan,
+            replan_speedup: None,
         }
     }
 }
@@ -212,6 +217,10 @@ fn run_case(seed: u64, index: usize, settings: Settings, out: Option<&Path>) -> 
         sc.controller.adaptation = settings.adaptation;
         if settings.lookahead.is_some() {
             sc.controller.lookahead = settings.lookahead;
+        }
+        sc.controller.replan = settings.replan;
+        if let Some(x) = settings.replan_speedup {
+            sc.controller.replan_speedup = x;
         }
         match run_scenario(&sc).and_then(|runs| Ok((runs, held_at_rest(&sc)?))) {
             Ok((runs, held_at_rest)) => {

@@ -228,6 +228,14 @@ enum Command {
         /// 0 = off; default: the controller's default).
         #[arg(long)]
         lookahead: Option<f64>,
+        /// Re-planning on the way in every scenario (`controller.replan`; default: the
+        /// controller's default).
+        #[arg(long, action = clap::ArgAction::Set)]
+        replan: Option<bool>,
+        /// Largest re-planned speed over the table's in every scenario
+        /// (`controller.replan_speedup`; default: the controller's default).
+        #[arg(long)]
+        replan_speedup: Option<f64>,
         /// Print the figures as JSON.
         #[arg(long)]
         json: bool,
@@ -416,6 +424,8 @@ fn run(cli: Cli) -> Result<()> {
             no_joint_space_transversal,
             adaptation,
             lookahead,
+            replan,
+            replan_speedup,
             json,
         } => {
             let settings = crate::batch::Settings {
@@ -424,6 +434,8 @@ fn run(cli: Cli) -> Result<()> {
                 joint_space_transversal: !no_joint_space_transversal,
                 adaptation: adaptation.unwrap_or(crate::batch::Settings::default().adaptation),
                 lookahead,
+                replan: replan.unwrap_or(crate::batch::Settings::default().replan),
+                replan_speedup,
             };
             let (_, figures) = crate::batch::tracking(seed, count, settings, &out, !json)?;
             if json {

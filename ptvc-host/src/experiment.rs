@@ -12,6 +12,7 @@ use nalgebra::SVector;
 use ptvc_core::adaptation::Adaptation;
 use ptvc_core::control::{EmptyBoundsRule, Gains, SigmaPolicy, TransversalGains};
 use ptvc_core::limits::TorqueLimits;
+use ptvc_core::replan::ReplanConfig;
 use ptvc_core::robot::Robot;
 use ptvc_core::supervision::SupervisionConfig;
 use ptvc_core::table::Table;
@@ -242,6 +243,10 @@ pub fn actuator_limits<T: Real, const N: usize>(scenario: &Scenario) -> TorqueLi
     limit_law(&scenario.limits.actuator, 1.0)
 }
 
+/// Rows the host's trackers can re-plan (`ptvc_core::Tracker`'s `P`): grids up to 4 095
+/// intervals.
+pub const REPLAN_ROWS: usize = 4096;
+
 /// Tracker configuration of a scenario for a controller.
 pub fn tracker_config<T: Real, const N: usize>(
     scenario: &Scenario,
@@ -271,6 +276,8 @@ pub fn tracker_config<T: Real, const N: usize>(
     cfg.extensions.observer_in_tracking = c.observer_in_tracking;
     cfg.extensions.joint_space_transversal = c.joint_space_transversal;
     cfg.extensions.lookahead = off_if_zero(c.lookahead_horizon());
+    cfg.extensions.replan =
+        c.replan.then(|| ReplanConfig { max_speedup: T::of(c.replan_speedup), reserve: T::one() });
     cfg.extensions.adaptation.mode = match c.adaptation {
         AdaptationSpec::Off => Adaptation::Off,
         AdaptationSpec::Payload => Adaptation::Payload,
@@ -379,6 +386,7 @@ pub fn run_setup<A: Arm<N>, const N: usize>(
         limits: limit_law::<f64, N>(&scenario.limits.actuator, margin),
         substeps: sim.substeps,
         period_ns,
+        background_rows: sim.background_rows,
         max_ticks: (sim.max_time_s / (f64::from(period_ns) * 1e-9)).ceil() as u64,
         quantised_io: sim.quantised_io,
         rest_tolerance: sim.rest_tolerance,
@@ -436,7 +444,8 @@ where
     let mut adaptation = None;
     let (outcome, board) = match &options.board {
         None => {
-            let mut tracker = Tracker::new(model, table, cfg).map_err(|e| Error::Table(e.to_string()))?;
+            let mut tracker = Tracker::<T, R, N, REPLAN_ROWS>::with_replanning(model, table, cfg)
+                .map_err(|e| Error::Table(e.to_string()))?;
             let outcome = ptvc_sim_target::run(&mut tracker, &setup, observe);
             adaptation = tracker.estimator().map(|e| {
                 let v = |p: &ptvc_core::robot::Parameters<T>| {

@@ -336,6 +336,14 @@ pub struct ControllerSpec {
     /// time scale of the critically damped position loop (36) (0.5 s at ω0 = 8 rad/s).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub lookahead: Option<f64>,
+    /// PVC and PTVC re-plan the rest of the path on the way, with the model they have
+    /// (adapted, with adaptation) and the actuators' limit law (`ptvc_core::replan`).
+    #[serde(default = "d_true")]
+    pub replan: bool,
+    /// Largest ratio of the re-planned path speed to the table's (1: never faster than the
+    /// plan, which may carry speed limits the table does not record).
+    #[serde(default = "d_one")]
+    pub replan_speedup: f64,
 }
 
 impl ControllerSpec {
@@ -426,6 +434,9 @@ fn d_max_correction() -> f64 {
     1.0
 }
 
+fn d_one() -> f64 {
+    1.0
+}
 fn d_true() -> bool {
     true
 }
@@ -473,6 +484,8 @@ impl Default for ControllerSpec {
             joint_space_transversal: true,
             adaptation: AdaptationSpec::default(),
             lookahead: None,
+            replan: true,
+            replan_speedup: 1.0,
         }
     }
 }
@@ -516,6 +529,10 @@ pub struct SimulationSpec {
     /// Quantise encoders and duty cycles like the firmware's fixed-point I/O.
     #[serde(default)]
     pub quantised_io: bool,
+    /// Rows of re-planning the board's idle loop does per period, after the tick
+    /// (`ptvc_core::Tracker::background`).
+    #[serde(default = "d_background_rows")]
+    pub background_rows: usize,
     /// Plant and sensor faults to inject, as `"NAME[:PARAM]"` strings (see
     /// [`ptvc_sim_target::faults`]), e.g. `faults = ["limit-drop:0.6", "noise"]`.
     #[serde(default, deserialize_with = "faults_from_strings", serialize_with = "faults_to_strings")]
@@ -549,6 +566,9 @@ fn d_end_tolerance() -> f64 {
 fn d_settle() -> f64 {
     2.0
 }
+fn d_background_rows() -> usize {
+    8
+}
 
 impl Default for SimulationSpec {
     fn default() -> Self {
@@ -561,6 +581,7 @@ impl Default for SimulationSpec {
             end_tolerance: d_end_tolerance(),
             settle_time: d_settle(),
             quantised_io: false,
+            background_rows: d_background_rows(),
             faults: Vec::new(),
         }
     }
@@ -711,6 +732,9 @@ impl Scenario {
             "controller",
             &[c.omega0, c.xi_sc, c.xi_fb, c.k_perp, c.kappa_low, c.dls_threshold, c.dls_damping],
         )?;
+        if !(c.replan_speedup.is_finite() && c.replan_speedup > 0.0) {
+            return Err("controller.replan_speedup must be > 0".into());
+        }
         if !(c.lookahead_horizon() >= 0.0 && c.lookahead_horizon().is_finite()) {
             return Err("controller.lookahead must be a horizon ≥ 0 (s; 0 = off)".into());
         }

@@ -33,6 +33,8 @@ pub struct Board<S, A, D> {
     pub delay: D,
     /// Control period (ns).
     pub period_ns: u32,
+    /// Rows of background work ([`Controller::background`]) per period, after the command.
+    pub background_rows: usize,
 }
 
 impl<S, A, D: DelayNs> Board<S, A, D> {
@@ -79,6 +81,8 @@ impl<S, A, D: DelayNs> Board<S, A, D> {
             Err(e) => (e.safe, Some(e.fault)),
         };
         self.actuators.apply(&command.torque);
+        // The idle loop's share of the period, once the command is out.
+        tracker.background(self.background_rows);
         TickRecord { tick, measurement, command, fault, tick_ns }
     }
 

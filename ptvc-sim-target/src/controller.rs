@@ -25,9 +25,13 @@ pub trait Controller<T: Real, const N: usize> {
     fn sigma(&self) -> T;
     /// [`Tracker::sigma_dot`].
     fn sigma_dot(&self) -> T;
+    /// [`Tracker::background`]: the idle loop's work after the command is out; none by default.
+    fn background(&mut self, _rows: usize) -> usize {
+        0
+    }
 }
 
-impl<T: Real, R: Robot<T, N>, const N: usize> Controller<T, N> for Tracker<'_, T, R, N> {
+impl<T: Real, R: Robot<T, N>, const N: usize, const P: usize> Controller<T, N> for Tracker<'_, T, R, N, P> {
     fn tick(&mut self, m: &Measurement<T, N>, dt: T) -> Result<Command<T, N>, TickError<T, N>> {
         Tracker::tick(self, m, dt)
     }
@@ -48,5 +52,8 @@ impl<T: Real, R: Robot<T, N>, const N: usize> Controller<T, N> for Tracker<'_, T
     }
     fn sigma_dot(&self) -> T {
         Tracker::sigma_dot(self)
+    }
+    fn background(&mut self, rows: usize) -> usize {
+        Tracker::background(self, rows)
     }
 }

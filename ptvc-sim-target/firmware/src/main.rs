@@ -69,6 +69,11 @@ type Outbound = FromBoard<T, N>;
 
 /// The control period (SysTick at the core clock, which QEMU's mps2 boards run at 25 MHz).
 const RATE_HZ: u32 = 1_000;
+/// Rows the tracker can re-plan (`ptvc_core::replan`): tables up to 1 023 intervals.
+const REPLAN_ROWS: usize = 1024;
+/// Rows of re-planning per period after the command (the host's simulated board does as many,
+/// `simulation.background_rows`).
+const BACKGROUND_ROWS: usize = 8;
 /// How long the control interrupt waits for a frame before it counts the sample as lost:
 /// one second of board time (the host answers in microseconds; only a dead link waits it).
 const LINK_TIMEOUT_COUNTS: u32 = PCLK_HZ;
@@ -92,9 +97,9 @@ struct Control {
     counter: Counter,
     frames: Frames,
     table: Table<'static, T, N>,
-    tracker: Option<Tracker<'static, T, Arm, N>>,
+    tracker: Option<Tracker<'static, T, Arm, N, REPLAN_ROWS>>,
     /// A copy of the tracker kept by `Checkpoint` (benchmarks tick one state many times).
-    saved: Option<Tracker<'static, T, Arm, N>>,
+    saved: Option<Tracker<'static, T, Arm, N, REPLAN_ROWS>>,
     expected: u32,
     /// The period of the last good sample, for dead reckoning over a missing one.
     dt: T,
@@ -287,6 +292,7 @@ fn period(c: &mut Control) {
         }
     }
     let msg = frame.unwrap_or(Err(WireError::Framing));
+    let is_sample = matches!(msg, Ok(ToBoard::Sample { .. }));
     let reply = match msg {
         Ok(ToBoard::Sample { seq, dt, m }) if seq == c.expected => match c.tracker.as_mut() {
             Some(t) => {
@@ -303,6 +309,13 @@ fn period(c: &mut Control) {
         Err(e) => missing(c, e),
     };
     send(&mut c.uart, &reply);
+    if is_sample {
+        // The rest of the period, once the command is out: re-planning (when configured),
+        // outside the tick's measured cost.
+        if let Some(t) = c.tracker.as_mut() {
+            t.background(BACKGROUND_ROWS);
+        }
+    }
 }
 
 /// The messages other than samples. Never inlined: their temporaries (a tracker being built,
@@ -315,7 +328,7 @@ fn command(c: &mut Control, msg: Inbound) -> Outbound {
             c.report = Report::default();
             c.saved = None;
             c.tracker = None;
-            let built = Tracker::new(model(), c.table, cfg);
+            let built = Tracker::with_replanning(model(), c.table, cfg);
             FromBoard::Configured(built.map(|t| c.tracker = Some(t)))
         }
         ToBoard::SetLimits(limits) => match c.tracker.as_mut() {

@@ -1,0 +1,462 @@
+//! Re-planning the rest of the path on the way: the time-optimal problem (32)–(34) solved
+//! again from the current row to the end, with the model the tracker has now (adapted, see
+//! [`crate::adaptation`]) and the actuators' own limit law, so that the nominal ṡ(s) itself
+//! fits the robot instead of being scaled down by (48) after it saturates.
+//!
+//! The method is reachability on the table's grid, with the discretisation of (34) the host's
+//! planner uses: β linear and α = s̈ constant on each interval, the torque (29) within the
+//! limits at *both* ends of every interval (where α jumps), so that with the same model and
+//! limits the re-plan is the plan:
+//!
+//! - **Backward pass**, from the end (β = 0) towards σ: the set of β_k from which the end can
+//!   still be reached within the limits is an interval [lo_k, hi_k]. Given [lo_k+1, hi_k+1],
+//!   it is the projection onto β of the polygon in (α, β) cut out by the 4N torque constraints
+//!   (29)–(31) at s_k (with β_k) and at s_k+1 (with β_k + 2Δ_k α), and
+//!   lo_k+1 ≤ β + 2Δ_k α ≤ hi_k+1 — found exactly by eliminating α (Fourier–Motzkin: every
+//!   pair of an upper and a lower bound on α gives one bound on β). Only hi_k is stored, in
+//!   the profile buffer; lo_k+1 and row k+1's constraints are carried along.
+//! - **Forward pass**, from a row just ahead of σ: the largest α both ends' limits allow at
+//!   β_k, capped so that β_k+1 ≤ hi_k+1. It overwrites hi_k+1 with the new β_k+1.
+//!
+//! Each row costs one evaluation of the model's dynamics and gravity (each row's constraints
+//! serve two intervals) and O(N²) arithmetic.
+//! The work is done a few rows at a time outside the control tick
+//! ([`crate::Tracker::background`]), in the time the firmware's idle loop has between ticks;
+//! the tick only reads the profile, two scalars per interval.
+//!
+//! Velocity-dependent limits (the back-EMF law of Section 7.2) and a model's viscous friction
+//! D f′ṡ (31) enter the torque through √β, which makes (34) non-convex. They are linearised
+//! conservatively: where √β enters a constraint with a positive coefficient it is replaced by
+//! its tangent at a reference β_r (the previous plan's β, at least the table's), which lies
+//! above √β everywhere; where the coefficient is negative the term is dropped (it only helps).
+//! The plan is therefore exact for constant limits without friction and on the safe side
+//! otherwise; every new plan is linearised about the last one.
+
+use crate::limits::TorqueLimits;
+use crate::robot::{JointVector, Robot};
+use crate::scalar::Real;
+use crate::table::{Row, Table};
+
+/// Rows between σ's interval and the first row a new plan changes: the forward pass must
+/// be ahead of σ before the tracker reaches the rows it rewrites.
+pub const MARGIN: usize = 4;
+
+/// How the rest of the path is re-planned ([`crate::tracker::Extensions::replan`]).
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct ReplanConfig<T> {
+    /// Largest ratio of the re-planned path speed to the table's at any row. 1: never faster
+    /// than the plan, which may carry speed limits (joint speeds, the process) that the table
+    /// does not record; above 1 a lighter robot than the model may go faster than planned.
+    pub max_speedup: T,
+    /// Fraction of the torque limits the re-plan may use (1: all of them, as the paper's plan
+    /// does, leaving the saturation to (47) and (48)).
+    pub reserve: T,
+}
+
+impl<T: Real> ReplanConfig<T> {
+    /// Never faster than the table, all of the torque.
+    pub fn standard() -> Self {
+        ReplanConfig { max_speedup: T::one(), reserve: T::one() }
+    }
+
+    /// True when both numbers are usable: max_speedup finite and positive, reserve in (0, 1].
+    pub fn is_valid(&self) -> bool {
+        self.max_speedup.finite()
+            && self.max_speedup > T::zero()
+            && self.reserve.finite()
+            && self.reserve > T::zero()
+            && self.reserve <= T::one()
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Phase<T> {
+    /// Nothing to do until the model or the limits change.
+    Idle,
+    /// Row `k` is next; [lo, hi] is row k+1's set.
+    Backward { k: usize, lo: T, hi: T },
+    /// Row `k` holds the new β_k; β_k+1 is next.
+    Forward { k: usize },
+}
+
+/// The re-planned profile β̂_k = ṡ² at the table's rows (at most `P` of them) and the state of
+/// the re-plan under way. `P = 0` holds nothing: re-planning is then unavailable.
+#[derive(Clone, Debug)]
+pub struct Replanner<T: Real, const N: usize, const P: usize> {
+    /// β̂_k for rows below `valid_to`; hi_k of the backward pass under way above it.
+    profile: [T; P],
+    /// Rows `0..valid_to` hold a profile the tracker may follow.
+    valid_to: usize,
+    phase: Phase<T>,
+    /// The constraints of the row next to the pass's (k+1 backward, k forward), if known.
+    carried: Option<RowConstraints<T, N>>,
+    /// The model or the limits changed since the last plan started.
+    dirty: bool,
+    plans: u32,
+    infeasible_rows: u32,
+}
+
+impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
+    /// A replanner that holds no profile (the tracker follows the table).
+    pub fn unused() -> Self {
+        Replanner {
+            profile: [T::zero(); P],
+            valid_to: 0,
+            phase: Phase::Idle,
+            carried: None,
+            dirty: false,
+            plans: 0,
+            infeasible_rows: 0,
+        }
+    }
+
+    /// A replanner holding the table's own profile, a first plan due; `None` if the table
+    /// has more rows than `P` (or cannot be read).
+    pub fn new(table: &Table<'_, T, N>) -> Option<Self> {
+        let rows = table.rows();
+        if rows > P {
+            return None;
+        }
+        let mut r = Self::unused();
+        for k in 0..rows {
+            *r.profile.get_mut(k)? = table.row(k)?.b.larger(T::zero());
+        }
+        r.valid_to = rows;
+        r.dirty = true;
+        Some(r)
+    }
+
+    /// True when the replanner holds a profile (it was built with [`Replanner::new`]).
+    pub fn in_use(&self) -> bool {
+        self.valid_to > 0 || self.phase != Phase::Idle
+    }
+    /// True while a plan is under way.
+    pub fn busy(&self) -> bool {
+        self.phase != Phase::Idle
+    }
+    /// Completed plans.
+    pub fn plans(&self) -> u32 {
+        self.plans
+    }
+    /// Rows where the model could not reach the end from any speed within its limits; the
+    /// plan keeps to the row's own limits there.
+    pub fn infeasible_rows(&self) -> u32 {
+        self.infeasible_rows
+    }
+    /// The model or the limits changed: the next [`Replanner::run`] after the plan under way
+    /// starts a new one.
+    pub fn invalidate(&mut self) {
+        self.dirty = true;
+    }
+
+    /// β̂_k, if the profile covers row k.
+    pub fn beta(&self, k: usize) -> Option<T> {
+        if k < self.valid_to {
+            self.profile.get(k).copied()
+        } else {
+            None
+        }
+    }
+
+    /// (s_k, β̂_k, s̈ = (β̂_k+1 − β̂_k) / 2Δ_k) of interval `k`, if the profile covers it.
+    #[inline]
+    pub fn interval(&self, table: &Table<'_, T, N>, k: usize) -> Option<(T, T, T)> {
+        if k + 1 >= self.valid_to {
+            return None;
+        }
+        let (b0, b1) = (*self.profile.get(k)?, *self.profile.get(k + 1)?);
+        let (s0, s1) = (table.s(k)?, table.s(k + 1)?);
+        let h = s1 - s0;
+        if !(h > T::zero()) {
+            return None;
+        }
+        Some((s0, b0, (b1 - b0) / (T::of(2.0) * h)))
+    }
+
+    /// The nominal (ṡ, s̈) at σ in interval `k` ((35): β linear on the interval), if the
+    /// profile covers it.
+    #[inline]
+    pub fn nominal(&self, table: &Table<'_, T, N>, k: usize, sigma: T) -> Option<(T, T)> {
+        let (s0, b0, a) = self.interval(table, k)?;
+        let b = (b0 + T::of(2.0) * a * (sigma - s0)).larger(T::zero());
+        Some((b.square_root(), a))
+    }
+
+    /// Up to `budget` rows of re-planning with `robot` and `limits`, σ being in interval
+    /// `here`; returns the rows done. A new plan starts when the last one is complete and the
+    /// model or the limits changed since it started.
+    pub fn run<R: Robot<T, N>>(
+        &mut self,
+        robot: &R,
+        table: &Table<'_, T, N>,
+        limits: &TorqueLimits<T, N>,
+        config: &ReplanConfig<T>,
+        here: usize,
+        budget: usize,
+    ) -> usize {
+        let rows = table.rows();
+        if !self.in_use() {
+            return 0;
+        }
+        let mut done = 0;
+        while done < budget {
+            match self.phase {
+                Phase::Idle => {
+                    // Nothing left to plan if σ is within the margin of the end.
+                    if !self.dirty || here + MARGIN + 1 >= rows {
+                        break;
+                    }
+                    self.dirty = false;
+                    let last = rows - 1;
+                    if let Some(b) = self.profile.get_mut(last) {
+                        *b = T::zero();
+                    }
+                    self.carried =
+                        table.row(last).map(|row| RowConstraints::new(robot, limits, &row, T::zero()));
+                    self.phase = Phase::Backward { k: last - 1, lo: T::zero(), hi: T::zero() };
+                }
+                Phase::Backward { k, lo, hi } => {
+                    self.backward(robot, table, limits, config, here, k, lo, hi);
+                    done += 1;
+                }
+                Phase::Forward { k } => {
+                    self.forward(robot, table, limits, k);
+                    done += 1;
+                }
+            }
+        }
+        done
+    }
+
+    /// One row of the backward pass.
+    #[allow(clippy::too_many_arguments)]
+    fn backward<R: Robot<T, N>>(
+        &mut self,
+        robot: &R,
+        table: &Table<'_, T, N>,
+        limits: &TorqueLimits<T, N>,
+        config: &ReplanConfig<T>,
+        here: usize,
+        k: usize,
+        lo_next: T,
+        hi_next: T,
+    ) {
+        let (Some(row), Some(s_next), Some(&old), Some(next)) =
+            (table.row(k), table.s(k + 1), self.profile.get(k), self.carried)
+        else {
+            // An unreadable table: give up this plan, keep what was valid.
+            self.phase = Phase::Idle;
+            return;
+        };
+        let delta = s_next - row.s;
+        let b_table = row.b.larger(T::zero());
+        let cap = config.max_speedup * config.max_speedup * b_table;
+        let this = RowConstraints::new(robot, limits, &row, old.larger(b_table));
+        let pair = Interval { this: &this, next: &next, two_delta: T::of(2.0) * delta };
+        let range = match pair.beta_range(Some((lo_next, hi_next)), cap) {
+            Some(range) => range,
+            None => {
+                // The model cannot reach the end from this row within its limits: keep to
+                // the interval's own limits (the law's (47) and (48) take what follows).
+                self.infeasible_rows = self.infeasible_rows.saturating_add(1);
+                pair.beta_range(None, cap).unwrap_or((T::zero(), cap))
+            }
+        };
+        let (lo, hi) = range;
+        let start = k <= here + MARGIN || k == 0;
+        let value = if start { old.smaller(hi) } else { hi };
+        if let Some(b) = self.profile.get_mut(k) {
+            *b = value;
+        }
+        if start {
+            // Rows below k keep the last plan; the forward pass continues from β_k.
+            self.valid_to = k + 1;
+            self.carried = Some(RowConstraints::new(robot, limits, &row, value.larger(b_table)));
+            self.phase = Phase::Forward { k };
+        } else {
+            self.valid_to = k;
+            self.carried = Some(this);
+            self.phase = Phase::Backward { k: k - 1, lo, hi };
+        }
+    }
+
+    /// One row of the forward pass: β_k+1 from β_k.
+    fn forward<R: Robot<T, N>>(
+        &mut self,
+        robot: &R,
+        table: &Table<'_, T, N>,
+        limits: &TorqueLimits<T, N>,
+        k: usize,
+    ) {
+        let rows = table.rows();
+        let (Some(s_k), Some(next_row), Some(&b), Some(&hi_next), Some(this)) =
+            (table.s(k), table.row(k + 1), self.profile.get(k), self.profile.get(k + 1), self.carried)
+        else {
+            self.phase = Phase::Idle;
+            return;
+        };
+        let two_delta = T::of(2.0) * (next_row.s - s_k);
+        let next = RowConstraints::new(robot, limits, &next_row, hi_next.larger(next_row.b));
+        let pair = Interval { this: &this, next: &next, two_delta };
+        let alpha = pair.alpha_max(b).smaller((hi_next - b) / two_delta);
+        let last = k + 2 >= rows;
+        let value = if last { T::zero() } else { (b + two_delta * alpha).larger(T::zero()) };
+        if let Some(slot) = self.profile.get_mut(k + 1) {
+            *slot = value;
+        }
+        self.carried = Some(next);
+        if last {
+            self.valid_to = rows;
+            self.plans = self.plans.saturating_add(1);
+            self.phase = Phase::Idle;
+        } else {
+            self.valid_to = k + 2;
+            self.phase = Phase::Forward { k: k + 1 };
+        }
+    }
+}
+
+/// One row's torque limits as constraints on (α, β) there: for joint i,
+/// `alpha[i] α + upper_beta[i] β ≤ upper_rhs[i]` and `−alpha[i] α + lower_beta[i] β ≤ lower_rhs[i]`.
+#[derive(Clone, Copy, Debug)]
+struct RowConstraints<T: Real, const N: usize> {
+    alpha: JointVector<T, N>,
+    upper_beta: JointVector<T, N>,
+    upper_rhs: JointVector<T, N>,
+    lower_beta: JointVector<T, N>,
+    lower_rhs: JointVector<T, N>,
+}
+
+impl<T: Real, const N: usize> RowConstraints<T, N> {
+    /// (29)–(31) at the row, with the limits' speed dependence and the model's friction
+    /// linearised in β about `beta_ref` (see the module documentation).
+    fn new<R: Robot<T, N>>(robot: &R, limits: &TorqueLimits<T, N>, row: &Row<T, N>, beta_ref: T) -> Self {
+        let d = robot.dynamics(&row.f, &row.df);
+        let g = robot.gravity(&row.f);
+        let friction = robot.friction_matrix(&row.f) * row.df;
+        // Γ1 = M f′ (30); the β coefficient of Γ2 (31): M f″ + C(f, f′) f′.
+        let gamma1 = d.mass * row.df;
+        let gamma2 = d.mass * row.ddf + (d.bias - g - friction);
+        let (lower, upper, loss) = limits.along_path(&row.df);
+        // √β ≤ √β_r / 2 + β / (2 √β_r), the tangent at β_r (β_r kept off zero).
+        let root = beta_ref.larger(T::of(1e-6)).square_root();
+        let (t0, t1) = (root * T::of(0.5), T::of(0.5) / root);
+        let mut c = RowConstraints {
+            alpha: gamma1,
+            upper_beta: gamma2,
+            upper_rhs: upper - g,
+            lower_beta: -gamma2,
+            lower_rhs: g - lower,
+        };
+        for i in 0..N {
+            // τ_i ≤ upper_i − loss_i √β:  Γ1 α + Γ2 β + (F_i + loss_i) √β ≤ upper_i − G_i.
+            let up = friction[i] + loss[i];
+            if up > T::zero() {
+                c.upper_beta[i] += up * t1;
+                c.upper_rhs[i] -= up * t0;
+            }
+            // τ_i ≥ lower_i + loss_i √β:  −Γ1 α − Γ2 β + (loss_i − F_i) √β ≤ G_i − lower_i.
+            let down = loss[i] - friction[i];
+            if down > T::zero() {
+                c.lower_beta[i] += down * t1;
+                c.lower_rhs[i] -= down * t0;
+            }
+        }
+        c
+    }
+
+    /// Constraint `j` of the row's 2N as (c_α, c_β, rhs) of c_α α + c_β β' ≤ rhs at the row's β'.
+    #[inline]
+    fn get(&self, j: usize) -> (T, T, T) {
+        if j < N {
+            (self.alpha[j], self.upper_beta[j], self.upper_rhs[j])
+        } else {
+            let i = j - N;
+            (-self.alpha[i], self.lower_beta[i], self.lower_rhs[i])
+        }
+    }
+}
+
+/// The constraints of one interval [s_k, s_k+1] on (α, β_k): both rows' torque limits, row
+/// k+1's at β_k+1 = β_k + 2Δα.
+struct Interval<'c, T: Real, const N: usize> {
+    this: &'c RowConstraints<T, N>,
+    next: &'c RowConstraints<T, N>,
+    two_delta: T,
+}
+
+impl<T: Real, const N: usize> Interval<'_, T, N> {
+    /// Constraint `j` of 4N (and, with `reach = (lo, hi)`, two more: lo ≤ β + 2Δα ≤ hi) as
+    /// (c_α, c_β, rhs) of c_α α + c_β β ≤ rhs.
+    #[inline]
+    fn get(&self, j: usize, reach: Option<(T, T)>) -> (T, T, T) {
+        if j < 2 * N {
+            self.this.get(j)
+        } else if j < 4 * N {
+            // c_α α + c_β (β + 2Δα) ≤ rhs.
+            let (a, b, d) = self.next.get(j - 2 * N);
+            (a + b * self.two_delta, b, d)
+        } else {
+            let (lo, hi) = reach.unwrap_or((T::zero(), T::zero()));
+            if j == 4 * N {
+                (self.two_delta, T::one(), hi)
+            } else {
+                (-self.two_delta, -T::one(), -lo)
+            }
+        }
+    }
+
+    /// The β_k for which some α satisfies the constraints, 0 ≤ β_k ≤ `cap`, and with
+    /// `reach = (lo, hi)` also lo ≤ β_k + 2Δα ≤ hi: α eliminated pairwise (Fourier–Motzkin).
+    /// `None` if empty.
+    fn beta_range(&self, reach: Option<(T, T)>, cap: T) -> Option<(T, T)> {
+        let m = if reach.is_some() { 4 * N + 2 } else { 4 * N };
+        let (mut lo, mut hi) = (T::zero(), cap);
+        let tol = T::of(1e-5);
+        let mut bound = |coef: T, rhs: T, scale: T| {
+            if coef > tol * scale {
+                hi = hi.smaller(rhs / coef);
+            } else if coef < -tol * scale {
+                lo = lo.larger(rhs / coef);
+            } else if rhs < -tol * scale {
+                // 0·β ≤ rhs < 0: empty.
+                hi = -T::one();
+            }
+        };
+        for p in 0..m {
+            let (ap, bp, dp) = self.get(p, reach);
+            if ap == T::zero() {
+                bound(bp, dp, bp.abs() + dp.abs());
+                continue;
+            }
+            if ap < T::zero() {
+                continue;
+            }
+            for q in 0..m {
+                let (aq, bq, dq) = self.get(q, reach);
+                if aq < T::zero() {
+                    // ap α ≤ dp − bp β and aq α ≤ dq − bq β with aq < 0 meet iff
+                    // (ap bq − aq bp) β ≤ ap dq − aq dp.
+                    let coef = ap * bq - aq * bp;
+                    let rhs = ap * dq - aq * dp;
+                    bound(coef, rhs, (ap * bq).abs() + (aq * bp).abs() + (ap * dq).abs() + (aq * dp).abs());
+                }
+            }
+        }
+        (lo <= hi + tol * hi.abs().larger(T::one())).then(|| (lo, hi.larger(lo)))
+    }
+
+    /// The largest α both rows' torque limits allow at β_k (−∞-like if none bounds it above).
+    fn alpha_max(&self, beta: T) -> T {
+        let mut hi = T::of(1e30);
+        for j in 0..4 * N {
+            let (a, b, d) = self.get(j, None);
+            if a > T::zero() {
+                hi = hi.smaller((d - b * beta) / a);
+            }
+        }
+        hi
+    }
+}

@@ -1,0 +1,135 @@
+//! Re-planning on the way (`ptvc_core::replan`) against the host's planner: the same problem
+//! (32)–(34) solved by reachability in the core and by the convex program on the host.
+
+use ptvc_core::limits::TorqueLimits;
+use ptvc_core::replan::{ReplanConfig, MARGIN};
+use ptvc_core::robot::Robot;
+use ptvc_core::table::Table;
+use ptvc_core::tracker::{Mode, Tracker, TrackerConfig};
+use ptvc_host::experiment::{actuator_limits, prepare, REPLAN_ROWS};
+use ptvc_host::pipeline::plan_with_law;
+use ptvc_host::planner::travel_time;
+use ptvc_host::scenario::Scenario;
+use ptvc_host::with_arm;
+
+fn scenario(name: &str) -> Scenario {
+    let path = format!("{}/../scenarios/{name}.toml", env!("CARGO_MANIFEST_DIR"));
+    Scenario::load(std::path::Path::new(&path)).unwrap()
+}
+
+/// The profile a tracker with model `robot` re-plans at σ = 0 for `table` under `limits`
+/// (the first `MARGIN` rows are the table's), as (s_k, β̂_k).
+fn replanned<R: Robot<f64, N> + Clone, const N: usize>(
+    robot: R,
+    table: Table<'_, f64, N>,
+    limits: TorqueLimits<f64, N>,
+) -> (Vec<f64>, Vec<f64>) {
+    let mut cfg = TrackerConfig::paper(Mode::Pvc, 10.0, limits);
+    cfg.extensions.replan = Some(ReplanConfig { max_speedup: 1e3, reserve: 1.0 });
+    let mut tracker = Tracker::<f64, R, N, REPLAN_ROWS>::with_replanning(robot, table, cfg).unwrap();
+    let rows = table.rows();
+    let done = tracker.background(4 * rows);
+    assert!(done > 0 && !tracker.replanner().busy() && tracker.replanner().plans() == 1, "{done} rows");
+    let s = (0..rows).map(|k| table.s(k).unwrap()).collect();
+    let b = (0..rows).map(|k| tracker.replanner().beta(k).unwrap()).collect();
+    (s, b)
+}
+
+/// Torque (29) of a profile at row k (α constant on [s_k, s_k+1]), inside `limits` at the
+/// row's joint speed f′ṡ.
+fn within_limits<R: Robot<f64, N>, const N: usize>(
+    robot: &R,
+    table: &Table<'_, f64, N>,
+    limits: &TorqueLimits<f64, N>,
+    s: &[f64],
+    b: &[f64],
+) -> Result<(), String> {
+    // Rows below MARGIN keep the table's profile (the tracker is on them).
+    for k in MARGIN..s.len() - 1 {
+        let row = table.row(k).unwrap();
+        let alpha = (b[k + 1] - b[k]) / (2.0 * (s[k + 1] - s[k]));
+        let s_dot = b[k].max(0.0).sqrt();
+        let qd = row.df * s_dot;
+        let qdd = row.df * alpha + row.ddf * b[k];
+        let tau = robot.inverse_dynamics(&row.f, &qd, &qdd);
+        let (lo, hi) = limits.at(&qd);
+        for i in 0..N {
+            // Round-off of the elimination: 1e-9 of the torque range.
+            let slack = 1e-9 * (hi[i] - lo[i]);
+            if tau[i] > hi[i] + slack || tau[i] < lo[i] - slack {
+                return Err(format!("row {k} joint {i}: τ = {} outside [{}, {}]", tau[i], lo[i], hi[i]));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// With the model the table was planned for and the planner's constant limits, the re-plan
+/// is the plan: both solve the same discretisation of (32)–(34) on the same grid (limits at
+/// both ends of every interval), the planner by a convex program, the core by reachability.
+/// They may differ by the planner's tightening where its dense check found an O(Δs²)
+/// excess and by its solver's tolerance: within 0.1% of the time. The re-planned profile is
+/// within the limits at every row.
+#[test]
+fn with_the_planning_model_the_replan_is_the_plan() {
+    for name in ["s1-circle", "s3-3d-arcs", "s4-joint-waypoints"] {
+        let sc = scenario(name);
+        let result = (|| -> ptvc_host::Result<(f64, f64)> {
+            with_arm!(&sc, arm => {
+                let prep = prepare(&sc, arm)?;
+                let bytes = prep.planned.table::<f64>(prep.model.fingerprint())?;
+                let table = Table::<f64, _>::from_bytes(&bytes).unwrap();
+                let limits = TorqueLimits::Constant {
+                    lower: -nalgebra::SVector::from_column_slice(&sc.limits.plan),
+                    upper: nalgebra::SVector::from_column_slice(&sc.limits.plan),
+                };
+                let (s, b) = replanned(prep.model, table, limits);
+                within_limits(&prep.model, &table, &limits, &s, &b).map_err(ptvc_host::Error::Plan)?;
+                Ok((travel_time(&s, &b), prep.planned.plan.time))
+            })
+        })();
+        let (replanned, planned) = result.unwrap();
+        println!("{name}: re-planned {replanned:.4} s, planned {planned:.4} s");
+        assert!((replanned - planned).abs() <= planned * 1e-3, "{name}: {replanned} vs {planned}");
+    }
+}
+
+/// With the true robot and its limit law, the re-plan finds what the planner finds for the
+/// true robot (t*_true), though the table was planned for the model: within 0.1% for
+/// constant limits (as above). It is never faster by more than its first `MARGIN` rows,
+/// which keep the table's faster profile (2 of 1 000 intervals' share, 2/grid, bounds it).
+/// With back-EMF limits (s2) the re-plan linearises them conservatively: it may be slower,
+/// and it is never outside the limits.
+#[test]
+fn with_the_true_robot_the_replan_finds_t_star_true() {
+    for name in ["s1-circle", "s2-arcs-line", "s3-3d-arcs"] {
+        let mut sc = scenario(name);
+        // A heavier robot than the model: every link 1.4×.
+        sc.true_robot.masses = Some(sc.robot.links.iter().map(|l| l.mass * 1.4).collect());
+        let result = (|| -> ptvc_host::Result<(f64, f64)> {
+            with_arm!(&sc, arm => {
+                let prep = prepare(&sc, arm)?;
+                let truth = prep.truth;
+                let bytes = prep.planned.table::<f64>(truth.fingerprint())?;
+                let table = Table::<f64, _>::from_bytes(&bytes).unwrap();
+                let limits = actuator_limits::<f64, _>(&sc);
+                let (s, b) = replanned(truth, table, limits);
+                within_limits(&truth, &table, &limits, &s, &b).map_err(ptvc_host::Error::Plan)?;
+                let mut physical = sc.clone();
+                physical.limits.plan_reserve = 1.0;
+                let t_true = plan_with_law(&physical, truth, None, &sc.limits.actuator)?.plan.time;
+                // The time from row MARGIN on, against the true optimum's (its first rows
+                // take the same time from rest either way, within the tolerance below).
+                Ok((travel_time(&s, &b), t_true))
+            })
+        })();
+        let (replanned, t_true) = result.unwrap();
+        let grid = sc.planner.grid as f64;
+        println!("{name}: re-planned {replanned:.4} s, t*_true {t_true:.4} s");
+        assert!(replanned >= t_true * (1.0 - 2.0 / grid), "{name}: {replanned} faster than {t_true}");
+        let constant = matches!(sc.limits.actuator, ptvc_host::scenario::LimitLaw::Constant { .. });
+        if constant {
+            assert!(replanned <= t_true * (1.0 + 1e-3), "{name}: {replanned} vs {t_true}");
+        }
+    }
+}
