@@ -53,12 +53,16 @@ pub struct ReplanConfig<T> {
     /// Fraction of the torque limits the re-plan may use (1: all of them, as the paper's plan
     /// does, leaving the saturation to (47) and (48)).
     pub reserve: T,
+    /// Rows a board re-plans per control period, between ticks ([`crate::Tracker::background`]
+    /// is called with it by the simulated board and the firmware): a plan of the rest of the
+    /// path takes about 2 × rows left / rows_per_period periods.
+    pub rows_per_period: u32,
 }
 
 impl<T: Real> ReplanConfig<T> {
-    /// Never faster than the table, all of the torque.
+    /// Never faster than the table, all of the torque, 16 rows per period.
     pub fn standard() -> Self {
-        ReplanConfig { max_speedup: T::one(), reserve: T::one() }
+        ReplanConfig { max_speedup: T::one(), reserve: T::one(), rows_per_period: 16 }
     }
 
     /// True when both numbers are usable: max_speedup finite and positive, reserve in (0, 1].
@@ -83,7 +87,7 @@ enum Phase<T> {
 
 /// The re-planned profile β̂_k = ṡ² at the table's rows (at most `P` of them) and the state of
 /// the re-plan under way. `P = 0` holds nothing: re-planning is then unavailable.
-#[derive(Clone, Debug)]
+#[derive(Clone, Copy, Debug)]
 pub struct Replanner<T: Real, const N: usize, const P: usize> {
     /// β̂_k for rows below `valid_to`; hi_k of the backward pass under way above it.
     profile: [T; P],
@@ -115,17 +119,34 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
     /// A replanner holding the table's own profile, a first plan due; `None` if the table
     /// has more rows than `P` (or cannot be read).
     pub fn new(table: &Table<'_, T, N>) -> Option<Self> {
+        let mut r = Self::unused();
+        r.start_from(table).then_some(r)
+    }
+
+    /// Takes the table's own profile, in place, a first plan due; false (and unused) if the
+    /// table has more rows than `P` (or cannot be read).
+    pub fn start_from(&mut self, table: &Table<'_, T, N>) -> bool {
+        // Everything but the profile, which is overwritten below.
+        self.valid_to = 0;
+        self.phase = Phase::Idle;
+        self.carried = None;
+        self.dirty = false;
+        self.plans = 0;
+        self.infeasible_rows = 0;
         let rows = table.rows();
         if rows > P {
-            return None;
+            return false;
         }
-        let mut r = Self::unused();
         for k in 0..rows {
-            *r.profile.get_mut(k)? = table.row(k)?.b.larger(T::zero());
+            let (Some(row), Some(slot)) = (table.row(k), self.profile.get_mut(k)) else {
+                self.valid_to = 0;
+                return false;
+            };
+            *slot = row.b.larger(T::zero());
         }
-        r.valid_to = rows;
-        r.dirty = true;
-        Some(r)
+        self.valid_to = rows;
+        self.dirty = true;
+        true
     }
 
     /// True when the replanner holds a profile (it was built with [`Replanner::new`]).

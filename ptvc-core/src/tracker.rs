@@ -414,8 +414,9 @@ impl<T: Real> Lookahead<T> {
 
 /// The tracker: a validated table, the model, the gains and the state (σ, σ̇, γ).
 ///
-/// Its size is fixed by `T`, `N` and `R`; it never allocates. Cloning it snapshots the state.
-#[derive(Clone, Debug)]
+/// Its size is fixed by `T`, `N`, `R` and `P`; it never allocates. Cloning it snapshots the
+/// state (`clone_from` in place, field by field: no copy of it on the stack).
+#[derive(Debug)]
 // Laid out in this order (the state the tick touches first, the estimator's kilobyte last): on
 // a Cortex-M4F a float load reaches 1 020 bytes from its base register, and the tick's fields
 // behind the estimator cost an address computation each (≈ 120 instructions per tick).
@@ -444,6 +445,49 @@ pub struct Tracker<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize =
     replan: Replanner<T, N, P>,
 }
 
+impl<T: Real, R: Robot<T, N> + Clone, const N: usize, const P: usize> Clone for Tracker<'_, T, R, N, P> {
+    fn clone(&self) -> Self {
+        Tracker {
+            sigma: self.sigma,
+            sigma_dot: self.sigma_dot,
+            gamma: self.gamma,
+            finished: self.finished,
+            stop_at: self.stop_at,
+            empty_bound_ticks: self.empty_bound_ticks,
+            feedback_scaled_ticks: self.feedback_scaled_ticks,
+            lookahead: self.lookahead,
+            robot: self.robot.clone(),
+            table: self.table,
+            cursor: self.cursor,
+            config: self.config,
+            supervisor: self.supervisor,
+            observer: self.observer,
+            estimator: self.estimator,
+            replan: self.replan,
+        }
+    }
+    fn clone_from(&mut self, source: &Self) {
+        // In place: the tracker is kilobytes (the estimator, the re-planned profile), and a
+        // firmware's checkpoint must not build a copy of it on the stack.
+        self.sigma = source.sigma;
+        self.sigma_dot = source.sigma_dot;
+        self.gamma = source.gamma;
+        self.finished = source.finished;
+        self.stop_at = source.stop_at;
+        self.empty_bound_ticks = source.empty_bound_ticks;
+        self.feedback_scaled_ticks = source.feedback_scaled_ticks;
+        self.lookahead = source.lookahead;
+        self.robot.clone_from(&source.robot);
+        self.table = source.table;
+        self.cursor = source.cursor;
+        self.config = source.config;
+        self.supervisor = source.supervisor;
+        self.observer = source.observer;
+        self.estimator = source.estimator;
+        self.replan = source.replan;
+    }
+}
+
 impl<'a, T: Real, R: Robot<T, N>, const N: usize> Tracker<'a, T, R, N> {
     /// Builds a tracker at σ = 0 at rest, refusing a table planned for another robot or
     /// unusable gains. It holds no re-planned profile: with [`Extensions::replan`] set, build
@@ -462,7 +506,22 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
         table: Table<'a, T, N>,
         config: TrackerConfig<T, N>,
     ) -> Result<Self, ConfigError> {
+        let mut slot = None;
+        Self::build_into(&mut slot, robot, table, config)?;
+        slot.ok_or(ConfigError::InvalidParameter)
+    }
+
+    /// [`Tracker::with_replanning`] into `slot`, for firmware that keeps the tracker in a
+    /// static: the re-planned profile is filled where it stays, not built on the stack and
+    /// moved. On an error `slot` is `None`.
+    pub fn build_into(
+        slot: &mut Option<Self>,
+        robot: R,
+        table: Table<'a, T, N>,
+        config: TrackerConfig<T, N>,
+    ) -> Result<(), ConfigError> {
         const { assert!(N > 0) };
+        *slot = None;
         if robot.fingerprint() != table.fingerprint() {
             return Err(ConfigError::RobotMismatch {
                 robot: robot.fingerprint(),
@@ -472,18 +531,17 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
         if !config.is_valid() {
             return Err(ConfigError::InvalidParameter);
         }
+        let replanning = config.extensions.replan.is_some() && config.mode != Mode::TrajectoryTracking;
+        if replanning && table.rows() > P {
+            return Err(ConfigError::ReplanCapacity { rows: table.rows(), capacity: P });
+        }
         let start = table.row(0).map_or(JointVector::zeros(), |r| r.f);
         let adaptation = config.extensions.adaptation;
         let estimator = Estimator::new(adaptation, robot.parameters());
         if adaptation.mode != Adaptation::Off && estimator.is_none() {
             return Err(ConfigError::NotAdaptable);
         }
-        let replan = match config.extensions.replan {
-            Some(_) if config.mode != Mode::TrajectoryTracking => Replanner::new(&table)
-                .ok_or(ConfigError::ReplanCapacity { rows: table.rows(), capacity: P })?,
-            _ => Replanner::unused(),
-        };
-        Ok(Tracker {
+        let tracker = slot.insert(Tracker {
             robot,
             table,
             config,
@@ -495,12 +553,17 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
             supervisor: Supervisor::new(config.supervision, start),
             observer: config.extensions.disturbance_observer.map(MomentumObserver::new),
             estimator,
-            replan,
+            replan: Replanner::unused(),
             lookahead: Lookahead::new(),
             stop_at: None,
             empty_bound_ticks: 0,
             feedback_scaled_ticks: 0,
-        })
+        });
+        if replanning && !tracker.replan.start_from(&table) {
+            *slot = None;
+            return Err(ConfigError::ReplanCapacity { rows: table.rows(), capacity: P });
+        }
+        Ok(())
     }
 
     /// Path parameter σ (m).

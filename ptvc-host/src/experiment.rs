@@ -276,8 +276,11 @@ pub fn tracker_config<T: Real, const N: usize>(
     cfg.extensions.observer_in_tracking = c.observer_in_tracking;
     cfg.extensions.joint_space_transversal = c.joint_space_transversal;
     cfg.extensions.lookahead = off_if_zero(c.lookahead_horizon());
-    cfg.extensions.replan =
-        c.replan.then(|| ReplanConfig { max_speedup: T::of(c.replan_speedup), reserve: T::one() });
+    cfg.extensions.replan = c.replan.then(|| ReplanConfig {
+        max_speedup: T::of(c.replan_speedup),
+        reserve: T::one(),
+        rows_per_period: c.replan_rows,
+    });
     cfg.extensions.adaptation.mode = match c.adaptation {
         AdaptationSpec::Off => Adaptation::Off,
         AdaptationSpec::Payload => Adaptation::Payload,
@@ -386,7 +389,6 @@ pub fn run_setup<A: Arm<N>, const N: usize>(
         limits: limit_law::<f64, N>(&scenario.limits.actuator, margin),
         substeps: sim.substeps,
         period_ns,
-        background_rows: sim.background_rows,
         max_ticks: (sim.max_time_s / (f64::from(period_ns) * 1e-9)).ceil() as u64,
         quantised_io: sim.quantised_io,
         rest_tolerance: sim.rest_tolerance,

@@ -344,6 +344,10 @@ pub struct ControllerSpec {
     /// plan, which may carry speed limits the table does not record).
     #[serde(default = "d_one")]
     pub replan_speedup: f64,
+    /// Rows of re-planning a board does per control period, after the command
+    /// (`ptvc_core::replan::ReplanConfig::rows_per_period`).
+    #[serde(default = "d_replan_rows")]
+    pub replan_rows: u32,
 }
 
 impl ControllerSpec {
@@ -486,6 +490,7 @@ impl Default for ControllerSpec {
             lookahead: None,
             replan: true,
             replan_speedup: 1.0,
+            replan_rows: d_replan_rows(),
         }
     }
 }
@@ -529,10 +534,7 @@ pub struct SimulationSpec {
     /// Quantise encoders and duty cycles like the firmware's fixed-point I/O.
     #[serde(default)]
     pub quantised_io: bool,
-    /// Rows of re-planning the board's idle loop does per period, after the tick
-    /// (`ptvc_core::Tracker::background`).
-    #[serde(default = "d_background_rows")]
-    pub background_rows: usize,
+
     /// Plant and sensor faults to inject, as `"NAME[:PARAM]"` strings (see
     /// [`ptvc_sim_target::faults`]), e.g. `faults = ["limit-drop:0.6", "noise"]`.
     #[serde(default, deserialize_with = "faults_from_strings", serialize_with = "faults_to_strings")]
@@ -566,8 +568,8 @@ fn d_end_tolerance() -> f64 {
 fn d_settle() -> f64 {
     2.0
 }
-fn d_background_rows() -> usize {
-    8
+fn d_replan_rows() -> u32 {
+    16
 }
 
 impl Default for SimulationSpec {
@@ -581,7 +583,7 @@ impl Default for SimulationSpec {
             end_tolerance: d_end_tolerance(),
             settle_time: d_settle(),
             quantised_io: false,
-            background_rows: d_background_rows(),
+
             faults: Vec::new(),
         }
     }

@@ -33,8 +33,6 @@ pub struct Board<S, A, D> {
     pub delay: D,
     /// Control period (ns).
     pub period_ns: u32,
-    /// Rows of background work ([`Controller::background`]) per period, after the command.
-    pub background_rows: usize,
 }
 
 impl<S, A, D: DelayNs> Board<S, A, D> {
@@ -81,8 +79,10 @@ impl<S, A, D: DelayNs> Board<S, A, D> {
             Err(e) => (e.safe, Some(e.fault)),
         };
         self.actuators.apply(&command.torque);
-        // The idle loop's share of the period, once the command is out.
-        tracker.background(self.background_rows);
+        // The idle loop's share of the period, once the command is out: the rows of
+        // re-planning the configuration gives each period.
+        let rows = tracker.config().extensions.replan.map_or(0, |r| r.rows_per_period as usize);
+        tracker.background(rows);
         TickRecord { tick, measurement, command, fault, tick_ns }
     }
 

@@ -127,7 +127,6 @@ fn run_on<R: Robot<f32, N>, P: Robot<f64, N> + Clone + 'static, const N: usize>(
         limits: TorqueLimits::symmetric(args.limit),
         substeps: 10,
         period_ns: 1_000_000_000 / args.rate_hz.max(1),
-        background_rows: 0,
         max_ticks: (args.max_time * f64::from(args.rate_hz)) as u64,
         quantised_io: true,
         rest_tolerance: 1e-2,

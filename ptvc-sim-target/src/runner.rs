@@ -30,8 +30,6 @@ pub struct RunSetup<P, const N: usize> {
     pub substeps: usize,
     /// Control period (ns).
     pub period_ns: u32,
-    /// Rows of background work (re-planning) the tracker may do per period after its tick.
-    pub background_rows: usize,
     /// Give up after this many periods.
     pub max_ticks: u64,
     /// Quantise encoders (16.16) and duty cycles (0.16) like the firmware's I/O.
@@ -161,7 +159,6 @@ pub fn assemble<T: Real, P: Robot<f64, N> + Clone + 'static, const N: usize>(
         actuators,
         delay: SimDelay::new(plant.clone()),
         period_ns: setup.period_ns,
-        background_rows: setup.background_rows,
     };
     (board, plant)
 }

@@ -121,13 +121,8 @@ fn fly(quantised: bool) -> (u64, f64) {
             self.0.apply(t)
         }
     }
-    let mut board = Board {
-        sensors,
-        actuators: Dyn(actuators),
-        delay: SimDelay::new(p.clone()),
-        period_ns: 1_000_000,
-        background_rows: 0,
-    };
+    let mut board =
+        Board { sensors, actuators: Dyn(actuators), delay: SimDelay::new(p.clone()), period_ns: 1_000_000 };
     let mut worst = 0.0f64;
     let ticks = board.run(&mut tracker, 10_000, |rec| {
         let q = p.borrow().q;

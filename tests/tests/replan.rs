@@ -25,7 +25,7 @@ fn replanned<R: Robot<f64, N> + Clone, const N: usize>(
     limits: TorqueLimits<f64, N>,
 ) -> (Vec<f64>, Vec<f64>) {
     let mut cfg = TrackerConfig::paper(Mode::Pvc, 10.0, limits);
-    cfg.extensions.replan = Some(ReplanConfig { max_speedup: 1e3, reserve: 1.0 });
+    cfg.extensions.replan = Some(ReplanConfig { max_speedup: 1e3, reserve: 1.0, rows_per_period: 1 });
     let mut tracker = Tracker::<f64, R, N, REPLAN_ROWS>::with_replanning(robot, table, cfg).unwrap();
     let rows = table.rows();
     let done = tracker.background(4 * rows);

@@ -71,9 +71,6 @@ type Outbound = FromBoard<T, N>;
 const RATE_HZ: u32 = 1_000;
 /// Rows the tracker can re-plan (`ptvc_core::replan`): tables up to 1 023 intervals.
 const REPLAN_ROWS: usize = 1024;
-/// Rows of re-planning per period after the command (the host's simulated board does as many,
-/// `simulation.background_rows`).
-const BACKGROUND_ROWS: usize = 8;
 /// How long the control interrupt waits for a frame before it counts the sample as lost:
 /// one second of board time (the host answers in microseconds; only a dead link waits it).
 const LINK_TIMEOUT_COUNTS: u32 = PCLK_HZ;
@@ -100,6 +97,8 @@ struct Control {
     tracker: Option<Tracker<'static, T, Arm, N, REPLAN_ROWS>>,
     /// A copy of the tracker kept by `Checkpoint` (benchmarks tick one state many times).
     saved: Option<Tracker<'static, T, Arm, N, REPLAN_ROWS>>,
+    /// `saved` holds a checkpoint of this configuration's tracker.
+    checkpointed: bool,
     expected: u32,
     /// The period of the last good sample, for dead reckoning over a missing one.
     dt: T,
@@ -215,6 +214,7 @@ fn main() -> ! {
             table,
             tracker: None,
             saved: None,
+            checkpointed: false,
             expected: 0,
             dt: 1.0 / RATE_HZ as T,
             report: Report::default(),
@@ -313,7 +313,16 @@ fn period(c: &mut Control) {
         // The rest of the period, once the command is out: re-planning (when configured),
         // outside the tick's measured cost.
         if let Some(t) = c.tracker.as_mut() {
-            t.background(BACKGROUND_ROWS);
+            let rows = t.config().extensions.replan.map_or(0, |r| r.rows_per_period as usize);
+            let before = c.counter.now();
+            let done = t.background(rows);
+            let cost = before.wrapping_sub(c.counter.now());
+            if done > 0 {
+                let r = &mut c.report;
+                r.background_rows = r.background_rows.saturating_add(done as u32);
+                r.background_cost = r.background_cost.saturating_add(cost);
+                r.background_max = r.background_max.max(cost);
+            }
         }
     }
 }
@@ -328,22 +337,34 @@ fn command(c: &mut Control, msg: Inbound) -> Outbound {
             c.report = Report::default();
             c.saved = None;
             c.tracker = None;
-            let built = Tracker::with_replanning(model(), c.table, cfg);
-            FromBoard::Configured(built.map(|t| c.tracker = Some(t)))
+            // Built where it stays (the tracker with its profile is kilobytes), and the
+            // checkpoint's slot with it, so that `Checkpoint` and `Rewind` copy in place.
+            let built = Tracker::build_into(&mut c.tracker, model(), c.table, cfg);
+            if built.is_ok() {
+                let _ = Tracker::build_into(&mut c.saved, model(), c.table, cfg);
+            }
+            c.checkpointed = false;
+            FromBoard::Configured(built)
         }
         ToBoard::SetLimits(limits) => match c.tracker.as_mut() {
             Some(t) => FromBoard::LimitsSet(t.set_limits(limits)),
             None => FromBoard::Refused(WireError::Message),
         },
         ToBoard::Checkpoint => {
-            c.saved.clone_from(&c.tracker);
-            FromBoard::Done(c.saved.is_some())
+            c.checkpointed = match (c.saved.as_mut(), c.tracker.as_ref()) {
+                (Some(saved), Some(live)) => {
+                    saved.clone_from(live);
+                    true
+                }
+                _ => false,
+            };
+            FromBoard::Done(c.checkpointed)
         }
         ToBoard::Rewind => {
-            if c.saved.is_some() {
-                c.tracker.clone_from(&c.saved);
+            if let (true, Some(saved), Some(live)) = (c.checkpointed, c.saved.as_ref(), c.tracker.as_mut()) {
+                live.clone_from(saved);
             }
-            FromBoard::Done(c.saved.is_some())
+            FromBoard::Done(c.checkpointed)
         }
         ToBoard::Finish => {
             c.report.stack_bytes = stack_depth();

@@ -128,6 +128,12 @@ pub struct Report {
     pub stack_bytes: u32,
     /// Ticks whose cost exceeded the control period.
     pub overruns: u32,
+    /// Rows of re-planning done between ticks (`Tracker::background`).
+    pub background_rows: u32,
+    /// Their total cost (counts, as `max_cost`).
+    pub background_cost: u32,
+    /// The largest cost of one period's background work.
+    pub background_max: u32,
 }
 
 /// Why a frame was refused.

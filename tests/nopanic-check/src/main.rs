@@ -5,16 +5,22 @@
 //!
 //! Run: `ptvc-nopanic-check TABLE...` loads each table with every instantiation (the one that
 //! matches the table's robot, N and scalar accepts it), then ticks it in all three modes, with
-//! the paper's law and with adaptation and the look-ahead, the robot held at the path's start, and prints how many tables and ticks were run.
+//! the paper's law and with adaptation, the look-ahead and re-planning (`Tracker::background`
+//! between ticks, also `#[no_panic]`), the robot held at the path's start, and prints how many
+//! tables and ticks were run.
 use core::hint::black_box;
 use nalgebra::SVector;
 use nalgebra::{Matrix3, Vector3};
 use ptvc_core::adaptation::Adaptation;
 use ptvc_core::limits::TorqueLimits;
+use ptvc_core::replan::ReplanConfig;
 use ptvc_core::robot::{Anthropomorphic3, ChainJoint, Planar2, Robot, SerialChain};
 use ptvc_core::table::Table;
 use ptvc_core::tracker::{Measurement, Mode, Tracker, TrackerConfig};
 use ptvc_core::Real;
+
+/// Rows of re-planning room (the tables checked have fewer).
+const ROWS: usize = 2048;
 
 /// Ticks run, or `None` if this instantiation does not accept the table.
 fn exercise<T: Real, R: Robot<T, N> + Copy, const N: usize>(robot: R, bytes: &[u8]) -> Option<usize> {
@@ -25,20 +31,22 @@ fn exercise<T: Real, R: Robot<T, N> + Copy, const N: usize>(robot: R, bytes: &[u
     let start = table.row(0)?.f;
     let mut ticks = 0;
     let modes = [Mode::Ptvc, Mode::Pvc, Mode::TrajectoryTracking];
-    // The paper's law, then with adaptation (where the model has parameters) and the
-    // look-ahead.
+    // The paper's law, then with adaptation (where the model has parameters), the
+    // look-ahead and re-planning.
     for (mode, extended) in modes.into_iter().flat_map(|m| [(m, false), (m, true)]) {
         let mut config = TrackerConfig::paper(mode, T::of(10.0), TorqueLimits::symmetric(T::of(40.0)));
         if extended {
             config.extensions.lookahead = Some(T::of(0.5));
+            config.extensions.replan = Some(ReplanConfig::standard());
             if robot.parameters().len > 0 {
                 config.extensions.adaptation.mode = Adaptation::Full;
             }
         }
-        let mut tracker = Tracker::new(robot, table, black_box(config)).ok()?;
+        let mut tracker = Tracker::<T, R, N, ROWS>::with_replanning(robot, table, black_box(config)).ok()?;
         let m = Measurement { q: black_box(start), qd: black_box(SVector::<T, N>::zeros()) };
         for _ in 0..black_box(100) {
             tracker.tick(black_box(&m), black_box(T::of(1e-3))).ok()?;
+            black_box(tracker.background(black_box(64)));
             ticks += 1;
         }
         // Lost samples: bridged, then the safe command.
@@ -101,5 +109,5 @@ fn main() {
             }
         }
     }
-    println!("no-panic check linked (Tracker::tick, Tracker::sample_missing and Table::from_bytes cannot panic); ran {tables} tables, {ticks} ticks");
+    println!("no-panic check linked (Tracker::tick, Tracker::sample_missing, Tracker::background and Table::from_bytes cannot panic); ran {tables} tables, {ticks} ticks");
 }

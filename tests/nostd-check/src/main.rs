@@ -10,6 +10,7 @@ use ptvc_core::frame::NaturalFrame;
 use ptvc_core::limits::TorqueLimits;
 use ptvc_core::robot::{Anthropomorphic3, Planar2, Robot};
 use ptvc_core::table::{table_bytes, write_table, Row, Table};
+use ptvc_core::replan::ReplanConfig;
 use ptvc_core::tracker::{Measurement, Mode, Status, Tracker, TrackerConfig};
 use ptvc_core::Real;
 
@@ -72,12 +73,15 @@ fn track<T: Real, R: Robot<T, N> + Copy, const N: usize>(
     joint: usize,
 ) -> bool {
     let Ok(table) = Table::<T, N>::from_bytes(bytes) else { return false };
-    let config = TrackerConfig::paper(Mode::Ptvc, T::of(10.0), TorqueLimits::symmetric(T::of(40.0)));
-    let Ok(mut tracker) = Tracker::new(robot, table, config) else { return false };
+    let mut config = TrackerConfig::paper(Mode::Ptvc, T::of(10.0), TorqueLimits::symmetric(T::of(40.0)));
+    // Re-planning between ticks, in a profile held in the tracker (no allocation).
+    config.extensions.replan = Some(ReplanConfig::standard());
+    let Ok(mut tracker) = Tracker::<T, R, N, 8>::with_replanning(robot, table, config) else { return false };
     let q0 = nalgebra::SVector::<T, N>::from_fn(|i, _| T::of(start[i]));
     let mut m = Measurement { q: q0, qd: nalgebra::SVector::zeros() };
     for _ in 0..20_000 {
         let Ok(cmd) = tracker.tick(&m, T::of(1e-3)) else { return false };
+        tracker.background(4);
         m.q = q0;
         m.q[joint] += tracker.sigma();
         m.qd[joint] = tracker.sigma_dot();
