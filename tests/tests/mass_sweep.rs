@@ -32,11 +32,13 @@ fn sweep(name: &str, law: Law) {
         Law::Paper => {
             base.controller.adaptation = AdaptationSpec::Off;
             base.controller.lookahead = Some(0.0);
+            base.controller.replan = false;
         }
         Law::Defaults => {
             let defaults = ptvc_host::scenario::ControllerSpec::default();
             base.controller.adaptation = defaults.adaptation;
             base.controller.lookahead = defaults.lookahead;
+            base.controller.replan = defaults.replan;
         }
     }
     println!("{name}, {law:?}:");
