@@ -79,7 +79,8 @@ fn the_open_cases_run_within_the_limits() {
     }
 }
 
-/// Regression: cases PTVC failed before adaptation and the look-ahead.
+/// Regression: cases PTVC failed before adaptation and the look-ahead (the first three) and
+/// before re-planning (the other five).
 #[test]
 fn ptvc_finishes_the_solved_cases_no_worse_than_pvc() {
     for sc in cases("solved") {
