@@ -8,9 +8,9 @@
 use nalgebra::{Vector2, Vector3};
 use ptvc_core::frame::NaturalFrame;
 use ptvc_core::limits::TorqueLimits;
+use ptvc_core::replan::ReplanConfig;
 use ptvc_core::robot::{Anthropomorphic3, Planar2, Robot};
 use ptvc_core::table::{table_bytes, write_table, Row, Table};
-use ptvc_core::replan::ReplanConfig;
 use ptvc_core::tracker::{Measurement, Mode, Status, Tracker, TrackerConfig};
 use ptvc_core::Real;
 
