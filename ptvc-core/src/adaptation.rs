@@ -31,9 +31,10 @@
 //!   parameters the model can represent with M positive definite
 //!   ([`Robot::project_parameters`]).
 //!
-//! Work: every [`STRIDE`]-th tick the regressor and 4·N·P filter updates, and on the tick
-//! halfway between one rank-one update of the P × P covariance (P ≤ [`MAX_PARAMETERS`]);
-//! other ticks add the torque to a sum. No allocation, no panic.
+//! Work: in the tick, every [`STRIDE`]-th one the regressor and 4·N·P filter updates, the
+//! others add the torque to a sum; between ticks ([`Estimator::fit_pending`], called by
+//! [`crate::Tracker::background`]) one rank-one update of the P × P covariance per sample
+//! (P ≤ [`MAX_PARAMETERS`]). No allocation, no panic.
 
 use crate::robot::{JointVector, MomentumRegressor, Parameters, Robot, MAX_PARAMETERS};
 use crate::scalar::Real;
@@ -129,10 +130,13 @@ pub struct Estimator<T: Real, const N: usize> {
     torques: usize,
     /// Position of this tick in the stride ([`STRIDE`]).
     phase: usize,
-    /// This tick fitted a row.
+    /// The last [`Estimator::fit_pending`] fitted a row.
     fitted: bool,
-    /// This tick's phase was one without work.
-    rested: bool,
+    /// A filtered sample waits for its row's fit, with the torque range and the stride of
+    /// its tick.
+    pending: bool,
+    pending_range: JointVector<T, N>,
+    pending_step: T,
     /// u (N × P) and τ through the first stage of the filter, then through both.
     stage: SMatrix<T, N, MAX_PARAMETERS>,
     stage_torque: JointVector<T, N>,
@@ -182,7 +186,9 @@ impl<T: Real, const N: usize> Estimator<T, N> {
             torques: 0,
             phase: 0,
             fitted: false,
-            rested: false,
+            pending: false,
+            pending_range: JointVector::zeros(),
+            pending_step: T::zero(),
             stage: SMatrix::zeros(),
             stage_torque: JointVector::zeros(),
             filtered: SMatrix::zeros(),
@@ -246,13 +252,7 @@ impl<T: Real, const N: usize> Estimator<T, N> {
         p
     }
 
-    /// True when the last [`Estimator::update`] did no work: a tick between the sample and the
-    /// fitted row (every other tick).
-    pub fn resting(&self) -> bool {
-        self.rested
-    }
-
-    /// True when the last [`Estimator::update`] completed a round of the N joints' rows.
+    /// True when the last [`Estimator::fit_pending`] completed a round of the N joints' rows.
     pub fn round_complete(&self) -> bool {
         self.fitted && self.joint == 0
     }
@@ -270,6 +270,7 @@ impl<T: Real, const N: usize> Estimator<T, N> {
         self.torque_sum = JointVector::zeros();
         self.torques = 0;
         self.phase = 0;
+        self.pending = false;
         self.stage = SMatrix::zeros();
         self.stage_torque = JointVector::zeros();
         self.filtered = SMatrix::zeros();
@@ -278,9 +279,9 @@ impl<T: Real, const N: usize> Estimator<T, N> {
     }
 
     /// One tick's sample (q, q̇), `dt` after the previous tick; `range` is each joint's
-    /// torque range τ_max − τ_min. Every [`STRIDE`]-th tick the sample enters the filters;
-    /// halfway between, one joint's row enters the least-squares fit (so that no tick pays
-    /// for both).
+    /// torque range τ_max − τ_min. Every [`STRIDE`]-th tick the sample enters the filters,
+    /// and one joint's row then waits for [`Estimator::fit_pending`], the least-squares fit,
+    /// which the tracker runs between ticks ([`crate::Tracker::background`]).
     pub fn update<R: Robot<T, N>>(
         &mut self,
         robot: &R,
@@ -291,19 +292,7 @@ impl<T: Real, const N: usize> Estimator<T, N> {
     ) {
         let phase = self.phase;
         self.phase = if phase + 1 >= STRIDE { 0 } else { phase + 1 };
-        self.fitted = false;
-        self.rested = phase != 0 && phase != STRIDE / 2;
         let step = dt * T::of(STRIDE as f64);
-        // Phases 0 and 2 of 4 work; the tracker's look-ahead takes the others (`resting`).
-        if phase == STRIDE / 2 {
-            if self.samples > 0 {
-                let i = self.joint.min(N - 1);
-                self.joint = if i + 1 >= N { 0 } else { i + 1 };
-                self.fit_row(robot, i, range[i], step);
-                self.fitted = true;
-            }
-            return;
-        }
         if phase != 0 {
             return;
         }
@@ -335,6 +324,23 @@ impl<T: Real, const N: usize> Estimator<T, N> {
         self.stage_torque += (torque - self.stage_torque) * a;
         self.filtered_torque += (self.stage_torque - self.filtered_torque) * a;
         self.samples = self.samples.saturating_add(1);
+        (self.pending, self.pending_range, self.pending_step) = (true, *range, step);
+    }
+
+    /// The fit of the row the last filtered sample left (one joint's, the joints in turn):
+    /// a rank-one update of the P × P covariance. Returns whether there was one. Work the
+    /// control tick need not wait for: the tracker runs it between ticks.
+    pub fn fit_pending<R: Robot<T, N>>(&mut self, robot: &R) -> bool {
+        self.fitted = false;
+        if !self.pending {
+            return false;
+        }
+        self.pending = false;
+        let i = self.joint.min(N - 1);
+        self.joint = if i + 1 >= N { 0 } else { i + 1 };
+        self.fit_row(robot, i, self.pending_range[i], self.pending_step);
+        self.fitted = true;
+        true
     }
 
     /// The rank-one least-squares update with joint i's filtered row.
@@ -462,6 +468,7 @@ mod tests {
             let dither =
                 SVector::<f64, N>::from_fn(|i, _| noise * (((k * 7 + i * 3) % 5) as f64 - 2.0) / 2.0);
             est.update(&model, &(q + dither), &qd, dt, &range);
+            est.fit_pending(&model);
             let w = |i: usize| 2.0 + 1.3 * i as f64;
             let qr = SVector::<f64, N>::from_fn(|i, _| q0[i] + 0.8 * (w(i) * t).sin());
             let qdr = SVector::<f64, N>::from_fn(|i, _| 0.8 * w(i) * (w(i) * t).cos());
@@ -570,6 +577,7 @@ mod tests {
         let g = model.gravity(&q);
         for _ in 0..20_000 {
             est.update(&model, &q, &qd, 1e-3, &Vector2::repeat(80.0));
+            est.fit_pending(&model);
             est.applied(&g);
         }
         // At rest under the model's own gravity torque: nothing to correct, and 20 s of

@@ -109,8 +109,8 @@ pub struct Extensions<T> {
     /// Horizon (s of nominal motion ahead of σ) of the viability look-ahead, or `None` for
     /// the paper's law: γ (48) learns that the scaled nominal is too fast only once σ̈
     /// saturates, and then the state may already be one the true robot cannot brake from.
-    /// Every other tick the look-ahead checks a row ahead of σ (every second row), sweeping
-    /// the rows within the horizon: at row k the scaled nominal needs τ = γ² A_k + G(f_k) with
+    /// Once per period, between ticks ([`Tracker::background`]), the look-ahead checks a row
+    /// ahead of σ (every second row), sweeping the rows within the horizon: at row k the scaled nominal needs τ = γ² A_k + G(f_k) with
     /// A_k = M (f′ s̈ + f″ ṡ²) + C(f, f′ṡ) f′ṡ, so the model and the limits give the largest
     /// γ_k that the row allows. The smallest over the last sweep caps γ in (49), before the
     /// robot gets there. It acts wherever the model or the limits differ from the plan's:
@@ -375,8 +375,8 @@ mod log_formats {
     }
 }
 
-/// Rows the look-ahead advances per check: with a check every other tick, it sweeps a row
-/// per tick, at half the cost.
+/// Rows the look-ahead advances per check (one check per period, [`Tracker::background`]):
+/// every second row, two rows a period.
 const LOOKAHEAD_STEP: usize = 2;
 
 /// The state of the viability look-ahead ([`Extensions::lookahead`]).
@@ -390,8 +390,6 @@ struct Lookahead<T> {
     last_s_dot: T,
     /// The smallest γ_hi of the sweep so far.
     sweep: T,
-    /// The look-ahead's turn this tick (every other one).
-    odd: bool,
     /// The largest γ_lo of the sweep so far.
     floor: T,
     /// The smallest γ_k of the last complete sweep: the cap on γ.
@@ -405,7 +403,6 @@ impl<T: Real> Lookahead<T> {
             ahead: T::zero(),
             last_s_dot: T::zero(),
             sweep: T::one(),
-            odd: false,
             floor: T::zero(),
             cap: T::one(),
         }
@@ -430,6 +427,8 @@ pub struct Tracker<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize =
     stop_at: Option<T>,
     empty_bound_ticks: u32,
     feedback_scaled_ticks: u32,
+    /// The period of the last tick that sampled the estimator.
+    last_dt: T,
     /// The viability look-ahead of [`Extensions::lookahead`].
     lookahead: Lookahead<T>,
     robot: R,
@@ -455,6 +454,7 @@ impl<T: Real, R: Robot<T, N> + Clone, const N: usize, const P: usize> Clone for 
             stop_at: self.stop_at,
             empty_bound_ticks: self.empty_bound_ticks,
             feedback_scaled_ticks: self.feedback_scaled_ticks,
+            last_dt: self.last_dt,
             lookahead: self.lookahead,
             robot: self.robot.clone(),
             table: self.table,
@@ -476,6 +476,7 @@ impl<T: Real, R: Robot<T, N> + Clone, const N: usize, const P: usize> Clone for 
         self.stop_at = source.stop_at;
         self.empty_bound_ticks = source.empty_bound_ticks;
         self.feedback_scaled_ticks = source.feedback_scaled_ticks;
+        self.last_dt = source.last_dt;
         self.lookahead = source.lookahead;
         self.robot.clone_from(&source.robot);
         self.table = source.table;
@@ -558,6 +559,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
             stop_at: None,
             empty_bound_ticks: 0,
             feedback_scaled_ticks: 0,
+            last_dt: T::zero(),
         });
         if replanning && !tracker.replan.start_from(&table) {
             *slot = None;
@@ -644,17 +646,36 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
         self.stop_at
     }
 
-    /// Background work between ticks: up to `rows` rows of re-planning the rest of the path
-    /// ([`Extensions::replan`], [`crate::replan`]); returns the rows done (0 when there is
-    /// nothing to do: re-planning off, trajectory tracking, the path finished or a fault
-    /// latched, or no change of the model or the limits since the last plan). Each row costs
-    /// about one evaluation of the model's dynamics; call it from the firmware's idle loop
-    /// with what the time to the next tick allows. Never needed for correctness: without it
-    /// the tracker follows the last plan (at first, the table's).
+    /// Background work between ticks, in PVC and PTVC along the path: the estimator's fit of
+    /// the row its last sample left ([`Extensions::adaptation`]), one row of the look-ahead
+    /// ([`Extensions::lookahead`]), and up to `rows` rows of re-planning the rest of the path
+    /// ([`Extensions::replan`], [`crate::replan`]). Returns the rows of re-planning done (0
+    /// also when the path is finished, a fault latched, or the model and the limits did not
+    /// change since the last plan). Each re-planning row costs about one evaluation of the
+    /// model's dynamics. Call it once per control period after the command is out (the
+    /// firmware's idle share of the period), with as many rows as the time to the next tick
+    /// allows. The law never depends on it for safety: without it the model is not adapted,
+    /// γ is not capped ahead, and the nominal stays the last plan's (at first, the table's).
+    // Never inlined, as `tick`: its cost is measured on its own (`scripts/tick-instructions`).
+    #[inline(never)]
     #[cfg_attr(feature = "no-panic", no_panic::no_panic)]
     pub fn background(&mut self, rows: usize) -> usize {
+        let idle = self.finished || self.supervisor.latched().is_some();
+        if idle || self.config.mode == Mode::TrajectoryTracking {
+            return 0;
+        }
+        if let Some(e) = self.estimator.as_mut() {
+            // The row the last sample left; once per round of the N joints' rows the
+            // estimate moves into the model, as far as it is trusted.
+            if e.fit_pending(&self.robot) && e.round_complete() {
+                self.robot.set_parameters(&e.blended(self.last_dt));
+                self.replan.invalidate();
+            }
+        }
+        // One row of the look-ahead.
+        self.look_ahead();
         let Some(config) = self.config.extensions.replan else { return 0 };
-        if self.finished || self.supervisor.latched().is_some() || !self.replan.in_use() {
+        if !self.replan.in_use() {
             return 0;
         }
         let here = self.cursor.locate(&self.table, self.sigma);
@@ -829,19 +850,15 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
         self.lookahead.cap
     }
 
-    /// One sample into the parameter estimator (PVC and PTVC along the path), and its
-    /// estimate into the model as far as it is trusted ([`Estimator::trust`]).
+    /// One sample into the parameter estimator (PVC and PTVC along the path); its fit and
+    /// the estimate's way into the model run between ticks ([`Tracker::background`]).
     fn adapt(&mut self, m: &Measurement<T, N>, range: &JointVector<T, N>, dt: T) {
         if self.config.mode == Mode::TrajectoryTracking {
             return;
         }
         if let Some(e) = self.estimator.as_mut() {
             e.update(&self.robot, &m.q, &m.qd, dt, range);
-            // Once per round of the N joints' rows: the estimate moves by a round at a time.
-            if e.round_complete() {
-                self.robot.set_parameters(&e.blended(dt));
-                self.replan.invalidate();
-            }
+            self.last_dt = dt;
         }
     }
 
@@ -900,16 +917,6 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
         // τ = (36) − r̂: the torque the model misses enters the law and (47) alike.
         law.beta2 -= self.model_error(m, &model.mass, dt);
 
-        // The look-ahead caps γ in (49) (PVC and PTVC). It checks a row every other tick: the
-        // ticks the estimator rests on when there is one (so that no tick pays for both),
-        // else alternate ones.
-        self.lookahead.odd = match self.estimator.as_ref() {
-            Some(e) => e.resting(),
-            None => !self.lookahead.odd,
-        };
-        if mode != Mode::TrajectoryTracking && self.lookahead.odd {
-            self.look_ahead();
-        }
         // σ̈ from (47)–(50).
         let bounds = acceleration_bounds(&law, &lower, &upper);
         let mut choice = match mode {
