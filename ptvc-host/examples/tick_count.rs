@@ -254,12 +254,13 @@ where
         println!("instructions_median: {:.0}", counts[counts.len() / 2]);
         println!("instructions_max: {:.0}", counts.last().copied().unwrap_or(0.0));
         println!("stack_bytes: {}", report.stack_bytes);
-        if report.background_rows > 0 {
-            // Re-planning between ticks, outside the tick's count.
+        if report.background_cost > 0 {
+            // The work between ticks (the estimator's fit, the look-ahead row, the
+            // re-planning rows), outside the tick's count.
             let per_count = Remote::<T, N>::instructions_per_count();
-            let per_row = f64::from(report.background_cost) * per_count / f64::from(report.background_rows);
+            let total = f64::from(report.background_cost) * per_count;
             println!("background_rows: {}", report.background_rows);
-            println!("background_instructions_per_row: {per_row:.0}");
+            println!("background_instructions_per_period_mean: {:.0}", total / counts.len().max(1) as f64);
             println!(
                 "background_instructions_max_period: {:.0}",
                 f64::from(report.background_max) * per_count

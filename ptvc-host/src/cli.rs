@@ -114,6 +114,10 @@ enum Command {
         /// the scenario's).
         #[arg(long, value_enum)]
         adaptation: Option<AdaptationSpec>,
+        /// Re-planning on the way in PVC and PTVC (`controller.replan`; default: the
+        /// scenario's).
+        #[arg(long, action = clap::ArgAction::Set)]
+        replan: Option<bool>,
         /// With `--target qemu`: corrupt one bit of every k-th sample frame on the link.
         #[arg(long)]
         corrupt_every: Option<u32>,
@@ -368,6 +372,7 @@ fn run(cli: Cli) -> Result<()> {
             target,
             firmware,
             adaptation,
+            replan,
             corrupt_every,
         } => {
             let board = (target == Target::Qemu).then_some(BoardChoice { firmware, corrupt_every });
@@ -383,6 +388,7 @@ fn run(cli: Cli) -> Result<()> {
                     faults,
                     board,
                     adaptation,
+                    replan,
                 ),
             )
         }
@@ -772,10 +778,14 @@ fn simulate_cmd(
     faults: Vec<Fault>,
     board: Option<BoardChoice>,
     adaptation: Option<AdaptationSpec>,
+    replan: Option<bool>,
 ) -> Result<()> {
     let mut sc = Scenario::load(path)?;
     if let Some(a) = adaptation {
         sc.controller.adaptation = a;
+    }
+    if let Some(r) = replan {
+        sc.controller.replan = r;
     }
     let table = match table {
         Some(t) => Some(std::fs::read(t).map_err(|e| Error::Io(format!("{}: {e}", t.display())))?),

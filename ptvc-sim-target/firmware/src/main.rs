@@ -310,19 +310,17 @@ fn period(c: &mut Control) {
     };
     send(&mut c.uart, &reply);
     if is_sample {
-        // The rest of the period, once the command is out: re-planning (when configured),
-        // outside the tick's measured cost.
+        // The rest of the period, once the command is out: the estimator's fit, the
+        // look-ahead and re-planning (as configured), outside the tick's measured cost.
         if let Some(t) = c.tracker.as_mut() {
             let rows = t.config().extensions.replan.map_or(0, |r| r.rows_per_period as usize);
             let before = c.counter.now();
             let done = t.background(rows);
             let cost = before.wrapping_sub(c.counter.now());
-            if done > 0 {
-                let r = &mut c.report;
-                r.background_rows = r.background_rows.saturating_add(done as u32);
-                r.background_cost = r.background_cost.saturating_add(cost);
-                r.background_max = r.background_max.max(cost);
-            }
+            let r = &mut c.report;
+            r.background_rows = r.background_rows.saturating_add(done as u32);
+            r.background_cost = r.background_cost.saturating_add(cost);
+            r.background_max = r.background_max.max(cost);
         }
     }
 }

@@ -130,7 +130,7 @@ pub struct Report {
     pub overruns: u32,
     /// Rows of re-planning done between ticks (`Tracker::background`).
     pub background_rows: u32,
-    /// Their total cost (counts, as `max_cost`).
+    /// The total cost of the work between ticks (counts, as `max_cost`).
     pub background_cost: u32,
     /// The largest cost of one period's background work.
     pub background_max: u32,
