@@ -149,7 +149,8 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
         true
     }
 
-    /// True when the replanner holds a profile (it was built with [`Replanner::new`]).
+    /// True when the replanner holds a profile ([`Replanner::new`], [`Replanner::start_from`]);
+    /// [`Replanner::run`] does nothing otherwise.
     pub fn in_use(&self) -> bool {
         self.valid_to > 0 || self.phase != Phase::Idle
     }

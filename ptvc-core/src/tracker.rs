@@ -110,9 +110,9 @@ pub struct Extensions<T> {
     /// the paper's law: γ (48) learns that the scaled nominal is too fast only once σ̈
     /// saturates, and then the state may already be one the true robot cannot brake from.
     /// Once per period, between ticks ([`Tracker::background`]), the look-ahead checks a row
-    /// ahead of σ (every second row), sweeping the rows within the horizon: at row k the scaled nominal needs τ = γ² A_k + G(f_k) with
-    /// A_k = M (f′ s̈ + f″ ṡ²) + C(f, f′ṡ) f′ṡ, so the model and the limits give the largest
-    /// γ_k that the row allows. The smallest over the last sweep caps γ in (49), before the
+    /// ahead of σ (every second row), sweeping the rows within the horizon: at row k the
+    /// scaled nominal needs τ = γ² A_k + G(f_k) with A_k = M (f′ s̈ + f″ ṡ²) + C(f, f′ṡ) f′ṡ,
+    /// so the model and the limits give the largest γ_k that the row allows. The smallest over the last sweep caps γ in (49), before the
     /// robot gets there. It acts wherever the model or the limits differ from the plan's:
     /// with adaptation, with new limits from [`Tracker::set_limits`], or with
     /// velocity-dependent actuator limits the plan did not use. The horizon should cover
@@ -675,9 +675,6 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
         // One row of the look-ahead.
         self.look_ahead();
         let Some(config) = self.config.extensions.replan else { return 0 };
-        if !self.replan.in_use() {
-            return 0;
-        }
         let here = self.cursor.locate(&self.table, self.sigma);
         let limits = self.config.limits.scaled(config.reserve);
         self.replan.run(&self.robot, &self.table, &limits, &config, here, rows)
@@ -791,19 +788,17 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
         }
     }
 
-    /// One row of the viability look-ahead ([`Extensions::lookahead`]); returns the cap on γ
-    /// (1 when off).
-    fn look_ahead(&mut self) -> T {
-        let Some(horizon) = self.config.extensions.lookahead else { return T::one() };
+    /// One row of the viability look-ahead ([`Extensions::lookahead`]); the cap on γ it
+    /// keeps is `self.lookahead.cap` (1 when off).
+    fn look_ahead(&mut self) {
+        let Some(horizon) = self.config.extensions.lookahead else { return };
         let here = self.cursor.locate(&self.table, self.sigma);
         let la = &mut self.lookahead;
         if la.row <= here {
             // σ passed the sweep (or it starts): restart it at the next row.
             *la = Lookahead { row: here + 1, ahead: T::zero(), last_s_dot: self.sigma_dot, ..*la };
         }
-        let Some(mut row) = self.table.row(la.row) else {
-            return la.cap;
-        };
+        let Some(mut row) = self.table.row(la.row) else { return };
         // With re-planning, the rows the plan under way is rewriting hold no profile: they
         // are skipped (the new plan fits the model there by construction).
         let covered = match self.replan.interval(&self.table, la.row) {
@@ -847,7 +842,6 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
         } else {
             la.row += LOOKAHEAD_STEP;
         }
-        self.lookahead.cap
     }
 
     /// One sample into the parameter estimator (PVC and PTVC along the path); its fit and

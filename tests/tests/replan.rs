@@ -96,10 +96,11 @@ fn with_the_planning_model_the_replan_is_the_plan() {
 
 /// With the true robot and its limit law, the re-plan finds what the planner finds for the
 /// true robot (t*_true), though the table was planned for the model: within 0.1% for
-/// constant limits (as above). It is never faster by more than its first `MARGIN` rows,
-/// which keep the table's faster profile (2 of 1 000 intervals' share, 2/grid, bounds it).
-/// With back-EMF limits (s2) the re-plan linearises them conservatively: it may be slower,
-/// and it is never outside the limits.
+/// constant limits, as above. Its first `MARGIN` rows keep the table's faster profile (the
+/// tracker is on them), so it may come out faster than t*_true by what those rows save; the
+/// allowance for that, 2/grid, is a stated bound, not derived (measured: 0.03% on s1). With
+/// back-EMF limits (s2) the re-plan linearises them conservatively: it may be slower, and it is
+/// never outside the limits.
 #[test]
 fn with_the_true_robot_the_replan_finds_t_star_true() {
     for name in ["s1-circle", "s2-arcs-line", "s3-3d-arcs"] {
