@@ -13,9 +13,9 @@
 
 use crate::frame::NaturalFrame;
 use crate::linalg::{cholesky, cholesky_solve};
-use crate::robot::{Dynamics, JointVector, PositionJacobian};
+use crate::robot::{Dynamics, JointVector, PositionJacobian, ToolFrame};
 use crate::scalar::Real;
-use nalgebra::{SMatrix, SVector, Vector3};
+use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
 /// The gains of the computed-torque law (36): the diagonals of K_p (1/s²) and K_v (1/s).
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
@@ -398,20 +398,33 @@ fn damped_solve<T: Real, const M: usize>(
     cholesky(&damped).map_or_else(SVector::zeros, |(l, _)| cholesky_solve(&l, r))
 }
 
-/// J(q)⁻¹ v as a damped least-squares inverse: (JᵀJ + λ²I)⁻¹ Jᵀ v for N ≤ 3 (for N < 3 this
-/// is the pseudo-inverse of Remark 3) and Jᵀ(JJᵀ + λ²I)⁻¹ v for N > 3. λ² = λ_max²(1 − (w/w₀)²)
-/// when the manipulability w = √det is below w₀, else 0 (Nakamura–Hanafusa). Fixed work.
-pub fn damped_inverse_apply<T: Real, const N: usize>(
-    jac: &PositionJacobian<T, N>,
-    v: &Vector3<T>,
+/// J(q)⁻¹ v as a damped least-squares inverse for an M × N Jacobian (M = 3: the tool point;
+/// M = 6: the tool frame, rows 0–2 linear and 3–5 angular): (JᵀJ + λ²I)⁻¹ Jᵀ v for N ≤ M (for
+/// N < M this is the pseudo-inverse of Remark 3) and Jᵀ(JJᵀ + λ²I)⁻¹ v for N > M, the
+/// minimum-norm solution. λ² = λ_max²(1 − (w/w₀)²) when the manipulability w = √det of the
+/// Gram matrix is below w₀, else 0 (Nakamura–Hanafusa); w has the unit m³ for both M = 3 and
+/// M = 6 (three rows in m, the angular rows dimensionless). Fixed work.
+pub fn damped_inverse_apply<T: Real, const M: usize, const N: usize>(
+    jac: &SMatrix<T, M, N>,
+    v: &SVector<T, M>,
     threshold: T,
     damping: T,
 ) -> JointVector<T, N> {
-    if N <= 3 {
+    if N <= M {
         damped_solve(&(jac.transpose() * jac), &(jac.transpose() * v), threshold, damping)
     } else {
         jac.transpose() * damped_solve(&(jac * jac.transpose()), v, threshold, damping)
     }
+}
+
+/// The rotation that takes the tool's orientation `rotation` to the reference `reference`, as
+/// a vector in base axes: vee of the skew part of R_r Rᵀ, = sin θ · k for the rotation by θ
+/// about k. Equal to the rotation vector θ k to second order and bounded by 1 (θ = π/2) for
+/// any error, so it steers back like (42) does for positions without a logarithm.
+pub fn orientation_error<T: Real>(reference: &Matrix3<T>, rotation: &Matrix3<T>) -> Vector3<T> {
+    let e = reference * rotation.transpose();
+    let half = T::of(0.5);
+    Vector3::new(e[(2, 1)] - e[(1, 2)], e[(0, 2)] - e[(2, 0)], e[(1, 0)] - e[(0, 1)]) * half
 }
 
 /// What the transversal law steers toward, decided once per tick from the curvature of the
@@ -490,6 +503,30 @@ pub fn transversal_velocity<T: Real, const N: usize>(
     let v = target.direction(x);
     let qd =
         gains.k_perp.component_mul(&damped_inverse_apply(jac, &v, gains.dls_threshold, gains.dls_damping));
+    bounded_rate(qd, gains.max_correction_rate)
+}
+
+/// The transversal velocity reference on a 6D path (paper Section 8.4): the position part of
+/// (41)/(42) at the tool point and the orientation error ([`orientation_error`]) toward the
+/// reference orientation `reference` = R(f(σ)), stacked and mapped through the damped inverse
+/// of the tool frame's 6 × N Jacobian, then K_⊥ and the rate bound as in
+/// [`transversal_velocity`]. The position correction then leaves the orientation alone, and
+/// on a redundant arm (N > 6) the minimum-norm solution adds no motion in the null space.
+pub fn pose_transversal_velocity<T: Real, const N: usize>(
+    tool: &ToolFrame<T, N>,
+    reference: &Matrix3<T>,
+    target: &TransversalTarget<T>,
+    gains: &TransversalGains<T, N>,
+) -> JointVector<T, N> {
+    let v = target.direction(&tool.position);
+    let w = orientation_error(reference, &tool.rotation);
+    let twist = SVector::<T, 6>::new(v.x, v.y, v.z, w.x, w.y, w.z);
+    let qd = gains.k_perp.component_mul(&damped_inverse_apply(
+        &tool.jacobian,
+        &twist,
+        gains.dls_threshold,
+        gains.dls_damping,
+    ));
     bounded_rate(qd, gains.max_correction_rate)
 }
 

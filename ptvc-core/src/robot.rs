@@ -18,7 +18,7 @@ fn at_least<T: Real>(x: &mut T, floor: T) {
 }
 
 use crate::scalar::Real;
-use nalgebra::{SMatrix, SVector, Vector3};
+use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
 /// Joint-space vector.
 pub type JointVector<T, const N: usize> = SVector<T, N>;
@@ -26,6 +26,19 @@ pub type JointVector<T, const N: usize> = SVector<T, N>;
 pub type JointMatrix<T, const N: usize> = SMatrix<T, N, N>;
 /// Position Jacobian of the tool point (3 × N).
 pub type PositionJacobian<T, const N: usize> = SMatrix<T, 3, N>;
+
+/// The tool frame at one state, for paths that fix the tool's orientation as well as its
+/// position (6D paths, paper Section 8.4).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ToolFrame<T: Real, const N: usize> {
+    /// Origin of the tool frame (the tool point) in the base frame (m).
+    pub position: Vector3<T>,
+    /// Orientation of the tool frame in the base frame.
+    pub rotation: Matrix3<T>,
+    /// Geometric Jacobian: rows 0–2 the tool point's linear velocity, rows 3–5 the tool's
+    /// angular velocity, both in base axes, per unit joint rate.
+    pub jacobian: SMatrix<T, 6, N>,
+}
 
 /// The most dynamic parameters a model exposes for adaptation ([`Robot::parameters`]).
 pub const MAX_PARAMETERS: usize = 10;
@@ -139,6 +152,23 @@ pub trait Robot<T: Real, const N: usize> {
     /// trigonometry; the result equals `(tool_position(q), position_jacobian(q))`.
     fn kinematics(&self, q: &JointVector<T, N>) -> (Vector3<T>, PositionJacobian<T, N>) {
         (self.tool_position(q), self.position_jacobian(q))
+    }
+
+    /// The tool frame's pose and 6 × N Jacobian, for 6D paths; `None` (the default) for
+    /// models that only know a tool point (the paper's two arms).
+    fn tool_frame(&self, _q: &JointVector<T, N>) -> Option<ToolFrame<T, N>> {
+        None
+    }
+
+    /// [`Robot::dynamics`] and [`Robot::tool_frame`] at one state, as the PTVC tick on a 6D
+    /// path needs them. Models may override it to share work between the two.
+    fn dynamics_and_tool_frame(
+        &self,
+        q: &JointVector<T, N>,
+        qd: &JointVector<T, N>,
+    ) -> Option<(Dynamics<T, N>, ToolFrame<T, N>)> {
+        let frame = self.tool_frame(q)?;
+        Some((self.dynamics(q, qd), frame))
     }
 
     /// [`Robot::dynamics`] and [`Robot::kinematics`] at one state, as the PTVC tick needs

@@ -13,7 +13,7 @@
 //! | 8 | 4 | row count (≥ 2) |
 //! | 12 | 4 | row stride in bytes = (16 + 3N) × scalar size + 4 |
 //! | 16 | 4 | fingerprint of the robot model the table was planned for |
-//! | 20 | 4 | flags: bit 0 [`JOINT_SPACE_PATH`]; every other bit 0 |
+//! | 20 | 4 | flags: bit 0 [`JOINT_SPACE_PATH`], bit 1 [`TOOL_ORIENTATION`]; every other bit 0 |
 //! | 24 | 8 | path length s_f (f64) = s of the last row |
 //! | 32 | 4 | CRC-32C of bytes 0..32 |
 //!
@@ -72,8 +72,14 @@ pub const MAX_ROW_PAYLOAD: usize = 651;
 /// Cartesian frames are derived from FK and may be degenerate; PTVC then steers back to the
 /// path in joint space ([`crate::control::joint_transversal_velocity`]).
 pub const JOINT_SPACE_PATH: u32 = 1;
+/// Header flag: the path fixes the tool's orientation as well as its point (a 6D path, paper
+/// Section 8.4): f(s) is the inverse kinematics of both, so the reference orientation is
+/// R(f(σ)), and PTVC steers the orientation back too
+/// ([`crate::control::pose_transversal_velocity`]). Needs a model with a tool frame
+/// ([`crate::robot::Robot::tool_frame`]).
+pub const TOOL_ORIENTATION: u32 = 2;
 /// Every flag this version defines.
-pub const KNOWN_FLAGS: u32 = JOINT_SPACE_PATH;
+pub const KNOWN_FLAGS: u32 = JOINT_SPACE_PATH | TOOL_ORIENTATION;
 
 /// The CRC of the header and of every row: CRC-32C (iSCSI, Castagnoli).
 pub const CRC32C: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISCSI);
@@ -839,7 +845,7 @@ mod tests {
             edited(12, &100u32.to_le_bytes(), true),
             TableError::RowSizeMismatch { expected: 180, found: 100 }
         );
-        assert_eq!(edited(20, &[2, 0, 0, 0], true), TableError::UnknownFlags { flags: 2 });
+        assert_eq!(edited(20, &[4, 0, 0, 0], true), TableError::UnknownFlags { flags: 4 });
         assert!(Table::<f64, 2>::from_bytes(&{
             let mut b = good.clone();
             b[20] = 1;

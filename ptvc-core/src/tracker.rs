@@ -10,8 +10,9 @@
 use crate::adaptation::{Adaptation, AdaptationConfig, Estimator};
 use crate::control::{
     acceleration_bounds, computed_torque, desired_acceleration, joint_transversal_velocity, parametrise,
-    path_acceleration, scaling_rate, transversal_velocity, AccelerationBounds, EmptyBoundsRule, Gains,
-    JointState, PathAcceleration, PathPoint, Reference, SigmaPolicy, TransversalGains, TransversalTarget,
+    path_acceleration, pose_transversal_velocity, scaling_rate, transversal_velocity, AccelerationBounds,
+    EmptyBoundsRule, Gains, JointState, PathAcceleration, PathPoint, Reference, SigmaPolicy,
+    TransversalGains, TransversalTarget,
 };
 use crate::limits::TorqueLimits;
 use crate::observer::MomentumObserver;
@@ -20,7 +21,7 @@ use crate::robot::{JointVector, Robot};
 use crate::sample::{Cursor, PathSample};
 use crate::scalar::Real;
 use crate::supervision::{SupervisionConfig, Supervisor};
-use crate::table::{Table, JOINT_SPACE_PATH};
+use crate::table::{Table, JOINT_SPACE_PATH, TOOL_ORIENTATION};
 use core::fmt;
 
 pub use crate::supervision::TickFault;
@@ -303,6 +304,9 @@ pub enum ConfigError {
     /// Adaptation was asked for, but the model exposes no parameters
     /// ([`Robot::parameters`]).
     NotAdaptable,
+    /// The table's path fixes the tool's orientation ([`TOOL_ORIENTATION`]), but the model
+    /// has no tool frame ([`Robot::tool_frame`]).
+    NoToolFrame,
     /// Re-planning was asked for, but the tracker has room for fewer rows than the table has.
     ReplanCapacity {
         /// Rows of the table.
@@ -321,6 +325,9 @@ impl fmt::Display for ConfigError {
             ConfigError::InvalidParameter => f.write_str("a gain or limit is negative or not finite"),
             ConfigError::NotAdaptable => {
                 f.write_str("adaptation asked for, but the model has no parameters to adapt")
+            }
+            ConfigError::NoToolFrame => {
+                f.write_str("the table's path fixes the tool orientation, but the model has no tool frame")
             }
             ConfigError::ReplanCapacity { rows, capacity } => write!(
                 f,
@@ -537,6 +544,9 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
             return Err(ConfigError::ReplanCapacity { rows: table.rows(), capacity: P });
         }
         let start = table.row(0).map_or(JointVector::zeros(), |r| r.f);
+        if table.header().flags & TOOL_ORIENTATION != 0 && robot.tool_frame(&start).is_none() {
+            return Err(ConfigError::NoToolFrame);
+        }
         let adaptation = config.extensions.adaptation;
         let estimator = Estimator::new(adaptation, robot.parameters());
         if adaptation.mode != Adaptation::Off && estimator.is_none() {
@@ -974,12 +984,30 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
                 let point = PathPoint { f: p.f, df: p.df, ddf: p.ddf };
                 (self.robot.dynamics(&m.q, &m.qd), joint_transversal_velocity(&m.q, &point, gains))
             }
+            Some(p) if self.config.mode == Mode::Ptvc && self.orientation_law() => {
+                // A 6D path (Section 8.4): the reference orientation is the tool's at f(σ).
+                // `build_into` refused models without a tool frame, so the fallback is never
+                // taken; it keeps the tick panic-free.
+                match (self.robot.dynamics_and_tool_frame(&m.q, &m.qd), self.robot.tool_frame(&p.f)) {
+                    (Some((model, tool)), Some(reference)) => {
+                        let target = self.transversal_target(p);
+                        (model, pose_transversal_velocity(&tool, &reference.rotation, &target, gains))
+                    }
+                    _ => (self.robot.dynamics(&m.q, &m.qd), JointVector::zeros()),
+                }
+            }
             Some(p) if self.config.mode == Mode::Ptvc => {
                 let (model, x, jac) = self.robot.dynamics_and_kinematics(&m.q, &m.qd);
                 (model, transversal_velocity(&x, &jac, &self.transversal_target(p), gains))
             }
             _ => (self.robot.dynamics(&m.q, &m.qd), JointVector::zeros()),
         }
+    }
+
+    /// The table's path fixes the tool's orientation ([`TOOL_ORIENTATION`]); PTVC steers the
+    /// orientation back too.
+    fn orientation_law(&self) -> bool {
+        self.table.header().flags & TOOL_ORIENTATION != 0
     }
 
     /// PTVC's transversal law works in joint space (see [`Extensions::joint_space_transversal`]).

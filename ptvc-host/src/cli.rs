@@ -808,6 +808,11 @@ fn simulate_cmd(
         let robot = match sc.robot.kind {
             crate::scenario::RobotKind::Planar2 => "planar2",
             crate::scenario::RobotKind::Anthropomorphic3 => "anthropomorphic3",
+            crate::scenario::RobotKind::Urdf => {
+                return Err(Error::Input(
+                    "the emulated board's firmware is built for the paper's two robots, not URDF arms".into(),
+                ))
+            }
         };
         options.board = Some(ptvc_sim_target::qemu::QemuOptions {
             firmware: b.firmware.unwrap_or_else(|| ptvc_sim_target::qemu::default_firmware(robot, scalar)),

@@ -82,8 +82,9 @@ fn paper_robot(kind: RobotKind) -> RobotSpec {
             link(2.0, 1.0, 1.0, vec![1.0; 3]),
             link(2.0, 1.0, 1.0, vec![1.0; 3]),
         ],
+        RobotKind::Urdf => unreachable!("the generator draws the paper's two robots"),
     };
-    RobotSpec { kind, gravity: 9.81, links }
+    RobotSpec::with_links(kind, 9.81, links)
 }
 
 /// The true links: masses, CoMs and inertias perturbed, and perhaps a payload at the tool
@@ -241,6 +242,7 @@ fn joint_path(kind: RobotKind, rng: &mut Rng) -> PathSpec {
             RobotKind::Anthropomorphic3 => {
                 vec![rng.uniform(-2.5, 2.5), rng.uniform(-1.0, 1.2), elbow * rng.uniform(0.5, 2.6)]
             }
+            RobotKind::Urdf => unreachable!("the generator draws the paper's two robots"),
         })
         .collect();
     PathSpec { joint_waypoints: Some(waypoints), ..PathSpec::default() }
@@ -283,7 +285,7 @@ pub fn scenario(seed: u64, index: usize, attempt: u64) -> Result<Scenario> {
             if back_emf { "back-EMF" } else { "constant" }
         ),
         robot,
-        true_robot: TrueRobot { masses: None, links: Some(links) },
+        true_robot: TrueRobot { masses: None, links: Some(links), payload: None },
         limits: crate::scenario::Limits {
             plan: plan.clone(),
             actuator: LimitLaw::Constant { max: plan.clone() },

@@ -3,11 +3,12 @@
 //! given in joint space — waypoints (natural cubic spline) or a CSV of s, q, q′, q″ — whose
 //! Cartesian curve is FK(f(s)) with p′ = J f′ and p″ = J f″ + J̇ f′.
 
-use crate::arm::{jacobian_conditioning, joint_derivatives, Arm};
+use crate::arm::Arm;
 use crate::geometry::{CartesianPath, PathPoint};
+use crate::ik::OrientationLaw;
 use crate::scenario::{IkConfig, Scenario};
 use crate::Error;
-use nalgebra::{SVector, Vector3};
+use nalgebra::{Matrix3, SVector, Vector3};
 use ptvc_core::frame::NaturalFrame;
 use ptvc_core::sample::{hermite5_knots, Knot};
 use std::path::Path;
@@ -214,6 +215,8 @@ pub enum PathSource<const N: usize> {
         path: CartesianPath,
         /// IK branch.
         ik: IkConfig,
+        /// The tool's orientation along it.
+        orientation: OrientationLaw,
     },
     /// A path in joint space.
     Joint(JointCurve<N>),
@@ -228,13 +231,6 @@ pub struct JointPath<A, const N: usize> {
     pub source: PathSource<N>,
 }
 
-fn unwrap_near<const N: usize>(q: &mut SVector<f64, N>, near: &SVector<f64, N>) {
-    use std::f64::consts::TAU;
-    for i in 0..N {
-        q[i] -= ((q[i] - near[i]) / TAU).round() * TAU;
-    }
-}
-
 impl<A: Arm<N>, const N: usize> JointPath<A, N> {
     /// The path of a scenario for `arm`.
     pub fn from_scenario(scenario: &Scenario, arm: A) -> Result<Self, Error> {
@@ -246,7 +242,11 @@ impl<A: Arm<N>, const N: usize> JointPath<A, N> {
             let file = scenario.base_dir.as_deref().map_or(csv.clone(), |d| d.join(csv));
             PathSource::Joint(JointCurve::from_csv(&file)?)
         } else {
-            PathSource::Cartesian { path: CartesianPath::from_spec(p)?, ik: scenario.ik }
+            let path = CartesianPath::from_spec(p)?;
+            let seed = scenario.ik.seed.as_ref().map(|q| SVector::<f64, N>::from_fn(|i, _| q[i]));
+            let start = seed.and_then(|q| arm.tool_frame(&q)).map_or(Matrix3::identity(), |t| t.rotation);
+            let orientation = OrientationLaw::new(&p.orientation, path.length(), &start);
+            PathSource::Cartesian { path, ik: scenario.ik.clone(), orientation }
         };
         Ok(JointPath { arm, source })
     }
@@ -269,26 +269,11 @@ impl<A: Arm<N>, const N: usize> JointPath<A, N> {
 
     /// Samples the path at s; IK angles unwrapped to lie within π of `near`.
     pub fn sample(&self, s: f64, near: Option<&SVector<f64, N>>) -> Result<JointSample<N>, Error> {
-        let singular =
-            || Error::Plan(format!("the path passes through a kinematic singularity at s = {s:.4}"));
         match &self.source {
-            PathSource::Cartesian { path, ik } => {
-                let point = path.at(s);
-                let mut q = self.arm.inverse_kinematics(&point.p, ik).ok_or_else(|| {
-                    Error::Plan(format!(
-                        "path point {:?} at s = {s:.4} m is out of reach",
-                        point.p.as_slice()
-                    ))
-                })?;
-                if let Some(n) = near {
-                    unwrap_near(&mut q, n);
-                }
-                if jacobian_conditioning(&self.arm, &q) < SINGULAR_TOLERANCE {
-                    return Err(singular());
-                }
-                let (df, ddf) =
-                    joint_derivatives(&self.arm, &q, &point.d1, &point.d2).ok_or_else(singular)?;
-                Ok(JointSample { s, q, df, ddf, point })
+            PathSource::Cartesian { path, ik, orientation } => {
+                let target = |x: f64| crate::ik::target_at(path, orientation, x);
+                let (q, df, ddf) = self.arm.path_point(&target, s, path.length(), ik, near)?;
+                Ok(JointSample { s, q, df, ddf, point: path.at(s) })
             }
             PathSource::Joint(curve) => {
                 let (q, df, ddf) = curve.at(s);

@@ -29,6 +29,7 @@ pub mod comparison;
 pub mod experiment;
 pub mod generate;
 pub mod geometry;
+pub mod ik;
 pub mod joint_path;
 mod output;
 pub mod pipeline;

@@ -392,6 +392,9 @@ impl<A: Arm<N>, const N: usize> Planned<A, N> {
         let mut out = vec![0u8; table_bytes(rows.len(), N, T::BYTES)];
         let flags = match self.path.source {
             crate::joint_path::PathSource::Joint(_) => ptvc_core::table::JOINT_SPACE_PATH,
+            crate::joint_path::PathSource::Cartesian { ref orientation, .. } if orientation.is_pose() => {
+                ptvc_core::table::TOOL_ORIENTATION
+            }
             crate::joint_path::PathSource::Cartesian { .. } => 0,
         };
         write_table_with_flags(&mut out, fingerprint, flags, &rows)

@@ -51,6 +51,8 @@ pub enum RobotKind {
     Planar2,
     /// Siciliano §2.9.4 anthropomorphic arm.
     Anthropomorphic3,
+    /// A revolute serial chain of 1–7 joints read from a URDF (`robot.urdf`, `robot.tool`).
+    Urdf,
 }
 
 /// The robot: kind, gravity and one entry per link.
@@ -62,8 +64,37 @@ pub struct RobotSpec {
     /// Gravitational acceleration (m/s²).
     pub gravity: f64,
     /// Links from the base: planar2 has 2, anthropomorphic3 has 3 (link 1 is the base
-    /// rotation: length 0, only its inertia counts).
+    /// rotation: length 0, only its inertia counts); none for a URDF arm.
+    #[serde(default)]
     pub links: Vec<LinkSpec>,
+    /// The URDF file of a `urdf` arm, relative to the scenario file.
+    pub urdf: Option<PathBuf>,
+    /// The chain's base link (default: the URDF's root link).
+    pub base: Option<String>,
+    /// The link whose frame is the tool frame (required for a `urdf` arm).
+    pub tool: Option<String>,
+    /// Joints held at a value (rad or m): fingers, grippers, joints the path does not use.
+    #[serde(default)]
+    pub locked: std::collections::BTreeMap<String, f64>,
+    /// The chain read from `urdf` when the scenario was loaded.
+    #[serde(skip)]
+    pub chain: Option<std::sync::Arc<crate::urdf::ChainDescription>>,
+}
+
+impl RobotSpec {
+    /// A paper robot of `kind` with these links.
+    pub fn with_links(kind: RobotKind, gravity: f64, links: Vec<LinkSpec>) -> Self {
+        RobotSpec {
+            kind,
+            gravity,
+            links,
+            urdf: None,
+            base: None,
+            tool: None,
+            locked: Default::default(),
+            chain: None,
+        }
+    }
 }
 
 /// One link.
@@ -89,8 +120,21 @@ pub struct TrueRobot {
     pub masses: Option<Vec<f64>>,
     /// The true links in full (length, mass, CoM, inertia; e.g. with a payload folded into
     /// the last link); omitted = the model's. `masses`, if given too, then replaces their
-    /// masses.
+    /// masses. Not for URDF arms.
     pub links: Option<Vec<LinkSpec>>,
+    /// An unmodelled payload rigidly held by the tool (URDF arms).
+    pub payload: Option<PayloadSpec>,
+}
+
+/// A point mass held by the tool.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PayloadSpec {
+    /// Mass (kg).
+    pub mass: f64,
+    /// Its position in the tool frame (m).
+    #[serde(default)]
+    pub offset: [f64; 3],
 }
 
 /// A torque-limit law.
@@ -99,12 +143,14 @@ pub struct TrueRobot {
 pub enum LimitLaw {
     /// |τ_i| ≤ max_i.
     Constant {
-        /// Per-joint limit (N m).
+        /// Per-joint limit (N m); for a URDF arm omitted = the URDF's effort limits.
+        #[serde(default)]
         max: Vec<f64>,
     },
     /// |τ_i| ≤ stall_i − slope_i |q̇_i| (back-EMF, paper Section 7.2).
     BackEmf {
-        /// Torque at rest (N m).
+        /// Torque at rest (N m); for a URDF arm omitted = the URDF's effort limits.
+        #[serde(default)]
         stall: Vec<f64>,
         /// Loss per unit joint speed (N m s/rad).
         slope: Vec<f64>,
@@ -115,7 +161,9 @@ pub enum LimitLaw {
 #[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct Limits {
-    /// Constant symmetric limits the planner uses, per joint (N m).
+    /// Constant symmetric limits the planner uses, per joint (N m); for a URDF arm omitted =
+    /// the URDF's effort limits.
+    #[serde(default)]
     pub plan: Vec<f64>,
     /// The real actuators' law; PVC and PTVC use it in (47), the plant saturates at it.
     pub actuator: LimitLaw,
@@ -156,7 +204,7 @@ pub enum Shoulder {
 }
 
 /// Inverse-kinematics configuration.
-#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize)]
+#[derive(Clone, Debug, Default, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct IkConfig {
     /// Elbow sign.
@@ -165,6 +213,12 @@ pub struct IkConfig {
     /// Shoulder (anthropomorphic only).
     #[serde(default)]
     pub shoulder: Shoulder,
+    /// URDF arms (numerical IK): the joint angles (rad) the solution at the path's start is
+    /// sought from; the branch of every later point continues from its neighbour.
+    pub seed: Option<Vec<f64>>,
+    /// URDF arms with more joints than the path's task fixes: the posture (rad) the null
+    /// space is drawn to (default: the seed). The path task is solved exactly first.
+    pub posture: Option<Vec<f64>>,
 }
 
 /// The path: either Cartesian (a start point and tangent-continuous segments, through the
@@ -190,6 +244,66 @@ pub struct PathSpec {
     /// A CSV file (relative to the scenario file) with columns s, q1…qN, q1′…qN′, q1″…qN″,
     /// as exported by toppra-like planners; interpolated by quintic Hermite pieces.
     pub joint_csv: Option<PathBuf>,
+    /// The tool's orientation along a Cartesian path (URDF arms; default free).
+    #[serde(default)]
+    pub orientation: OrientationSpec,
+}
+
+/// The tool's orientation along a Cartesian path (paper Section 8.4). Rotations are URDF
+/// roll–pitch–yaw angles in radians, R = Rz(yaw) Ry(pitch) Rx(roll), of the tool frame in
+/// the base frame.
+#[derive(Clone, Debug, Default, Deserialize, Serialize, PartialEq)]
+#[serde(tag = "law", rename_all = "snake_case", deny_unknown_fields)]
+pub enum OrientationSpec {
+    /// Not part of the path: a 3D path (the paper's case).
+    #[default]
+    Free,
+    /// One orientation all along: `rpy`, or the tool's at the IK seed.
+    Constant {
+        /// Roll, pitch, yaw (rad).
+        rpy: Option<[f64; 3]>,
+    },
+    /// Keyframe orientations at fractions `at` of the path length (the first 0, the last 1,
+    /// increasing), interpolated by slerp with a C² (quintic) profile in s, so that ω(s) and
+    /// ω′(s) are continuous.
+    Keyframes {
+        /// Where (fraction of the path length).
+        at: Vec<f64>,
+        /// Roll, pitch, yaw (rad) at each.
+        rpy: Vec<[f64; 3]>,
+    },
+    /// Only the tool's pitch: its `axis` (of the tool frame) `pitch` radians above the base's
+    /// horizontal plane (−π/2: straight down), its rotation about the vertical and about
+    /// itself free. A 4D task, for 5-joint arms.
+    Pitch {
+        /// Tool-frame axis: "x", "y" or "z".
+        axis: ToolAxis,
+        /// Angle above the horizontal (rad).
+        pitch: f64,
+    },
+}
+
+/// An axis of the tool frame.
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum ToolAxis {
+    /// x.
+    X,
+    /// y.
+    Y,
+    /// z.
+    Z,
+}
+
+impl ToolAxis {
+    /// Column of the rotation matrix.
+    pub fn index(self) -> usize {
+        match self {
+            ToolAxis::X => 0,
+            ToolAxis::Y => 1,
+            ToolAxis::Z => 2,
+        }
+    }
 }
 
 /// One segment. Either explicit (`to` for a line; `center`, `axis` for an arc) or continuing
@@ -620,14 +734,18 @@ impl Scenario {
     pub fn load(path: &Path) -> Result<Self, crate::Error> {
         let text = std::fs::read_to_string(path)
             .map_err(|e| crate::Error::Input(format!("{}: {e}", path.display())))?;
-        let mut s = Self::parse(&text, &path.display().to_string())?;
-        s.base_dir = path.parent().map(Path::to_path_buf);
-        Ok(s)
+        Self::parse_in(&text, &path.display().to_string(), path.parent())
     }
 
-    /// Parses scenario text; `origin` names it in errors.
+    /// Parses scenario text; `origin` names it in errors. Files it names (a URDF, a joint
+    /// CSV) are relative to the working directory.
     pub fn parse(text: &str, origin: &str) -> Result<Self, crate::Error> {
-        let s: Scenario = toml::from_str(text).map_err(|e| {
+        Self::parse_in(text, origin, None)
+    }
+
+    /// Parses scenario text whose files are relative to `base_dir`.
+    pub fn parse_in(text: &str, origin: &str, base_dir: Option<&Path>) -> Result<Self, crate::Error> {
+        let mut s: Scenario = toml::from_str(text).map_err(|e| {
             let msg = e.message().to_string();
             let line = e.span().map(|sp| error_line(text, sp.start, &msg));
             match line {
@@ -635,15 +753,59 @@ impl Scenario {
                 None => crate::Error::Input(format!("{origin}: {msg}")),
             }
         })?;
+        s.base_dir = base_dir.map(Path::to_path_buf);
+        s.resolve_urdf().map_err(|m| crate::Error::Input(format!("{origin}: {m}")))?;
         s.check().map_err(|m| crate::Error::Input(format!("{origin}: {m}")))?;
         Ok(s)
     }
 
+    /// A file the scenario names, relative to its folder.
+    pub fn file(&self, name: &Path) -> PathBuf {
+        self.base_dir.as_deref().map_or(name.to_path_buf(), |d| d.join(name))
+    }
+
+    /// Reads a URDF arm's chain, and fills the limits it leaves out from the URDF: torque
+    /// limits from the joints' effort, the planner's joint speed limits from their velocity.
+    fn resolve_urdf(&mut self) -> Result<(), String> {
+        let r = &self.robot;
+        if r.kind != RobotKind::Urdf {
+            if r.urdf.is_some() || r.tool.is_some() || r.base.is_some() || !r.locked.is_empty() {
+                return Err("robot.urdf, base, tool and locked are for kind = \"urdf\"".into());
+            }
+            if self.true_robot.payload.is_some() {
+                return Err("true_robot.payload is for URDF arms (fold it into true_robot.links)".into());
+            }
+            return Ok(());
+        }
+        let file = r.urdf.as_ref().ok_or("a urdf robot needs robot.urdf (the file)")?;
+        let tool = r.tool.as_deref().ok_or("a urdf robot needs robot.tool (the tool link)")?;
+        if !r.links.is_empty() {
+            return Err("a urdf robot takes its links from the URDF: remove robot.links".into());
+        }
+        if self.true_robot.links.is_some() {
+            return Err("true_robot.links is not for URDF arms (use masses and payload)".into());
+        }
+        let locked: Vec<(&str, f64)> = r.locked.iter().map(|(k, v)| (k.as_str(), *v)).collect();
+        let chain = crate::urdf::describe(&self.file(file), r.base.as_deref(), tool, &locked)
+            .map_err(|e| e.to_string())?;
+        let effort: Vec<f64> = chain.limits.iter().map(|l| l[3]).collect();
+        if self.limits.plan.is_empty() {
+            self.limits.plan = effort.clone();
+        }
+        match &mut self.limits.actuator {
+            LimitLaw::Constant { max } if max.is_empty() => *max = effort,
+            LimitLaw::BackEmf { stall, .. } if stall.is_empty() => *stall = effort,
+            _ => {}
+        }
+        if self.planner.joint_velocity_limit.is_none() {
+            self.planner.joint_velocity_limit = Some(chain.limits.iter().map(|l| l[2]).collect());
+        }
+        self.robot.chain = Some(std::sync::Arc::new(chain));
+        Ok(())
+    }
+
     fn check(&self) -> Result<(), String> {
-        let n = match self.robot.kind {
-            RobotKind::Planar2 => 2,
-            RobotKind::Anthropomorphic3 => 3,
-        };
+        let n = self.joints();
         let finite = |name: &str, v: &[f64]| -> Result<(), String> {
             match v.iter().position(|x| !x.is_finite()) {
                 Some(i) => Err(format!("{name}[{i}] is not a finite number")),
@@ -656,7 +818,8 @@ impl Scenario {
             }
             finite(name, v)
         };
-        if self.robot.links.len() != n {
+        let urdf = self.robot.kind == RobotKind::Urdf;
+        if !urdf && self.robot.links.len() != n {
             return Err(format!(
                 "robot.links: {:?} has {n} links, {} given",
                 self.robot.kind,
@@ -685,6 +848,52 @@ impl Scenario {
         }
         if let Some(m) = &self.true_robot.masses {
             len("true_robot.masses", m, n)?;
+        }
+        if let Some(p) = &self.true_robot.payload {
+            finite("true_robot.payload", &[p.mass, p.offset[0], p.offset[1], p.offset[2]])?;
+            if p.mass < 0.0 {
+                return Err("true_robot.payload.mass must be ≥ 0".into());
+            }
+        }
+        if let Some(q) = &self.ik.seed {
+            len("ik.seed", q, n)?;
+        }
+        if let Some(q) = &self.ik.posture {
+            len("ik.posture", q, n)?;
+        }
+        let cartesian = !self.path.segments.is_empty();
+        if urdf && cartesian && self.ik.seed.is_none() {
+            return Err(
+                "a Cartesian path on a URDF arm needs ik.seed (the joint angles to start the IK from)".into(),
+            );
+        }
+        match &self.path.orientation {
+            OrientationSpec::Free => {}
+            _ if !(urdf && cartesian) => {
+                return Err("path.orientation is for Cartesian paths on URDF arms".into());
+            }
+            OrientationSpec::Constant { rpy } => finite("path.orientation.rpy", &rpy.unwrap_or_default())?,
+            OrientationSpec::Keyframes { at, rpy } => {
+                if at.len() < 2 || at.len() != rpy.len() {
+                    return Err("path.orientation: keyframes need ≥ 2 entries in `at`, one `rpy` each".into());
+                }
+                finite("path.orientation.at", at)?;
+                let increasing = at.windows(2).all(|w| w[1] > w[0]);
+                if at[0] != 0.0 || at[at.len() - 1] != 1.0 || !increasing {
+                    return Err(
+                        "path.orientation.at must increase from 0 to 1 (fractions of the path length)".into(),
+                    );
+                }
+                for (i, r) in rpy.iter().enumerate() {
+                    finite(&format!("path.orientation.rpy[{i}]"), r)?;
+                }
+            }
+            OrientationSpec::Pitch { pitch, .. } => {
+                finite("path.orientation.pitch", &[*pitch])?;
+                if pitch.abs() > std::f64::consts::FRAC_PI_2 {
+                    return Err("path.orientation.pitch must be within ±π/2 (rad)".into());
+                }
+            }
         }
         len("limits.plan", &self.limits.plan, n)?;
         if self.limits.plan.iter().any(|x| *x <= 0.0) {
@@ -765,6 +974,7 @@ impl Scenario {
         match self.robot.kind {
             RobotKind::Planar2 => 2,
             RobotKind::Anthropomorphic3 => 3,
+            RobotKind::Urdf => self.robot.chain.as_ref().map_or(0, |c| c.len()),
         }
     }
 }

@@ -70,6 +70,56 @@ pub struct UrdfArm<const N: usize> {
     pub effort: SVector<f64, N>,
 }
 
+/// An arm read from a URDF before its joint count is fixed at compile time: what a scenario
+/// loads to learn N, then turns into a [`UrdfArm`] with [`ChainDescription::arm`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct ChainDescription {
+    /// The moving joints, root first.
+    pub joints: Vec<ChainJoint<f64>>,
+    /// The moving joints' names, root first.
+    pub joint_names: Vec<String>,
+    /// Per joint: position limits lower, upper (rad), speed limit (rad/s), effort (N m).
+    pub limits: Vec<[f64; 4]>,
+    /// Orientation of the tool frame in the last link's frame.
+    pub tool_rotation: Matrix3<f64>,
+    /// Origin of the tool frame in the last link's frame (m).
+    pub tool_translation: Vector3<f64>,
+}
+
+impl ChainDescription {
+    /// Moving joints.
+    pub fn len(&self) -> usize {
+        self.joints.len()
+    }
+
+    /// No moving joint.
+    pub fn is_empty(&self) -> bool {
+        self.joints.is_empty()
+    }
+
+    /// The arm with N joints, gravity (0, 0, −`gravity`) along the base's z; an error if the
+    /// chain has another joint count.
+    pub fn arm<const N: usize>(&self, gravity: f64) -> Result<UrdfArm<N>, String> {
+        if self.joints.len() != N {
+            return Err(format!("the chain has {} moving joints, not {N}", self.joints.len()));
+        }
+        let limit = |k: usize| SVector::<f64, N>::from_fn(|i, _| self.limits[i][k]);
+        Ok(UrdfArm {
+            chain: SerialChain {
+                joints: std::array::from_fn(|i| self.joints[i]),
+                tool_rotation: self.tool_rotation,
+                tool_translation: self.tool_translation,
+                gravity: Vector3::new(0.0, 0.0, -gravity),
+            },
+            joint_names: self.joint_names.clone(),
+            lower: limit(0),
+            upper: limit(1),
+            velocity: limit(2),
+            effort: limit(3),
+        })
+    }
+}
+
 /// Reads the chain from `base` (the URDF's root if `None`) to the link `tool`, with the joints
 /// in `locked` held at their values (rad or m).
 pub fn load<const N: usize>(
@@ -79,8 +129,19 @@ pub fn load<const N: usize>(
     locked: &[(&str, f64)],
 ) -> Result<UrdfArm<N>, Error> {
     let name = path.display().to_string();
+    describe(path, base, tool, locked)?.arm(9.81).map_err(|e| Error::Input(format!("{name}: {e}")))
+}
+
+/// As [`load`], for any joint count.
+pub fn describe(
+    path: &Path,
+    base: Option<&str>,
+    tool: &str,
+    locked: &[(&str, f64)],
+) -> Result<ChainDescription, Error> {
+    let name = path.display().to_string();
     let robot = urdf_rs::read_file(path).map_err(|e| Error::Input(format!("{name}: {e}")))?;
-    from_robot(&robot, base, tool, locked).map_err(|e| Error::Input(format!("{name}: {e}")))
+    describe_robot(&robot, base, tool, locked).map_err(|e| Error::Input(format!("{name}: {e}")))
 }
 
 /// As [`load`], from a parsed URDF.
@@ -90,6 +151,16 @@ pub fn from_robot<const N: usize>(
     tool: &str,
     locked: &[(&str, f64)],
 ) -> Result<UrdfArm<N>, String> {
+    describe_robot(robot, base, tool, locked)?.arm(9.81)
+}
+
+/// As [`describe`], from a parsed URDF.
+pub fn describe_robot(
+    robot: &urdf_rs::Robot,
+    base: Option<&str>,
+    tool: &str,
+    locked: &[(&str, f64)],
+) -> Result<ChainDescription, String> {
     let parent_joint: HashMap<&str, &Joint> =
         robot.joints.iter().map(|j| (j.child.link.as_str(), j)).collect();
     let links: HashMap<&str, &urdf_rs::Link> = robot.links.iter().map(|l| (l.name.as_str(), l)).collect();
@@ -158,21 +229,22 @@ pub fn from_robot<const N: usize>(
         joints.push((origin, axis_of(j)?, j));
         pending = Pose::identity();
     }
-    if joints.len() != N {
+    if joints.is_empty() || joints.len() > 7 {
         return Err(format!(
-            "the chain from '{base}' to '{tool}' has {} moving joints, not {N}",
+            "the chain from '{base}' to '{tool}' has {} moving joints; the model takes 1 to 7",
             joints.len()
         ));
     }
+    let n = joints.len();
     let tool_pose = pending;
 
     // Every link's body: its owner (the moving joint it rides on) and its pose in the owner's
     // link frame; merged as mass, first moment and inertia about the owner frame's origin.
     let chain_index: HashMap<&str, usize> =
         joints.iter().enumerate().map(|(i, (_, _, j))| (j.name.as_str(), i)).collect();
-    let mut mass = [0.0f64; N];
-    let mut moment = [Vector3::zeros(); N];
-    let mut about_origin = [Matrix3::zeros(); N];
+    let mut mass = vec![0.0f64; n];
+    let mut moment = vec![Vector3::zeros(); n];
+    let mut about_origin = vec![Matrix3::zeros(); n];
     for l in &robot.links {
         let Some((owner, pose)) = owner_of(l.name.as_str(), &parent_joint, &chain_index, &locked, &base)?
         else {
@@ -196,34 +268,32 @@ pub fn from_robot<const N: usize>(
         about_origin[owner] += about_c + (Matrix3::identity() * c.norm_squared() - c * c.transpose()) * m;
     }
 
-    let chain_joints: [ChainJoint<f64>; N] = std::array::from_fn(|i| {
-        let (origin, axis, _) = &joints[i];
-        let m = mass[i];
-        let com = if m > 0.0 { moment[i] / m } else { Vector3::zeros() };
-        let inertia =
-            about_origin[i] - (Matrix3::identity() * com.norm_squared() - com * com.transpose()) * m;
-        ChainJoint {
-            rotation: origin.rotation,
-            translation: origin.translation,
-            axis: *axis,
-            mass: m,
-            com,
-            inertia,
-        }
-    });
-    let limit = |f: &dyn Fn(&Joint) -> f64| SVector::<f64, N>::from_fn(|i, _| f(joints[i].2));
-    Ok(UrdfArm {
-        chain: SerialChain {
-            joints: chain_joints,
-            tool_rotation: tool_pose.rotation,
-            tool_translation: tool_pose.translation,
-            gravity: Vector3::new(0.0, 0.0, -9.81),
-        },
+    let chain_joints: Vec<ChainJoint<f64>> = (0..n)
+        .map(|i| {
+            let (origin, axis, _) = &joints[i];
+            let m = mass[i];
+            let com = if m > 0.0 { moment[i] / m } else { Vector3::zeros() };
+            let inertia =
+                about_origin[i] - (Matrix3::identity() * com.norm_squared() - com * com.transpose()) * m;
+            ChainJoint {
+                rotation: origin.rotation,
+                translation: origin.translation,
+                axis: *axis,
+                mass: m,
+                com,
+                inertia,
+            }
+        })
+        .collect();
+    Ok(ChainDescription {
+        joints: chain_joints,
         joint_names: joints.iter().map(|(_, _, j)| j.name.clone()).collect(),
-        lower: limit(&|j| j.limit.lower),
-        upper: limit(&|j| j.limit.upper),
-        velocity: limit(&|j| j.limit.velocity),
-        effort: limit(&|j| j.limit.effort),
+        limits: joints
+            .iter()
+            .map(|(_, _, j)| [j.limit.lower, j.limit.upper, j.limit.velocity, j.limit.effort])
+            .collect(),
+        tool_rotation: tool_pose.rotation,
+        tool_translation: tool_pose.translation,
     })
 }
 

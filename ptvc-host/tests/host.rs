@@ -3,7 +3,7 @@
 use nalgebra::{Vector2, Vector3};
 use ptvc_core::robot::{Anthropomorphic3, Planar2, Robot};
 use ptvc_core::table::Table;
-use ptvc_host::arm::{joint_derivatives, planar2, Arm};
+use ptvc_host::arm::{anthropomorphic3_ik, joint_derivatives, planar2, planar2_ik};
 use ptvc_host::geometry::CartesianPath;
 use ptvc_host::pipeline;
 use ptvc_host::scenario::{Elbow, IkConfig, PathSpec, Scenario, SegmentSpec, Shoulder};
@@ -85,25 +85,25 @@ fn corners_and_gaps_are_refused_with_the_junction() {
 fn inverse_kinematics_inverts_forward_kinematics_on_every_branch() {
     let planar = Planar2::<f64>::paper();
     for elbow in [Elbow::Positive, Elbow::Negative] {
-        let ik = IkConfig { elbow, shoulder: Shoulder::Front };
+        let ik = IkConfig { elbow, shoulder: Shoulder::Front, ..IkConfig::default() };
         for p in [Vector3::new(0.5, 0.5, 0.0), Vector3::new(-1.2, 2.9, 0.0), Vector3::new(3.0, -1.0, 0.0)] {
-            let q = planar.inverse_kinematics(&p, &ik).unwrap();
+            let q = planar2_ik(&planar, &p, &ik).unwrap();
             assert!((planar.tool_position(&q) - p).norm() < 1e-12);
             assert_eq!(q[1] >= 0.0, elbow == Elbow::Positive);
         }
-        assert!(planar.inverse_kinematics(&Vector3::new(4.1, 0.0, 0.0), &ik).is_none(), "out of reach");
+        assert!(planar2_ik(&planar, &Vector3::new(4.1, 0.0, 0.0), &ik).is_none(), "out of reach");
     }
     let spatial = Anthropomorphic3::<f64>::paper();
     for shoulder in [Shoulder::Front, Shoulder::Back] {
         for elbow in [Elbow::Positive, Elbow::Negative] {
-            let ik = IkConfig { elbow, shoulder };
+            let ik = IkConfig { elbow, shoulder, ..IkConfig::default() };
             let p = Vector3::new(1.0, 0.4, 1.5);
-            let q = spatial.inverse_kinematics(&p, &ik).unwrap();
+            let q = anthropomorphic3_ik(&spatial, &p, &ik).unwrap();
             assert!((spatial.tool_position(&q) - p).norm() < 1e-12, "{shoulder:?} {elbow:?}");
         }
     }
     assert!(
-        spatial.inverse_kinematics(&Vector3::new(0.0, 0.0, 1.0), &IkConfig::default()).is_none(),
+        anthropomorphic3_ik(&spatial, &Vector3::new(0.0, 0.0, 1.0), &IkConfig::default()).is_none(),
         "shoulder axis"
     );
     // f′ = J⁺p′ and f″ = J⁺(p″ − J̇f′) reproduce p′ and p″ through the chain rule.

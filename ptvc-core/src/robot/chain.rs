@@ -16,7 +16,9 @@
 //! velocity of the body point at the origin, a force (n, f) with n the moment about the
 //! origin.
 
-use super::{christoffel, fingerprint_of, Dynamics, JointMatrix, JointVector, PositionJacobian, Robot};
+use super::{
+    christoffel, fingerprint_of, Dynamics, JointMatrix, JointVector, PositionJacobian, Robot, ToolFrame,
+};
 use crate::scalar::Real;
 use nalgebra::{Matrix3, SMatrix, Vector3};
 
@@ -470,6 +472,24 @@ impl<T: Real, const N: usize> Robot<T, N> for SerialChain<T, N> {
         qdd: &JointVector<T, N>,
     ) -> JointVector<T, N> {
         self.torques(q, qd, qdd)
+    }
+
+    fn tool_frame(&self, q: &JointVector<T, N>) -> Option<ToolFrame<T, N>> {
+        let at = self.place(q);
+        Some(ToolFrame { position: at.tool, rotation: at.tool_rotation, jacobian: Self::jacobian_at(&at) })
+    }
+
+    fn dynamics_and_tool_frame(
+        &self,
+        q: &JointVector<T, N>,
+        qd: &JointVector<T, N>,
+    ) -> Option<(Dynamics<T, N>, ToolFrame<T, N>)> {
+        let at = self.place(q);
+        let mass = self.mass_at(&at, &self.composites(&at));
+        let bias = self.rnea(&at, qd, &JointVector::zeros(), &self.gravity);
+        let frame =
+            ToolFrame { position: at.tool, rotation: at.tool_rotation, jacobian: Self::jacobian_at(&at) };
+        Some((Dynamics { mass, bias }, frame))
     }
 }
 
