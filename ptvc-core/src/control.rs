@@ -893,6 +893,77 @@ mod tests {
         assert!((v - V3::new(0.0, -0.1, 0.05)).norm() < 1e-12, "tangential offset ignored");
     }
 
+    /// A six-joint arm with a spherical wrist: base yaw, shoulder and elbow pitch, then roll,
+    /// pitch, roll at the wrist.
+    fn six_joint_arm() -> crate::robot::SerialChain<f64, 6> {
+        use crate::robot::{ChainJoint, SerialChain};
+        use nalgebra::Matrix3;
+        let joint = |t: [f64; 3], axis: V3<f64>| ChainJoint {
+            rotation: Matrix3::identity(),
+            translation: V3::from(t),
+            axis,
+            mass: 1.0,
+            com: V3::new(0.1, 0.0, 0.0),
+            inertia: Matrix3::identity() * 0.01,
+        };
+        SerialChain {
+            joints: [
+                joint([0.0, 0.0, 0.0], V3::z()),
+                joint([0.0, 0.0, 0.3], V3::y()),
+                joint([0.4, 0.0, 0.0], V3::y()),
+                joint([0.3, 0.0, 0.0], V3::x()),
+                joint([0.05, 0.0, 0.0], V3::y()),
+                joint([0.05, 0.0, 0.0], V3::x()),
+            ],
+            tool_rotation: Matrix3::identity(),
+            tool_translation: V3::new(0.1, 0.0, 0.0),
+            gravity: V3::new(0.0, 0.0, -9.81),
+        }
+    }
+
+    #[test]
+    fn orientation_error_is_the_rotation_to_the_reference() {
+        use nalgebra::Rotation3;
+        let r = *Rotation3::from_euler_angles(0.3, -0.2, 1.1).matrix();
+        assert!(orientation_error(&r, &r).amax() < 1e-15);
+        for (axis, angle) in [(V3::new(1.0, 2.0, -0.5).normalize(), 0.01f64), (V3::z(), 1.0)] {
+            let reference = Rotation3::from_scaled_axis(axis * angle).matrix() * r;
+            let e = orientation_error(&reference, &r);
+            assert!((e - axis * angle.sin()).amax() < 1e-12, "sin θ · k");
+        }
+    }
+
+    #[test]
+    fn the_6d_correction_turns_the_tool_and_leaves_its_point() {
+        use nalgebra::Rotation3;
+        let arm = six_joint_arm();
+        let q = nalgebra::SVector::<f64, 6>::from([0.2, -0.4, 0.9, 0.3, -0.6, 0.4]);
+        let tool = arm.tool_frame(&q).unwrap();
+        let gains = TransversalGains {
+            k_perp: nalgebra::SVector::repeat(1.0),
+            kappa_low: 0.05,
+            dls_threshold: 1e-9,
+            dls_damping: 0.05,
+            max_correction_rate: 1e9,
+        };
+        // On the line through the tool point: no position correction.
+        let fr = NaturalFrame { tangent: V3::x(), normal: V3::y(), binormal: V3::z(), curvature: 0.0 };
+        let line = TransversalTarget::of(&fr, &tool.position, 0.05, || tool.position);
+        let turn = V3::new(0.02, -0.01, 0.03);
+        let reference = Rotation3::from_scaled_axis(turn).matrix() * tool.rotation;
+        let qd = pose_transversal_velocity(&tool, &reference, &line, &gains);
+        let twist = tool.jacobian * qd;
+        let e = orientation_error(&reference, &tool.rotation);
+        assert!(twist.fixed_rows::<3>(0).amax() < 1e-12, "the tool point stays: {twist}");
+        assert!((twist.fixed_rows::<3>(3) - e).amax() < 1e-12, "ω = K_⊥ e_R");
+        // Off the line, with no orientation error: the point moves back, the tool does not turn.
+        let off = V3::new(0.0, 0.01, -0.02);
+        let line = TransversalTarget::of(&fr, &(tool.position + off), 0.05, || tool.position + off);
+        let twist = tool.jacobian * pose_transversal_velocity(&tool, &tool.rotation, &line, &gains);
+        assert!((twist.fixed_rows::<3>(0) - off).amax() < 1e-12, "(42) across the line");
+        assert!(twist.fixed_rows::<3>(3).amax() < 1e-12, "no turn");
+    }
+
     #[test]
     fn damped_inverse_is_exact_away_from_and_bounded_at_singularities() {
         let robot = Planar2::<f64>::paper();

@@ -19,12 +19,16 @@ pub struct CompareReport {
 /// The Markdown table of a set of runs.
 pub fn markdown_table(summaries: &[RunSummary]) -> String {
     let mut md = String::from(
-        "| scenario | controller | max dev (mm) | RMS dev (mm) | traversal (s) | σ at s_f (s) | T (s) | t*_true (s) | violations | empty-bound ticks | saturated |\n\
-         |---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+        "| scenario | controller | max dev (mm) | RMS dev (mm) | max / RMS orient. (°) | traversal (s) | σ at s_f (s) | T (s) | t*_true (s) | violations | empty-bound ticks | saturated |\n\
+         |---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
     );
     for s in summaries {
+        let orientation = match (s.max_orientation_error_deg, s.rms_orientation_error_deg) {
+            (Some(max), Some(rms)) => format!("{max:.2} / {rms:.2}"),
+            _ => "–".to_string(),
+        };
         md += &format!(
-            "| {} | {} | {:.1} | {:.1} | {:.3} | {:.3} | {:.3} | {:.3} | {} | {} | {:.0}% |\n",
+            "| {} | {} | {:.1} | {:.1} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {} | {} | {:.0}% |\n",
             s.scenario,
             match &s.variant {
                 Some(v) => format!("{}, {v}", s.controller.label()),
@@ -32,6 +36,7 @@ pub fn markdown_table(summaries: &[RunSummary]) -> String {
             },
             s.max_path_error_m * 1e3,
             s.rms_path_error_m * 1e3,
+            orientation,
             s.traversal_time_s,
             s.path_time_s,
             s.planned_time_s,
@@ -171,11 +176,39 @@ pub const BUILT_IN_SCENARIOS: [(&str, &str); 3] = [
     ("s3-3d-arcs.toml", include_str!("../../scenarios/s3-3d-arcs.toml")),
 ];
 
+/// The URDF arms' scenarios (issue 14), built into the binary with their URDFs.
+pub const BUILT_IN_URDF_SCENARIOS: [(&str, &str, &str); 3] = [
+    (
+        "s5-ur5.toml",
+        include_str!("../../scenarios/s5-ur5.toml"),
+        include_str!("../../tests/golden/urdf/ur5_robot.urdf"),
+    ),
+    (
+        "s6-panda.toml",
+        include_str!("../../scenarios/s6-panda.toml"),
+        include_str!("../../tests/golden/urdf/panda.urdf"),
+    ),
+    (
+        "s7-so101.toml",
+        include_str!("../../scenarios/s7-so101.toml"),
+        include_str!("../../tests/golden/urdf/so101.urdf"),
+    ),
+];
+
+/// Every built-in scenario, parsed.
+pub fn built_in_scenarios() -> Result<Vec<Scenario>> {
+    let paper = BUILT_IN_SCENARIOS.iter().map(|(file, text)| Scenario::parse(text, file));
+    let urdf =
+        BUILT_IN_URDF_SCENARIOS.iter().map(|(file, text, urdf)| Scenario::parse_with_urdf(text, file, urdf));
+    paper.chain(urdf).collect()
+}
+
 /// The demo: every built-in scenario, all controllers, summary and plots in `out`.
 pub fn demo(out: &Path, json: bool) -> Result<()> {
     let started = std::time::Instant::now();
     std::fs::create_dir_all(out).map_err(|e| Error::Io(format!("{}: {e}", out.display())))?;
-    let bar = indicatif::ProgressBar::new((BUILT_IN_SCENARIOS.len() * (Controller::ALL.len() + 1)) as u64);
+    let scenarios = built_in_scenarios()?;
+    let bar = indicatif::ProgressBar::new((scenarios.len() * (Controller::ALL.len() + 1)) as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template(
             "{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} runs  {msg}",
@@ -183,10 +216,9 @@ pub fn demo(out: &Path, json: bool) -> Result<()> {
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     let mut all = Vec::new();
-    for (file, text) in BUILT_IN_SCENARIOS {
-        let sc = Scenario::parse(text, file)?;
+    for sc in &scenarios {
         bar.set_message(format!("planning {}", sc.name));
-        let report = compare(&sc, out, Some(&bar))?;
+        let report = compare(sc, out, Some(&bar))?;
         all.extend(report.summaries);
     }
     bar.finish_and_clear();

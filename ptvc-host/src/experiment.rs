@@ -98,6 +98,9 @@ pub struct LogRow {
     pub x: [f64; 3],
     /// Distance of the tool to the path (m).
     pub path_error: f64,
+    /// The tool's orientation error (rad), where the path fixes the orientation.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub orientation_error: Option<f64>,
     /// The σ̈ bounds of (47) were empty.
     pub bounds_empty: bool,
 }
@@ -129,6 +132,12 @@ pub struct RunSummary {
     pub true_optimal_time_s: f64,
     /// Largest distance of the tool to the path (m).
     pub max_path_error_m: f64,
+    /// Largest orientation error of the tool (degrees), where the path fixes the orientation.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_orientation_error_deg: Option<f64>,
+    /// RMS orientation error of the tool (degrees), where the path fixes the orientation.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rms_orientation_error_deg: Option<f64>,
     /// Distance of the tool from the path's end point when the run ended (m).
     pub end_error_m: f64,
     /// RMS distance of the tool to the path (m).
@@ -199,7 +208,7 @@ pub struct Prepared<A, const N: usize> {
     pub curve: Curve,
 }
 
-/// The true robot of a scenario (its masses replaced).
+/// The true robot of a scenario: its links, masses and payload as the scenario says.
 pub fn true_robot<A: Arm<N>, const N: usize>(scenario: &Scenario, model: &A) -> A {
     let tr = &scenario.true_robot;
     let base = match &tr.links {
@@ -209,8 +218,13 @@ pub fn true_robot<A: Arm<N>, const N: usize>(scenario: &Scenario, model: &A) -> 
         }
         None => *model,
     };
-    match &tr.masses {
+    let base = match &tr.masses {
         Some(m) => base.with_masses(m),
+        None => base,
+    };
+    // The scenario check refuses a payload for models that cannot carry one.
+    match &tr.payload {
+        Some(p) => base.with_payload(p.mass, &nalgebra::Vector3::from(p.offset)).unwrap_or(base),
         None => base,
     }
 }
@@ -440,6 +454,7 @@ where
             tau_limit: s.upper_limit.iter().copied().collect(),
             x: [s.x.x, s.x.y, s.x.z],
             path_error: prep.curve.distance(&s.x),
+            orientation_error: prep.planned.path.orientation_error(&s.q),
             bounds_empty: d.bounds_empty,
         });
     };
@@ -487,6 +502,11 @@ where
     let end_point = prep.curve.points(1).last().copied().unwrap_or_default();
     let end_error = log.last().map_or(f64::NAN, |r| (nalgebra::Vector3::from(r.x) - end_point).norm());
     let rms_err = (log.iter().map(|r| r.path_error * r.path_error).sum::<f64>() / n).sqrt();
+    let angles: Vec<f64> = log.iter().filter_map(|r| r.orientation_error).collect();
+    let orientation = (!angles.is_empty()).then(|| {
+        let max = angles.iter().copied().fold(0.0, f64::max);
+        (max, (angles.iter().map(|a| a * a).sum::<f64>() / angles.len() as f64).sqrt())
+    });
     let summary = RunSummary {
         scenario: sc.name.clone(),
         controller,
@@ -499,6 +519,8 @@ where
         planned_time_s: planned_time,
         true_optimal_time_s: prep.true_optimal_time,
         max_path_error_m: max_err,
+        max_orientation_error_deg: orientation.map(|(max, _)| max.to_degrees()),
+        rms_orientation_error_deg: orientation.map(|(_, rms)| rms.to_degrees()),
         end_error_m: end_error,
         rms_path_error_m: rms_err,
         torque_violations: outcome.torque_violations,

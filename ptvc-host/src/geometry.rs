@@ -270,15 +270,28 @@ impl CartesianPath {
 
     /// Distance from `x` to the nearest point of the curve (exact per segment).
     pub fn distance(&self, x: &Vector3<f64>) -> f64 {
-        self.segments.iter().map(|seg| segment_distance(seg, x)).fold(f64::INFINITY, f64::min)
+        self.closest(x).0
+    }
+
+    /// The nearest point of the curve to `x`: its distance and its s.
+    pub fn closest(&self, x: &Vector3<f64>) -> (f64, f64) {
+        self.segments
+            .iter()
+            .zip(&self.starts)
+            .map(|(seg, start)| {
+                let (d, local) = segment_closest(seg, x);
+                (d, start + local)
+            })
+            .fold((f64::INFINITY, 0.0), |best, c| if c.0 < best.0 { c } else { best })
     }
 }
 
-fn segment_distance(seg: &Segment, x: &Vector3<f64>) -> f64 {
+/// Distance from `x` to a segment and the arc length of its nearest point on it.
+fn segment_closest(seg: &Segment, x: &Vector3<f64>) -> (f64, f64) {
     match *seg {
         Segment::Line { start, direction, length, .. } => {
             let t = (x - start).dot(&direction).clamp(0.0, length);
-            (x - (start + direction * t)).norm()
+            ((x - (start + direction * t)).norm(), t)
         }
         Segment::Arc { center, u, w, axis, radius, sweep } => {
             let d = x - center;
@@ -288,12 +301,16 @@ fn segment_distance(seg: &Segment, x: &Vector3<f64>) -> f64 {
             let phi = if phi < 0.0 { phi + std::f64::consts::TAU } else { phi };
             if phi <= sweep {
                 let radial = inplane.norm() - radius;
-                (radial * radial + height * height).sqrt()
+                ((radial * radial + height * height).sqrt(), phi * radius)
             } else {
                 // Nearest end point.
                 let a = (x - seg.at(0.0).p).norm();
                 let b = (x - seg.at(seg.length()).p).norm();
-                a.min(b)
+                if a <= b {
+                    (a, 0.0)
+                } else {
+                    (b, seg.length())
+                }
             }
         }
     }

@@ -155,12 +155,18 @@ impl<const N: usize> JointLimits<N> {
     }
 }
 
-/// The pseudo-inverse of a task Jacobian and its smallest singular value.
-fn pseudo_inverse(j: &DMatrix<f64>) -> (DMatrix<f64>, f64) {
-    let svd = j.clone().svd(true, true);
-    let smallest = svd.singular_values.iter().copied().fold(f64::INFINITY, f64::min);
-    let pinv = svd.pseudo_inverse(1e-12).unwrap_or_else(|_| DMatrix::zeros(j.ncols(), j.nrows()));
-    (pinv, smallest)
+/// The pseudo-inverse of a task Jacobian with full row rank (rows ≤ N): Jᵀ(JJᵀ)⁻¹ by a
+/// Cholesky factorisation, or through the SVD where JJᵀ is not positive definite.
+fn pseudo_inverse(j: &DMatrix<f64>) -> DMatrix<f64> {
+    if let Some(c) = (j * j.transpose()).cholesky() {
+        return j.transpose() * c.inverse();
+    }
+    j.clone().svd(true, true).pseudo_inverse(1e-12).unwrap_or_else(|_| DMatrix::zeros(j.ncols(), j.nrows()))
+}
+
+/// The smallest singular value of a task Jacobian.
+fn smallest_singular_value(j: &DMatrix<f64>) -> f64 {
+    j.singular_values().iter().copied().fold(f64::INFINITY, f64::min)
 }
 
 fn joint_vector<const N: usize>(v: &DVector<f64>) -> SVector<f64, N> {
@@ -204,11 +210,12 @@ pub fn solve<R: Robot<f64, N>, const N: usize>(
         let tool = robot.tool_frame(&q).ok_or(IkFailure::NoToolFrame)?;
         let e = target.residual(&tool);
         let j = target.jacobian(&tool);
-        let (pinv, smallest) = pseudo_inverse(&j);
+        let pinv = pseudo_inverse(&j);
         let projector = DMatrix::identity(N, N) - &pinv * &j;
         let null = joint_vector::<N>(&(&projector * dynamic(&(posture - q))));
         residual = e.norm();
         if residual < TASK_TOLERANCE && null.norm() < NULL_TOLERANCE {
+            let smallest = smallest_singular_value(&j);
             if smallest < singular_tolerance {
                 return Err(IkFailure::Singular(smallest));
             }
@@ -241,7 +248,7 @@ pub fn derivatives<R: Robot<f64, N>, const N: usize>(
 ) -> Option<(SVector<f64, N>, SVector<f64, N>)> {
     let tool = robot.tool_frame(q)?;
     let j = target.jacobian(&tool);
-    let (pinv, _) = pseudo_inverse(&j);
+    let pinv = pseudo_inverse(&j);
     let projector = DMatrix::identity(N, N) - &pinv * &j;
     let (x1, x2) = target.rates();
     let (null1, null2) = null_estimates.map_or((DVector::zeros(N), DVector::zeros(N)), |(a, b)| {

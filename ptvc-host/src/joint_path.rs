@@ -330,6 +330,26 @@ impl<A: Arm<N>, const N: usize> JointPath<A, N> {
         Ok(out)
     }
 
+    /// The tool's orientation error at joint angles `q` (rad), where the path fixes the
+    /// orientation: the angle of the rotation from the tool frame to the orientation the path
+    /// asks at its point nearest to the tool, or for a pitch law the error of the pitch.
+    /// `None` where the orientation is free.
+    pub fn orientation_error(&self, q: &SVector<f64, N>) -> Option<f64> {
+        let PathSource::Cartesian { path, orientation, .. } = &self.source else {
+            return None;
+        };
+        let tool = self.arm.tool_frame(q)?;
+        match orientation.at(path.closest(&tool.position).1) {
+            crate::ik::Orientation::Free => None,
+            crate::ik::Orientation::Pose { rotation, .. } => {
+                Some(crate::ik::rotation_vector(&(rotation * tool.rotation.transpose())).norm())
+            }
+            crate::ik::Orientation::Pitch { axis, sine } => {
+                Some((tool.rotation[(2, axis)].clamp(-1.0, 1.0).asin() - sine.asin()).abs())
+            }
+        }
+    }
+
     /// The Cartesian curve for measuring deviations: exact for Cartesian paths, a polyline of
     /// `points` samples of FK(f(s)) for joint paths.
     pub fn curve(&self, points: usize) -> Result<Curve, Error> {

@@ -745,6 +745,21 @@ impl Scenario {
 
     /// Parses scenario text whose files are relative to `base_dir`.
     pub fn parse_in(text: &str, origin: &str, base_dir: Option<&Path>) -> Result<Self, crate::Error> {
+        Self::parse_with(text, origin, base_dir, None)
+    }
+
+    /// Parses scenario text whose URDF is given as text (`urdf`), not read from its file: for
+    /// scenarios built into the binary.
+    pub fn parse_with_urdf(text: &str, origin: &str, urdf: &str) -> Result<Self, crate::Error> {
+        Self::parse_with(text, origin, None, Some(urdf))
+    }
+
+    fn parse_with(
+        text: &str,
+        origin: &str,
+        base_dir: Option<&Path>,
+        urdf: Option<&str>,
+    ) -> Result<Self, crate::Error> {
         let mut s: Scenario = toml::from_str(text).map_err(|e| {
             let msg = e.message().to_string();
             let line = e.span().map(|sp| error_line(text, sp.start, &msg));
@@ -754,7 +769,7 @@ impl Scenario {
             }
         })?;
         s.base_dir = base_dir.map(Path::to_path_buf);
-        s.resolve_urdf().map_err(|m| crate::Error::Input(format!("{origin}: {m}")))?;
+        s.resolve_urdf(urdf).map_err(|m| crate::Error::Input(format!("{origin}: {m}")))?;
         s.check().map_err(|m| crate::Error::Input(format!("{origin}: {m}")))?;
         Ok(s)
     }
@@ -766,7 +781,7 @@ impl Scenario {
 
     /// Reads a URDF arm's chain, and fills the limits it leaves out from the URDF: torque
     /// limits from the joints' effort, the planner's joint speed limits from their velocity.
-    fn resolve_urdf(&mut self) -> Result<(), String> {
+    fn resolve_urdf(&mut self, text: Option<&str>) -> Result<(), String> {
         let r = &self.robot;
         if r.kind != RobotKind::Urdf {
             if r.urdf.is_some() || r.tool.is_some() || r.base.is_some() || !r.locked.is_empty() {
@@ -786,8 +801,13 @@ impl Scenario {
             return Err("true_robot.links is not for URDF arms (use masses and payload)".into());
         }
         let locked: Vec<(&str, f64)> = r.locked.iter().map(|(k, v)| (k.as_str(), *v)).collect();
-        let chain = crate::urdf::describe(&self.file(file), r.base.as_deref(), tool, &locked)
-            .map_err(|e| e.to_string())?;
+        let chain = match text {
+            Some(t) => {
+                crate::urdf::describe_text(t, &file.display().to_string(), r.base.as_deref(), tool, &locked)
+            }
+            None => crate::urdf::describe(&self.file(file), r.base.as_deref(), tool, &locked),
+        }
+        .map_err(|e| e.to_string())?;
         let effort: Vec<f64> = chain.limits.iter().map(|l| l[3]).collect();
         if self.limits.plan.is_empty() {
             self.limits.plan = effort.clone();

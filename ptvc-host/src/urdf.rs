@@ -144,6 +144,18 @@ pub fn describe(
     describe_robot(&robot, base, tool, locked).map_err(|e| Error::Input(format!("{name}: {e}")))
 }
 
+/// As [`describe`], from the URDF's text; `origin` names it in errors.
+pub fn describe_text(
+    text: &str,
+    origin: &str,
+    base: Option<&str>,
+    tool: &str,
+    locked: &[(&str, f64)],
+) -> Result<ChainDescription, Error> {
+    let robot = urdf_rs::read_from_string(text).map_err(|e| Error::Input(format!("{origin}: {e}")))?;
+    describe_robot(&robot, base, tool, locked).map_err(|e| Error::Input(format!("{origin}: {e}")))
+}
+
 /// As [`load`], from a parsed URDF.
 pub fn from_robot<const N: usize>(
     robot: &urdf_rs::Robot,
