@@ -387,7 +387,14 @@ fn damped_solve<T: Real, const M: usize>(
     threshold: T,
     damping: T,
 ) -> SVector<T, M> {
-    let w = cholesky(gram).map_or(T::zero(), |(_, det)| det.square_root());
+    let factor = cholesky(gram);
+    let w = factor.as_ref().map_or(T::zero(), |(_, det)| det.square_root());
+    if w >= threshold {
+        // Undamped: the factor at hand solves it.
+        if let Some((l, _)) = factor {
+            return cholesky_solve(&l, r);
+        }
+    }
     let lambda2 = if w < threshold {
         let ratio = w / threshold;
         damping * damping * (T::one() - ratio * ratio)

@@ -160,6 +160,12 @@ pub trait Robot<T: Real, const N: usize> {
         None
     }
 
+    /// The tool frame's orientation alone (as [`Robot::tool_frame`] gives it); models may
+    /// override it to skip the rest.
+    fn tool_orientation(&self, q: &JointVector<T, N>) -> Option<Matrix3<T>> {
+        self.tool_frame(q).map(|t| t.rotation)
+    }
+
     /// [`Robot::dynamics`] and [`Robot::tool_frame`] at one state, as the PTVC tick on a 6D
     /// path needs them. Models may override it to share work between the two.
     fn dynamics_and_tool_frame(

@@ -988,10 +988,10 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
                 // A 6D path (Section 8.4): the reference orientation is the tool's at f(σ).
                 // `build_into` refused models without a tool frame, so the fallback is never
                 // taken; it keeps the tick panic-free.
-                match (self.robot.dynamics_and_tool_frame(&m.q, &m.qd), self.robot.tool_frame(&p.f)) {
+                match (self.robot.dynamics_and_tool_frame(&m.q, &m.qd), self.robot.tool_orientation(&p.f)) {
                     (Some((model, tool)), Some(reference)) => {
                         let target = self.transversal_target(p);
-                        (model, pose_transversal_velocity(&tool, &reference.rotation, &target, gains))
+                        (model, pose_transversal_velocity(&tool, &reference, &target, gains))
                     }
                     _ => (self.robot.dynamics(&m.q, &m.qd), JointVector::zeros()),
                 }

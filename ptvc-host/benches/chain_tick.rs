@@ -2,7 +2,8 @@
 //! (N = 7, fingers locked) as generic serial chains, f32 and f64. The path is a straight
 //! joint-space move whose tool curve (FK) gives the table's points and natural frames (a
 //! Cartesian table, so the tick does FK, the Jacobian and (41)/(42)); 64 states along a run
-//! with the robot on its reference, each ticked from a clone of the tracker as it was there.
+//! with the robot on its reference, each ticked from a clone of the tracker as it was there;
+//! then the same move as a 6D path (`TOOL_ORIENTATION`), the orientation steered back too.
 //! `cargo bench -p ptvc-host --bench chain_tick`.
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
@@ -87,6 +88,18 @@ fn bench_arm<const N: usize>(
     let s64 = states(robot, Table::<f64, N>::from_bytes(&bytes64).unwrap(), limit);
     bench_states(&mut group, "f32", &s32);
     bench_states(&mut group, "f64", &s64);
+    // The same move as a 6D path (the table's TOOL_ORIENTATION flag): the tick also steers the
+    // tool's orientation back (Section 8.4).
+    let six_d = |mut b: Vec<u8>| {
+        b[20..24].copy_from_slice(&ptvc_core::table::TOOL_ORIENTATION.to_le_bytes());
+        ptvc_core::table::reseal(&mut b);
+        b
+    };
+    let (bytes32, bytes64) = (six_d(bytes32.clone()), six_d(bytes64.clone()));
+    let s32 = states(robot.cast::<f32>(), Table::<f32, N>::from_bytes(&bytes32).unwrap(), limit);
+    let s64 = states(robot, Table::<f64, N>::from_bytes(&bytes64).unwrap(), limit);
+    bench_states(&mut group, "f32 6D", &s32);
+    bench_states(&mut group, "f64 6D", &s64);
     group.finish();
 }
 

@@ -6,7 +6,8 @@
 //!
 //! `chain_cost ur5-tick|panda-tick SCALAR` runs whole PTVC runs instead: the straight
 //! joint-space move of `ptvc_host::urdf::straight_move_table`, the robot on its reference,
-//! so that callgrind can count `Tracker::tick` per tick.
+//! so that callgrind can count `Tracker::tick` per tick; `ur5-6d-tick|panda-6d-tick` the same
+//! with the table's `TOOL_ORIENTATION` flag, so that the tick runs the 6D transversal law.
 
 use nalgebra::SVector;
 use ptvc_core::limits::TorqueLimits;
@@ -52,9 +53,15 @@ fn run<T: Real, R: Robot<T, N>, const N: usize>(robot: R) {
 }
 
 /// A whole PTVC run of the straight move with the robot on its reference; prints the ticks.
-fn tick_run<T: Real, const N: usize>(chain: &SerialChain<f64, N>, q0: &[f64], limit: f64) {
+/// `six_d`: the table says the path fixes the tool's orientation too (the 6D law of Section
+/// 8.4, `TOOL_ORIENTATION`; the straight move's orientation is R(f(s)) by construction).
+fn tick_run<T: Real, const N: usize>(chain: &SerialChain<f64, N>, q0: &[f64], limit: f64, six_d: bool) {
     let q0 = SVector::<f64, N>::from_column_slice(q0);
-    let bytes = ptvc_host::urdf::straight_move_table::<T, N>(chain, &q0);
+    let mut bytes = ptvc_host::urdf::straight_move_table::<T, N>(chain, &q0);
+    if six_d {
+        bytes[20..24].copy_from_slice(&ptvc_core::table::TOOL_ORIENTATION.to_le_bytes());
+        ptvc_core::table::reseal(&mut bytes);
+    }
     let table = Table::<T, N>::from_bytes(&bytes).unwrap();
     let cfg = TrackerConfig::paper(Mode::Ptvc, T::of(10.0), TorqueLimits::symmetric(T::of(limit)));
     let mut tracker = Tracker::new(chain.cast::<T>(), table, cfg).unwrap();
@@ -100,16 +107,22 @@ fn main() {
             run::<f32, _, 7>(urdf::<7>("panda", "panda_hand_tcp", &panda_locked).cast::<f32>())
         }
         ("panda-chain", _) => run::<f64, _, 7>(urdf::<7>("panda", "panda_hand_tcp", &panda_locked)),
-        ("ur5-tick", "f32") => tick_run::<f32, 6>(&urdf::<6>("ur5_robot", "tool0", &[]), &UR5_START, 150.0),
-        ("ur5-tick", _) => tick_run::<f64, 6>(&urdf::<6>("ur5_robot", "tool0", &[]), &UR5_START, 150.0),
-        ("panda-tick", "f32") => {
-            tick_run::<f32, 7>(&urdf::<7>("panda", "panda_hand_tcp", &panda_locked), &PANDA_START, 87.0)
+        ("ur5-tick" | "ur5-6d-tick", scalar) => {
+            let (chain, six_d) = (urdf::<6>("ur5_robot", "tool0", &[]), model.contains("6d"));
+            match scalar {
+                "f32" => tick_run::<f32, 6>(&chain, &UR5_START, 150.0, six_d),
+                _ => tick_run::<f64, 6>(&chain, &UR5_START, 150.0, six_d),
+            }
         }
-        ("panda-tick", _) => {
-            tick_run::<f64, 7>(&urdf::<7>("panda", "panda_hand_tcp", &panda_locked), &PANDA_START, 87.0)
+        ("panda-tick" | "panda-6d-tick", scalar) => {
+            let (chain, six_d) = (urdf::<7>("panda", "panda_hand_tcp", &panda_locked), model.contains("6d"));
+            match scalar {
+                "f32" => tick_run::<f32, 7>(&chain, &PANDA_START, 87.0, six_d),
+                _ => tick_run::<f64, 7>(&chain, &PANDA_START, 87.0, six_d),
+            }
         }
         _ => {
-            eprintln!("usage: chain_cost planar2-closed|planar2-chain|anthropomorphic3-closed|anthropomorphic3-chain|ur5-chain|panda-chain|ur5-tick|panda-tick f32|f64");
+            eprintln!("usage: chain_cost planar2-closed|planar2-chain|anthropomorphic3-closed|anthropomorphic3-chain|ur5-chain|panda-chain|ur5-tick|panda-tick|ur5-6d-tick|panda-6d-tick f32|f64");
             std::process::exit(2);
         }
     }

@@ -474,6 +474,15 @@ impl<T: Real, const N: usize> Robot<T, N> for SerialChain<T, N> {
         self.torques(q, qd, qdd)
     }
 
+    fn tool_orientation(&self, q: &JointVector<T, N>) -> Option<Matrix3<T>> {
+        // The rotations of the forward pass alone.
+        let mut rotation = Matrix3::<T>::identity();
+        for (i, j) in self.joints.iter().enumerate() {
+            rotation = rotation * j.rotation * axis_angle(&j.axis, q[i]);
+        }
+        Some(rotation * self.tool_rotation)
+    }
+
     fn tool_frame(&self, q: &JointVector<T, N>) -> Option<ToolFrame<T, N>> {
         let at = self.place(q);
         Some(ToolFrame { position: at.tool, rotation: at.tool_rotation, jacobian: Self::jacobian_at(&at) })
