@@ -76,6 +76,20 @@ pub struct PathVelocityGains<T> {
     pub gamma_min: T,
 }
 
+/// The path sample `beyond` past the end of the path along its end tangent in joint space
+/// ([`Extensions::brake_past_end`]): f(s_f) + f′(s_f)·beyond, f″ = 0, a straight line (κ = 0)
+/// for the transversal law, no nominal speed.
+fn past_end<T: Real, const N: usize>(end: PathSample<T, N>, beyond: T) -> PathSample<T, N> {
+    PathSample {
+        f: end.f + end.df * beyond,
+        ddf: JointVector::zeros(),
+        s_dot: T::zero(),
+        s_ddot: T::zero(),
+        frame: crate::frame::NaturalFrame { curvature: T::zero(), ..end.frame },
+        ..end
+    }
+}
+
 /// Rules of this implementation beyond the paper's law (each documented where it acts).
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -86,8 +100,19 @@ pub struct Extensions<T> {
     /// σ within this distance of s_f counts as the end (m).
     pub end_tolerance: T,
     /// Deceleration of the nominal profile towards a stop point (m/s²), see
-    /// [`Tracker::set_limits`].
+    /// [`Tracker::set_limits`]; also the weakest braking [`Extensions::brake_past_end`]
+    /// accepts.
     pub stop_deceleration: T,
+    /// PVC and PTVC: when σ reaches s_f still moving (the nominal's last braking is shorter
+    /// than a period, or the true arm brakes less than the model said and σ̈ was held by
+    /// (47)), the reference does not stop dead. Stopped dead, it leaves the PD part of (36)
+    /// to stop an arm that moves at f′σ̇: it brakes at ≈ K_v f′σ̇ and runs past the end point
+    /// by ≈ ‖f′σ̇‖/(ω0 e) before it comes back. Instead σ carries on past s_f along the
+    /// path's end tangent in joint space, f(s_f) + f′(s_f)(σ − s_f), with σ̈ the strongest
+    /// braking (47) allows (u_r = −σ̇/Δt into (50)), and the end is reached where σ̇ = 0:
+    /// the hold then pulls the arm back the short way, σ̇²/(2|σ̈|). If (47) allows less than
+    /// [`Extensions::stop_deceleration`] of braking, the reference stops dead as before.
+    pub brake_past_end: bool,
     /// Bandwidth K_o (1/s) of the momentum disturbance observer ([`crate::observer`]), or
     /// `None` for the paper's law. With it, PVC and PTVC command (36) minus the torque the
     /// model misses, and (47) bounds σ̈ with that torque included, so that the admissible set
@@ -176,6 +201,7 @@ impl<T: Real, const N: usize> TrackerConfig<T, N> {
                 },
                 end_tolerance: T::of(1e-6),
                 stop_deceleration: T::of(5.0),
+                brake_past_end: false,
                 disturbance_observer: None,
                 observer_in_tracking: false,
                 joint_space_transversal: true,
@@ -432,6 +458,9 @@ pub struct Tracker<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize =
     finished: bool,
     /// Where the path must end early (see [`Tracker::set_limits`]).
     stop_at: Option<T>,
+    /// σ passed s_f still moving and brakes along the end tangent
+    /// ([`Extensions::brake_past_end`]).
+    overrun: bool,
     empty_bound_ticks: u32,
     feedback_scaled_ticks: u32,
     /// The period of the last tick that sampled the estimator.
@@ -459,6 +488,7 @@ impl<T: Real, R: Robot<T, N> + Clone, const N: usize, const P: usize> Clone for 
             gamma: self.gamma,
             finished: self.finished,
             stop_at: self.stop_at,
+            overrun: self.overrun,
             empty_bound_ticks: self.empty_bound_ticks,
             feedback_scaled_ticks: self.feedback_scaled_ticks,
             last_dt: self.last_dt,
@@ -481,6 +511,7 @@ impl<T: Real, R: Robot<T, N> + Clone, const N: usize, const P: usize> Clone for 
         self.gamma = source.gamma;
         self.finished = source.finished;
         self.stop_at = source.stop_at;
+        self.overrun = source.overrun;
         self.empty_bound_ticks = source.empty_bound_ticks;
         self.feedback_scaled_ticks = source.feedback_scaled_ticks;
         self.last_dt = source.last_dt;
@@ -567,6 +598,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
             replan: Replanner::unused(),
             lookahead: Lookahead::new(),
             stop_at: None,
+            overrun: false,
             empty_bound_ticks: 0,
             feedback_scaled_ticks: 0,
             last_dt: T::zero(),
@@ -894,13 +926,21 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
         // The parts of the configuration the law reads (not the whole of it: a copy per tick).
         let (mode, gains, pv, sigma_policy) =
             (self.config.mode, self.config.gains, self.config.path_velocity, self.config.extensions.sigma);
-        let Some(mut path) = self.cursor.sample(&self.table, self.sigma) else {
+        let s_f = self.table.path_length();
+        let sampled = if self.overrun {
+            self.cursor.sample(&self.table, s_f).map(|end| past_end(end, self.sigma - s_f))
+        } else {
+            self.cursor.sample(&self.table, self.sigma)
+        };
+        let Some(mut path) = sampled else {
             return Err(self.refuse(TickFault::TableUnreadable));
         };
         if self.supervisor.check_following(m, &path.f).is_err() {
             return Err(self.latched_hold(TickFault::FollowingError, m, T::zero()));
         }
-        if let Some((s_dot, s_ddot)) = self.replan.nominal(&self.table, path.interval, self.sigma) {
+        let replanned =
+            if self.overrun { None } else { self.replan.nominal(&self.table, path.interval, self.sigma) };
+        if let Some((s_dot, s_ddot)) = replanned {
             // The re-planned nominal where it covers σ (else the table's).
             path.s_dot = s_dot;
             path.s_ddot = s_ddot;
@@ -933,8 +973,16 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
             },
             Mode::Ptvc | Mode::Pvc => {
                 let gamma = self.gamma.smaller(self.lookahead.cap);
-                let u_r = desired_acceleration(gamma, path.s_dot, path.s_ddot, self.sigma_dot, pv.xi_fb);
-                let too_fast = self.sigma_dot > gamma * path.s_dot;
+                let u_r = if self.overrun {
+                    // Past the end: brake as hard as (47) allows, at most to rest in one tick.
+                    -self.sigma_dot / dt
+                } else {
+                    desired_acceleration(gamma, path.s_dot, path.s_ddot, self.sigma_dot, pv.xi_fb)
+                };
+                // Past the end u_r asks for more braking than (47) allows, on purpose: (50)
+                // saturates it there, and the trap guard (which would follow u_r and clip the
+                // torque) stays out of it.
+                let too_fast = !self.overrun && self.sigma_dot > gamma * path.s_dot;
                 path_acceleration(&mut law, &bounds, u_r, too_fast, &lower, &upper, &sigma_policy)
             }
         };
@@ -1027,6 +1075,17 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
         let next = self.sigma + half * (self.sigma_dot + next_dot) * dt;
         let s_f = self.table.path_length();
         if next >= s_f - self.config.extensions.end_tolerance {
+            // Braking past the end (PVC and PTVC) while (47) lets σ̈ brake at least at the
+            // stop deceleration; else, or once at rest, the end.
+            let braking = self.config.mode != Mode::TrajectoryTracking;
+            let brakes_enough = !self.overrun || sigma_ddot <= -self.config.extensions.stop_deceleration;
+            if self.config.extensions.brake_past_end && braking && brakes_enough && next_dot > T::zero() {
+                self.overrun = true;
+                self.sigma = next.larger(s_f);
+                self.sigma_dot = next_dot;
+                return Status::Tracking;
+            }
+            self.overrun = false;
             self.sigma = s_f;
             self.sigma_dot = T::zero();
             self.finished = true;
@@ -1382,6 +1441,80 @@ mod tests {
             assert!(done, "{mode:?} f32 finished");
             assert!((ticks32 as i64 - ticks as i64).abs() < 5, "f32 {ticks32} vs f64 {ticks}");
         }
+    }
+
+    /// A line in joint 1, up to ṡ = 0.5 m/s in 5 cm, whose last interval (0.2 mm) brakes to
+    /// rest at 625 m/s², within less than a tick and far beyond what 400 N m give (≈ 70 m/s²
+    /// along the line); the arm is
+    /// the model itself, integrated. Returns how far joint 1 ran past its end
+    /// value, whether σ went past s_f, and the ticks to the end.
+    fn stop_from_speed(brake_past_end: bool) -> (f64, bool, usize) {
+        let robot = Planar2::<f64>::paper();
+        let rows: Vec<Row<f64, 2>> = [0.0, 0.05, 0.1, 0.2, 0.3, 0.3998, 0.4]
+            .iter()
+            .map(|&s| {
+                let q = Vector2::new(0.3 + s, 1.2);
+                let (b, a) = match s {
+                    0.0 => (0.0, 2.5),
+                    0.4 => (0.0, 0.0),
+                    0.3998 => (0.25, -625.0),
+                    _ => (0.25, 0.0),
+                };
+                Row {
+                    s,
+                    b,
+                    a,
+                    f: q,
+                    df: Vector2::new(1.0, 0.0),
+                    ddf: Vector2::zeros(),
+                    p: robot.tool_position(&q),
+                    frame: NaturalFrame {
+                        tangent: Vector3::x(),
+                        normal: Vector3::y(),
+                        binormal: Vector3::z(),
+                        curvature: 0.0,
+                    },
+                }
+            })
+            .collect();
+        let mut bytes = std::vec![0u8; table_bytes(rows.len(), 2, 8)];
+        write_table(&mut bytes, robot.fingerprint(), &rows).unwrap();
+        let table = Table::<f64, 2>::from_bytes(&bytes).unwrap();
+        let mut cfg = TrackerConfig::paper(Mode::Pvc, 10.0, TorqueLimits::symmetric(400.0));
+        cfg.extensions.brake_past_end = brake_past_end;
+        let mut tracker = Tracker::new(robot, table, cfg).unwrap();
+        let mut m = Measurement { q: Vector2::new(0.3, 1.2), qd: Vector2::zeros() };
+        let (dt, end) = (1e-3, 0.7);
+        let (mut past, mut overran) = (0.0f64, false);
+        for k in 0..5000 {
+            let cmd = tracker.tick(&m, dt).unwrap();
+            assert!(cmd.torque.iter().all(|t| t.abs() <= 400.0 + 1e-9));
+            overran |= cmd.status == Status::Tracking && tracker.sigma() > 0.4;
+            for _ in 0..10 {
+                let d = robot.dynamics(&m.q, &m.qd);
+                let qdd = d.mass.try_inverse().unwrap() * (cmd.torque - d.bias);
+                m.qd += qdd * (dt / 10.0);
+                m.q += m.qd * (dt / 10.0);
+            }
+            past = past.max(m.q[0] - end);
+            if tracker.is_finished() && m.qd.amax() < 1e-3 {
+                return (past, overran, k);
+            }
+        }
+        (past, overran, 5000)
+    }
+
+    #[test]
+    fn a_reference_that_reaches_the_end_moving_brakes_past_it() {
+        let (dead, overran_dead, _) = stop_from_speed(false);
+        let (braked, overran, ticks) = stop_from_speed(true);
+        assert!(!overran_dead && overran, "σ goes past s_f only with the rule");
+        assert!(ticks < 5000, "comes to rest");
+        // Stopped dead, the PD of (36) stops the arm: it runs past by ≈ v/(ω0 e) = 23 mm at
+        // 0.5 rad/s, ω0 = 8. Braking along the tangent at what 400 N m give (≈ 70 rad/s²)
+        // stops it within ≈ v²/(2·70) = 1.8 mm of the end, plus the lag of the position loop.
+        assert!(dead > 0.015, "stopped dead: {dead}");
+        assert!(braked < 0.5 * dead, "braked: {braked} vs {dead}");
     }
 
     #[test]

@@ -191,6 +191,8 @@ pub struct Settings {
     pub replan: bool,
     /// `controller.replan_speedup` (`None`: the scenario's default).
     pub replan_speedup: Option<f64>,
+    /// `controller.brake_past_end`.
+    pub brake_past_end: bool,
 }
 
 impl Default for Settings {
@@ -203,6 +205,7 @@ impl Default for Settings {
             lookahead: ControllerSpec::default().lookahead,
             replan: ControllerSpec::default().replan,
             replan_speedup: None,
+            brake_past_end: ControllerSpec::default().brake_past_end,
         }
     }
 }
@@ -219,6 +222,7 @@ fn run_case(seed: u64, index: usize, settings: Settings, out: Option<&Path>) -> 
             sc.controller.lookahead = settings.lookahead;
         }
         sc.controller.replan = settings.replan;
+        sc.controller.brake_past_end = settings.brake_past_end;
         if let Some(x) = settings.replan_speedup {
             sc.controller.replan_speedup = x;
         }

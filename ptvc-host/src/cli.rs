@@ -240,6 +240,10 @@ enum Command {
         /// (`controller.replan_speedup`; default: the controller's default).
         #[arg(long)]
         replan_speedup: Option<f64>,
+        /// Braking past the end of the path in every scenario (`controller.brake_past_end`;
+        /// default: the controller's default).
+        #[arg(long, action = clap::ArgAction::Set)]
+        brake_past_end: Option<bool>,
         /// Print the figures as JSON.
         #[arg(long)]
         json: bool,
@@ -432,6 +436,7 @@ fn run(cli: Cli) -> Result<()> {
             lookahead,
             replan,
             replan_speedup,
+            brake_past_end,
             json,
         } => {
             let settings = crate::batch::Settings {
@@ -442,6 +447,7 @@ fn run(cli: Cli) -> Result<()> {
                 lookahead,
                 replan: replan.unwrap_or(crate::batch::Settings::default().replan),
                 replan_speedup,
+                brake_past_end: brake_past_end.unwrap_or(crate::batch::Settings::default().brake_past_end),
             };
             let (_, figures) = crate::batch::tracking(seed, count, settings, &out, !json)?;
             if json {

@@ -334,6 +334,31 @@ pub fn figures<A: Arm<N>, const N: usize>(prep: &Prepared<A, N>, runs: &[Run], d
         equal_axes: false,
     };
     write_figure(&dir.join("velocity"), &[velocity, along], 900, 380)?;
-    write_figure(&dir.join("deviation"), &[deviation], 900, 380)?;
+    // Where the path fixes the tool's orientation, its error under the position's.
+    let orientation: Vec<Series> = runs
+        .iter()
+        .filter(|r| r.log.iter().any(|row| row.orientation_error.is_some()))
+        .map(|run| Series {
+            label: run.summary.controller.label().into(),
+            color: color_of(run.summary.controller),
+            points: run
+                .log
+                .iter()
+                .filter_map(|r| r.orientation_error.map(|e| (r.t, e.to_degrees())))
+                .collect(),
+        })
+        .collect();
+    if orientation.is_empty() {
+        write_figure(&dir.join("deviation"), &[deviation], 900, 380)?;
+    } else {
+        let angles = Panel {
+            title: format!("{}: orientation error of the tool", sc.name),
+            x_label: "t (s)".into(),
+            y_label: "orientation error (°)".into(),
+            series: orientation,
+            equal_axes: false,
+        };
+        write_figure(&dir.join("deviation"), &[deviation, angles], 900, 380)?;
+    }
     Ok(())
 }

@@ -462,6 +462,11 @@ pub struct ControllerSpec {
     /// (`ptvc_core::replan::ReplanConfig::rows_per_period`).
     #[serde(default = "d_replan_rows")]
     pub replan_rows: u32,
+    /// PVC and PTVC: when σ reaches the end still moving, brake past it along the path's
+    /// end tangent as hard as (47) allows, instead of stopping the reference dead
+    /// (`ptvc_core::tracker::Extensions::brake_past_end`).
+    #[serde(default = "d_true")]
+    pub brake_past_end: bool,
 }
 
 impl ControllerSpec {
@@ -605,6 +610,7 @@ impl Default for ControllerSpec {
             replan: true,
             replan_speedup: 1.0,
             replan_rows: d_replan_rows(),
+            brake_past_end: true,
         }
     }
 }
