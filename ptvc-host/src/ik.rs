@@ -24,9 +24,9 @@ use ptvc_core::robot::{Robot, ToolFrame};
 const MAX_ITERATIONS: usize = 200;
 /// Task residual (m, rad) at which the IK has converged: well below what the planner's
 /// differences resolve (see [`DERIVATIVE_STEP`]).
-const TASK_TOLERANCE: f64 = 1e-12;
+pub const TASK_TOLERANCE: f64 = 1e-12;
 /// Size of the null-space step (rad) at which the redundancy resolution has converged.
-const NULL_TOLERANCE: f64 = 1e-11;
+pub const NULL_TOLERANCE: f64 = 1e-11;
 /// Largest joint step of one Newton iteration (rad): keeps the linearisation honest far
 /// from the solution.
 const MAX_STEP: f64 = 0.2;
