@@ -288,7 +288,7 @@ fn main() {
             match sc.robot.kind {
                 RobotKind::Planar2 => write_tables(&sc, planar2(&sc.robot).unwrap(), dir),
                 RobotKind::Anthropomorphic3 => write_tables(&sc, anthropomorphic3(&sc.robot).unwrap(), dir),
-                RobotKind::Urdf => unreachable!("s1 and s3 are the paper's robots"),
+                RobotKind::Urdf | RobotKind::Dh => unreachable!("s1 and s3 are the paper's robots"),
             }
         }
         return;

@@ -26,7 +26,7 @@ macro_rules! with_arm {
                 let $arm = $crate::arm::anthropomorphic3(&$scenario.robot)?;
                 $body
             }
-            $crate::scenario::RobotKind::Urdf => match $scenario.joints() {
+            $crate::scenario::RobotKind::Urdf | $crate::scenario::RobotKind::Dh => match $scenario.joints() {
                 2 => {
                     let $arm = $crate::arm::chain::<2>(&$scenario)?;
                     $body
@@ -53,7 +53,7 @@ macro_rules! with_arm {
                 }
                 n => {
                     return Err($crate::Error::Input(format!(
-                        "a URDF arm of {n} joints: the model takes 2 to 7"
+                        "a serial chain of {n} joints: the model takes 2 to 7"
                     ))
                     .into())
                 }

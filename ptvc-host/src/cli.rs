@@ -814,9 +814,10 @@ fn simulate_cmd(
         let robot = match sc.robot.kind {
             crate::scenario::RobotKind::Planar2 => "planar2",
             crate::scenario::RobotKind::Anthropomorphic3 => "anthropomorphic3",
-            crate::scenario::RobotKind::Urdf => {
+            crate::scenario::RobotKind::Urdf | crate::scenario::RobotKind::Dh => {
                 return Err(Error::Input(
-                    "the emulated board's firmware is built for the paper's two robots, not URDF arms".into(),
+                    "the emulated board's firmware is built for the paper's two robots, not URDF or DH arms"
+                        .into(),
                 ))
             }
         };

@@ -82,7 +82,7 @@ fn paper_robot(kind: RobotKind) -> RobotSpec {
             link(2.0, 1.0, 1.0, vec![1.0; 3]),
             link(2.0, 1.0, 1.0, vec![1.0; 3]),
         ],
-        RobotKind::Urdf => unreachable!("the generator draws the paper's two robots"),
+        RobotKind::Urdf | RobotKind::Dh => unreachable!("the generator draws the paper's two robots"),
     };
     RobotSpec::with_links(kind, 9.81, links)
 }
@@ -242,7 +242,7 @@ fn joint_path(kind: RobotKind, rng: &mut Rng) -> PathSpec {
             RobotKind::Anthropomorphic3 => {
                 vec![rng.uniform(-2.5, 2.5), rng.uniform(-1.0, 1.2), elbow * rng.uniform(0.5, 2.6)]
             }
-            RobotKind::Urdf => unreachable!("the generator draws the paper's two robots"),
+            RobotKind::Urdf | RobotKind::Dh => unreachable!("the generator draws the paper's two robots"),
         })
         .collect();
     PathSpec { joint_waypoints: Some(waypoints), ..PathSpec::default() }

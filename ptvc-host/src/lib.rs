@@ -26,6 +26,7 @@ pub mod arm;
 pub mod batch;
 pub mod cli;
 pub mod comparison;
+pub mod dh;
 pub mod experiment;
 pub mod generate;
 pub mod geometry;

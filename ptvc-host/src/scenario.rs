@@ -53,6 +53,65 @@ pub enum RobotKind {
     Anthropomorphic3,
     /// A revolute serial chain of 1–7 joints read from a URDF (`robot.urdf`, `robot.tool`).
     Urdf,
+    /// A revolute serial chain of 1–7 joints given by a Denavit–Hartenberg table
+    /// (`robot.dh`, `robot.convention`, `robot.dh_tool`).
+    Dh,
+}
+
+/// Which Denavit–Hartenberg convention a table follows.
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum DhConvention {
+    /// Rot_z(θ) Trans_z(d) Trans_x(a) Rot_x(α) from frame i − 1 to frame i.
+    #[default]
+    Standard,
+    /// Craig's: Rot_x(α_{i−1}) Trans_x(a_{i−1}) Rot_z(θ_i) Trans_z(d_i); row i holds α_{i−1},
+    /// a_{i−1}, θ_i, d_i.
+    Modified,
+}
+
+/// One joint of a DH table and the link it moves, its inertials in its DH frame.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct DhRow {
+    /// a (m).
+    pub a: f64,
+    /// α (rad).
+    pub alpha: f64,
+    /// d (m).
+    pub d: f64,
+    /// θ offset at q = 0 (rad).
+    #[serde(default)]
+    pub theta: f64,
+    /// Mass (kg).
+    pub mass: f64,
+    /// Centre of mass in the DH frame (m).
+    #[serde(default)]
+    pub com: [f64; 3],
+    /// Inertia about the centre of mass in the DH frame's axes: Ixx, Iyy, Izz, Ixy, Ixz,
+    /// Iyz (kg m²).
+    #[serde(default)]
+    pub inertia: [f64; 6],
+    /// Position limits (rad; default none).
+    pub lower: Option<f64>,
+    /// Position limits (rad; default none).
+    pub upper: Option<f64>,
+    /// Speed limit (rad/s; default none).
+    pub velocity: Option<f64>,
+    /// Torque limit (N m; default: `limits` must give them).
+    pub effort: Option<f64>,
+}
+
+/// A frame fixed in a link: translation, then URDF roll–pitch–yaw.
+#[derive(Clone, Debug, Default, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ToolPose {
+    /// Origin (m).
+    #[serde(default)]
+    pub xyz: [f64; 3],
+    /// Roll, pitch, yaw (rad).
+    #[serde(default)]
+    pub rpy: [f64; 3],
 }
 
 /// The robot: kind, gravity and one entry per link.
@@ -76,6 +135,15 @@ pub struct RobotSpec {
     /// Joints held at a value (rad or m): fingers, grippers, joints the path does not use.
     #[serde(default)]
     pub locked: std::collections::BTreeMap<String, f64>,
+    /// A `dh` arm's table, one row per joint from the base.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub dh: Vec<DhRow>,
+    /// A `dh` arm's convention.
+    #[serde(default)]
+    pub convention: DhConvention,
+    /// A `dh` arm's tool frame in its last DH frame.
+    #[serde(default)]
+    pub dh_tool: ToolPose,
     /// The chain read from `urdf` when the scenario was loaded.
     #[serde(skip)]
     pub chain: Option<std::sync::Arc<crate::urdf::ChainDescription>>,
@@ -92,6 +160,9 @@ impl RobotSpec {
             base: None,
             tool: None,
             locked: Default::default(),
+            dh: Vec::new(),
+            convention: DhConvention::Standard,
+            dh_tool: ToolPose::default(),
             chain: None,
         }
     }
@@ -789,32 +860,51 @@ impl Scenario {
     /// limits from the joints' effort, the planner's joint speed limits from their velocity.
     fn resolve_urdf(&mut self, text: Option<&str>) -> Result<(), String> {
         let r = &self.robot;
-        if r.kind != RobotKind::Urdf {
-            if r.urdf.is_some() || r.tool.is_some() || r.base.is_some() || !r.locked.is_empty() {
-                return Err("robot.urdf, base, tool and locked are for kind = \"urdf\"".into());
-            }
+        let chain_arm = matches!(r.kind, RobotKind::Urdf | RobotKind::Dh);
+        if r.kind != RobotKind::Urdf
+            && (r.urdf.is_some() || r.tool.is_some() || r.base.is_some() || !r.locked.is_empty())
+        {
+            return Err("robot.urdf, base, tool and locked are for kind = \"urdf\"".into());
+        }
+        if r.kind != RobotKind::Dh && !r.dh.is_empty() {
+            return Err("robot.dh is for kind = \"dh\"".into());
+        }
+        if !chain_arm {
             if self.true_robot.payload.is_some() {
-                return Err("true_robot.payload is for URDF arms (fold it into true_robot.links)".into());
+                return Err(
+                    "true_robot.payload is for URDF and DH arms (fold it into true_robot.links)".into()
+                );
             }
             return Ok(());
         }
-        let file = r.urdf.as_ref().ok_or("a urdf robot needs robot.urdf (the file)")?;
-        let tool = r.tool.as_deref().ok_or("a urdf robot needs robot.tool (the tool link)")?;
         if !r.links.is_empty() {
-            return Err("a urdf robot takes its links from the URDF: remove robot.links".into());
+            return Err("a urdf or dh robot takes its links from its description: remove robot.links".into());
         }
         if self.true_robot.links.is_some() {
-            return Err("true_robot.links is not for URDF arms (use masses and payload)".into());
+            return Err("true_robot.links is not for URDF or DH arms (use masses and payload)".into());
         }
-        let locked: Vec<(&str, f64)> = r.locked.iter().map(|(k, v)| (k.as_str(), *v)).collect();
-        let chain = match text {
-            Some(t) => {
-                crate::urdf::describe_text(t, &file.display().to_string(), r.base.as_deref(), tool, &locked)
+        let chain = if r.kind == RobotKind::Dh {
+            crate::dh::chain(r.convention, &r.dh, &r.dh_tool)?
+        } else {
+            let file = r.urdf.as_ref().ok_or("a urdf robot needs robot.urdf (the file)")?;
+            let tool = r.tool.as_deref().ok_or("a urdf robot needs robot.tool (the tool link)")?;
+            let locked: Vec<(&str, f64)> = r.locked.iter().map(|(k, v)| (k.as_str(), *v)).collect();
+            match text {
+                Some(t) => crate::urdf::describe_text(
+                    t,
+                    &file.display().to_string(),
+                    r.base.as_deref(),
+                    tool,
+                    &locked,
+                ),
+                None => crate::urdf::describe(&self.file(file), r.base.as_deref(), tool, &locked),
             }
-            None => crate::urdf::describe(&self.file(file), r.base.as_deref(), tool, &locked),
-        }
-        .map_err(|e| e.to_string())?;
+            .map_err(|e| e.to_string())?
+        };
         let effort: Vec<f64> = chain.limits.iter().map(|l| l[3]).collect();
+        if effort.iter().any(|e| e.is_nan()) && self.limits.plan.is_empty() {
+            return Err("limits.plan is needed: the DH table gives no effort limits".into());
+        }
         if self.limits.plan.is_empty() {
             self.limits.plan = effort.clone();
         }
@@ -823,7 +913,7 @@ impl Scenario {
             LimitLaw::BackEmf { stall, .. } if stall.is_empty() => *stall = effort,
             _ => {}
         }
-        if self.planner.joint_velocity_limit.is_none() {
+        if self.planner.joint_velocity_limit.is_none() && chain.limits.iter().all(|l| l[2].is_finite()) {
             self.planner.joint_velocity_limit = Some(chain.limits.iter().map(|l| l[2]).collect());
         }
         self.robot.chain = Some(std::sync::Arc::new(chain));
@@ -844,7 +934,7 @@ impl Scenario {
             }
             finite(name, v)
         };
-        let urdf = self.robot.kind == RobotKind::Urdf;
+        let urdf = matches!(self.robot.kind, RobotKind::Urdf | RobotKind::Dh);
         if !urdf && self.robot.links.len() != n {
             return Err(format!(
                 "robot.links: {:?} has {n} links, {} given",
@@ -896,7 +986,7 @@ impl Scenario {
         match &self.path.orientation {
             OrientationSpec::Free => {}
             _ if !(urdf && cartesian) => {
-                return Err("path.orientation is for Cartesian paths on URDF arms".into());
+                return Err("path.orientation is for Cartesian paths on URDF and DH arms".into());
             }
             OrientationSpec::Constant { rpy } => finite("path.orientation.rpy", &rpy.unwrap_or_default())?,
             OrientationSpec::Keyframes { at, rpy } => {
@@ -1000,7 +1090,7 @@ impl Scenario {
         match self.robot.kind {
             RobotKind::Planar2 => 2,
             RobotKind::Anthropomorphic3 => 3,
-            RobotKind::Urdf => self.robot.chain.as_ref().map_or(0, |c| c.len()),
+            RobotKind::Urdf | RobotKind::Dh => self.robot.chain.as_ref().map_or(0, |c| c.len()),
         }
     }
 }

@@ -219,3 +219,43 @@ fn s6_panda_and_s7_so101_ptvc_deviates_least() {
         assert!(ptvc.rms_path_error_m < pvc.rms_path_error_m, "{name}");
     }
 }
+
+/// s3's arm given as a standard DH table (kind = "dh", a generic chain, numerical IK from the
+/// closed form's start configuration) plans s3's path in the time the closed form plans it.
+#[test]
+fn a_dh_table_plans_what_the_closed_form_plans() {
+    let s3 = scenario("s3-3d-arcs");
+    let arm = ptvc_host::arm::anthropomorphic3(&s3.robot).unwrap();
+    let closed = ptvc_host::pipeline::plan(&s3, arm, None).unwrap();
+    let q0 = closed.samples[0].q;
+    let text =
+        std::fs::read_to_string(format!("{}/../scenarios/s3-3d-arcs.toml", env!("CARGO_MANIFEST_DIR")))
+            .unwrap();
+    let robot = text[text.find("[robot]").unwrap()..text.find("[true_robot]").unwrap()].to_string();
+    let dh = format!(
+        r#"[robot]
+kind = "dh"
+gravity = 9.81
+convention = "standard"
+dh = [
+  {{ a = 0.0, alpha = 1.5707963267948966, d = 0.0, mass = 0.0, inertia = [1.0, 1.0, 1.0, 0.0, 0.0, 0.0] }},
+  {{ a = 2.0, alpha = 0.0, d = 0.0, mass = 1.0, com = [-1.0, 0.0, 0.0], inertia = [1.0, 1.0, 1.0, 0.0, 0.0, 0.0] }},
+  {{ a = 2.0, alpha = 0.0, d = 0.0, mass = 1.0, com = [-1.0, 0.0, 0.0], inertia = [1.0, 1.0, 1.0, 0.0, 0.0, 0.0] }},
+]
+
+"#
+    );
+    let ik = format!("[ik]\nseed = [{}, {}, {}]\n", q0[0], q0[1], q0[2]);
+    let text = text.replace(&robot, &dh);
+    let ik_start = text.find("[ik]").unwrap();
+    let ik_end = ik_start + text[ik_start..].find("[path]").unwrap();
+    let text = format!("{}{ik}\n{}", &text[..ik_start], &text[ik_end..]);
+    let sc = Scenario::parse(&text, "s3-dh.toml").unwrap();
+    assert_eq!(sc.joints(), 3);
+    let generic = ptvc_host::pipeline::plan(&sc, chain::<3>(&sc).unwrap(), None).unwrap();
+    let (a, b) = (closed.plan.time, generic.plan.time);
+    assert!((a - b).abs() < 1e-6 * a, "closed form {a} s, DH chain {b} s");
+    for (x, y) in closed.samples.iter().zip(&generic.samples) {
+        assert!((x.q - y.q).amax() < 1e-9, "the same joint path at s = {}", x.s);
+    }
+}
