@@ -62,6 +62,27 @@ macro_rules! with_arm {
     };
 }
 
+/// [`with_arm!`] for the paper's two robots only: a URDF or DH scenario is an input error.
+/// For code (tests, tools) about the paper's arms, which need not build every chain size.
+#[macro_export]
+macro_rules! with_paper_arm {
+    ($scenario:expr, $arm:ident => $body:expr) => {
+        match $scenario.robot.kind {
+            $crate::scenario::RobotKind::Planar2 => {
+                let $arm = $crate::arm::planar2(&$scenario.robot)?;
+                $body
+            }
+            $crate::scenario::RobotKind::Anthropomorphic3 => {
+                let $arm = $crate::arm::anthropomorphic3(&$scenario.robot)?;
+                $body
+            }
+            $crate::scenario::RobotKind::Urdf | $crate::scenario::RobotKind::Dh => {
+                return Err($crate::Error::Input("this needs one of the paper's two robots".into()).into())
+            }
+        }
+    };
+}
+
 /// A robot the host can plan for.
 pub trait Arm<const N: usize>: Robot<f64, N> + Copy + Send + Sync + 'static {
     /// The kind's name, as scenarios and the firmware's features spell it.

@@ -4,7 +4,7 @@
 
 use ptvc_host::experiment::{prepare, simulate, Controller, ParameterEstimate, RunOptions, RunSummary};
 use ptvc_host::scenario::{AdaptationSpec, Scenario};
-use ptvc_host::with_arm;
+use ptvc_host::with_paper_arm;
 use ptvc_sim_target::faults::Fault;
 
 fn scenario(name: &str) -> Scenario {
@@ -14,7 +14,7 @@ fn scenario(name: &str) -> Scenario {
 
 fn run(sc: &Scenario, c: Controller, faults: &[Fault]) -> RunSummary {
     (|| -> ptvc_host::Result<RunSummary> {
-        with_arm!(sc, arm => {
+        with_paper_arm!(sc, arm => {
             let prep = prepare(sc, arm)?;
             let options = RunOptions { faults: faults.to_vec(), ..RunOptions::default() };
             Ok(simulate(&prep, c, &options)?.summary)

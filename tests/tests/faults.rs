@@ -8,7 +8,7 @@ use ptvc_host::arm::Arm;
 use ptvc_host::comparison::fault_table;
 use ptvc_host::experiment::{prepare, RunSummary};
 use ptvc_host::scenario::Scenario;
-use ptvc_host::with_arm;
+use ptvc_host::with_paper_arm;
 use ptvc_sim_target::faults::{Fault, IMPULSE_DURATION_S};
 
 /// Requirement: sensor noise (σ = 1e-4 rad on q, 1e-2 rad/s on q̇, 16.16 quantisation) and one
@@ -49,7 +49,8 @@ fn check(name: &str) {
     let report = fault_table(&sc, &out, &Fault::ALL).unwrap();
     print!("{}", report.markdown);
     let impulse =
-        (|| -> ptvc_host::Result<f64> { Ok(with_arm!(sc, arm => impulse_bound(&sc, arm, 50.0))) })().unwrap();
+        (|| -> ptvc_host::Result<f64> { Ok(with_paper_arm!(sc, arm => impulse_bound(&sc, arm, 50.0))) })()
+            .unwrap();
     println!("{name}: impulse bound {:.1} mm", impulse * 1e3);
     assert_eq!(report.summaries.len(), 2 * (Fault::ALL.len() + 1));
     let clean = |s: &RunSummary| {

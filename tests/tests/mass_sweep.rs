@@ -7,10 +7,10 @@
 
 use ptvc_host::experiment::{prepare, simulate, Controller, RunOptions, RunSummary};
 use ptvc_host::scenario::{AdaptationSpec, Scenario};
-use ptvc_host::with_arm;
+use ptvc_host::with_paper_arm;
 
 fn runs(sc: &Scenario) -> ptvc_host::Result<[RunSummary; 2]> {
-    with_arm!(sc, arm => {
+    with_paper_arm!(sc, arm => {
         let prep = prepare(sc, arm)?;
         let run = |c| simulate(&prep, c, &RunOptions::default()).map(|r| r.summary);
         Ok([run(Controller::Ptvc)?, run(Controller::Pvc)?])

@@ -2,8 +2,9 @@
 //! simulated board against the true robot, measure against the exact Cartesian curve. With the
 //! paper's gains (ω0 = 8, ξ_sc = 2, ξ_fb = 10, K_⊥ as in each section).
 
+use ptvc_host::arm::{anthropomorphic3, planar2};
 use ptvc_host::experiment::{prepare, simulate, Controller, RunOptions, RunSummary};
-use ptvc_host::scenario::{ScalarKind, Scenario};
+use ptvc_host::scenario::{RobotKind, ScalarKind, Scenario};
 
 fn scenario(name: &str) -> Scenario {
     let path = format!("{}/../scenarios/{name}.toml", env!("CARGO_MANIFEST_DIR"));
@@ -14,11 +15,20 @@ fn scenario(name: &str) -> Scenario {
 fn runs(name: &str, scalar: ScalarKind) -> [RunSummary; 3] {
     let sc = scenario(name);
     let options = RunOptions { scalar: Some(scalar), ..RunOptions::default() };
+    // The paper's two robots only (not `with_arm!`, which would build every chain size into
+    // this test too).
     let all = |c| -> RunSummary {
-        let run = || -> Result<RunSummary, ptvc_host::Error> {
-            Ok(ptvc_host::with_arm!(sc, arm => simulate(&prepare(&sc, arm)?, c, &options)?.summary))
-        };
-        run().unwrap()
+        match sc.robot.kind {
+            RobotKind::Planar2 => {
+                simulate(&prepare(&sc, planar2(&sc.robot).unwrap()).unwrap(), c, &options).unwrap().summary
+            }
+            RobotKind::Anthropomorphic3 => {
+                simulate(&prepare(&sc, anthropomorphic3(&sc.robot).unwrap()).unwrap(), c, &options)
+                    .unwrap()
+                    .summary
+            }
+            RobotKind::Urdf | RobotKind::Dh => unreachable!("the paper's scenarios"),
+        }
     };
     let r = [all(Controller::Ptvc), all(Controller::Pvc), all(Controller::Tt)];
     print!("{}", ptvc_host::comparison::markdown_table(&r));

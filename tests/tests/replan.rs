@@ -10,7 +10,7 @@ use ptvc_host::experiment::{actuator_limits, prepare, REPLAN_ROWS};
 use ptvc_host::pipeline::plan_with_law;
 use ptvc_host::planner::travel_time;
 use ptvc_host::scenario::Scenario;
-use ptvc_host::with_arm;
+use ptvc_host::with_paper_arm;
 
 fn scenario(name: &str) -> Scenario {
     let path = format!("{}/../scenarios/{name}.toml", env!("CARGO_MANIFEST_DIR"));
@@ -75,7 +75,7 @@ fn with_the_planning_model_the_replan_is_the_plan() {
     for name in ["s1-circle", "s3-3d-arcs", "s4-joint-waypoints"] {
         let sc = scenario(name);
         let result = (|| -> ptvc_host::Result<(f64, f64)> {
-            with_arm!(&sc, arm => {
+            with_paper_arm!(&sc, arm => {
                 let prep = prepare(&sc, arm)?;
                 let bytes = prep.planned.table::<f64>(prep.model.fingerprint())?;
                 let table = Table::<f64, _>::from_bytes(&bytes).unwrap();
@@ -108,7 +108,7 @@ fn with_the_true_robot_the_replan_finds_t_star_true() {
         // A heavier robot than the model: every link 1.4×.
         sc.true_robot.masses = Some(sc.robot.links.iter().map(|l| l.mass * 1.4).collect());
         let result = (|| -> ptvc_host::Result<(f64, f64)> {
-            with_arm!(&sc, arm => {
+            with_paper_arm!(&sc, arm => {
                 let prep = prepare(&sc, arm)?;
                 let truth = prep.truth;
                 let bytes = prep.planned.table::<f64>(truth.fingerprint())?;

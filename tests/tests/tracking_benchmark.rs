@@ -79,8 +79,9 @@ fn the_open_cases_run_within_the_limits() {
     }
 }
 
-/// Regression: cases PTVC failed before adaptation and the look-ahead (the first three) and
-/// before re-planning (the other five).
+/// Regression: cases PTVC failed before adaptation and the look-ahead (0022, 0075, 0087),
+/// before re-planning (0103, 0106, 0162, 0170, 0272) and before braking past the end (0214,
+/// 0222, 0231).
 #[test]
 fn ptvc_finishes_the_solved_cases_no_worse_than_pvc() {
     for sc in cases("solved") {

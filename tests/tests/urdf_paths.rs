@@ -165,13 +165,17 @@ fn urdf_limits_become_the_scenarios_defaults() {
 
 fn runs(name: &str) -> [RunSummary; 3] {
     let sc = scenario(name);
+    // The three arms' joint counts only (`with_arm!` would build every size into this test).
     let all = |c| -> RunSummary {
-        let run = || -> Result<RunSummary, ptvc_host::Error> {
-            Ok(
-                ptvc_host::with_arm!(sc, arm => simulate(&prepare(&sc, arm)?, c, &RunOptions::default())?.summary),
-            )
-        };
-        run().unwrap()
+        let options = RunOptions::default();
+        match sc.joints() {
+            5 => simulate(&prepare(&sc, chain::<5>(&sc).unwrap()).unwrap(), c, &options),
+            6 => simulate(&prepare(&sc, chain::<6>(&sc).unwrap()).unwrap(), c, &options),
+            7 => simulate(&prepare(&sc, chain::<7>(&sc).unwrap()).unwrap(), c, &options),
+            n => panic!("{name}: {n} joints"),
+        }
+        .unwrap()
+        .summary
     };
     let r = [all(Controller::Ptvc), all(Controller::Pvc), all(Controller::Tt)];
     print!("{}", ptvc_host::comparison::markdown_table(&r));
