@@ -41,6 +41,9 @@ pub fn chain(convention: DhConvention, rows: &[DhRow], tool: &ToolPose) -> Resul
     let mut joints = Vec::with_capacity(rows.len());
     let (mut origin_rotation, mut origin_translation) = (Matrix3::identity(), Vector3::zeros());
     for (i, row) in rows.iter().enumerate() {
+        if row.mass.is_nan() || row.mass < 0.0 {
+            return Err(format!("robot.dh[{i}].mass must be ≥ 0"));
+        }
         let com = Vector3::from(row.com);
         let joint = |rotation, translation, com, inertia| ChainJoint {
             rotation,
@@ -69,9 +72,6 @@ pub fn chain(convention: DhConvention, rows: &[DhRow], tool: &ToolPose) -> Resul
                 joints.push(joint(r, t, com, inertia(row)));
                 (origin_rotation, origin_translation) = (Matrix3::identity(), Vector3::zeros());
             }
-        }
-        if !(row.mass >= 0.0) {
-            return Err(format!("robot.dh[{i}].mass must be ≥ 0"));
         }
     }
     Ok(ChainDescription {

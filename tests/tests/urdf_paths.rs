@@ -236,21 +236,19 @@ fn a_dh_table_plans_what_the_closed_form_plans() {
         std::fs::read_to_string(format!("{}/../scenarios/s3-3d-arcs.toml", env!("CARGO_MANIFEST_DIR")))
             .unwrap();
     let robot = text[text.find("[robot]").unwrap()..text.find("[true_robot]").unwrap()].to_string();
-    let dh = format!(
-        r#"[robot]
+    let dh = r#"[robot]
 kind = "dh"
 gravity = 9.81
 convention = "standard"
 dh = [
-  {{ a = 0.0, alpha = 1.5707963267948966, d = 0.0, mass = 0.0, inertia = [1.0, 1.0, 1.0, 0.0, 0.0, 0.0] }},
-  {{ a = 2.0, alpha = 0.0, d = 0.0, mass = 1.0, com = [-1.0, 0.0, 0.0], inertia = [1.0, 1.0, 1.0, 0.0, 0.0, 0.0] }},
-  {{ a = 2.0, alpha = 0.0, d = 0.0, mass = 1.0, com = [-1.0, 0.0, 0.0], inertia = [1.0, 1.0, 1.0, 0.0, 0.0, 0.0] }},
+  { a = 0.0, alpha = 1.5707963267948966, d = 0.0, mass = 0.0, inertia = [1.0, 1.0, 1.0, 0.0, 0.0, 0.0] },
+  { a = 2.0, alpha = 0.0, d = 0.0, mass = 1.0, com = [-1.0, 0.0, 0.0], inertia = [1.0, 1.0, 1.0, 0.0, 0.0, 0.0] },
+  { a = 2.0, alpha = 0.0, d = 0.0, mass = 1.0, com = [-1.0, 0.0, 0.0], inertia = [1.0, 1.0, 1.0, 0.0, 0.0, 0.0] },
 ]
 
-"#
-    );
+"#;
     let ik = format!("[ik]\nseed = [{}, {}, {}]\n", q0[0], q0[1], q0[2]);
-    let text = text.replace(&robot, &dh);
+    let text = text.replace(&robot, dh);
     let ik_start = text.find("[ik]").unwrap();
     let ik_end = ik_start + text[ik_start..].find("[path]").unwrap();
     let text = format!("{}{ik}\n{}", &text[..ik_start], &text[ik_end..]);
