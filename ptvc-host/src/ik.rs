@@ -237,9 +237,10 @@ pub fn solve<R: Robot<f64, N>, const N: usize>(
     Err(IkFailure::NoSolution { residual, limited })
 }
 
-/// f′ and f″ at a solution `q` of `target`: exact in the task, the null-space part from the
-/// solutions `q_minus`, `q_plus` at s ∓ h (one-sided at the path's ends: pass the
-/// differences' first and second derivative estimates directly).
+/// f′ and f″ at a solution `q` of `target`: exact in the task (J f′ = x′, J f″ = x″ − J̇ f′),
+/// plus the null-space part of `null_estimates`, estimates of f′ and f″ from differences of
+/// neighbouring solutions (only their null-space projection is used; `None` for an arm the
+/// task fixes completely).
 pub fn derivatives<R: Robot<f64, N>, const N: usize>(
     robot: &R,
     q: &SVector<f64, N>,

@@ -846,7 +846,7 @@ impl Scenario {
             }
         })?;
         s.base_dir = base_dir.map(Path::to_path_buf);
-        s.resolve_urdf(urdf).map_err(|m| crate::Error::Input(format!("{origin}: {m}")))?;
+        s.resolve_chain(urdf).map_err(|m| crate::Error::Input(format!("{origin}: {m}")))?;
         s.check().map_err(|m| crate::Error::Input(format!("{origin}: {m}")))?;
         Ok(s)
     }
@@ -856,9 +856,10 @@ impl Scenario {
         self.base_dir.as_deref().map_or(name.to_path_buf(), |d| d.join(name))
     }
 
-    /// Reads a URDF arm's chain, and fills the limits it leaves out from the URDF: torque
-    /// limits from the joints' effort, the planner's joint speed limits from their velocity.
-    fn resolve_urdf(&mut self, text: Option<&str>) -> Result<(), String> {
+    /// Builds a URDF or DH arm's chain (a URDF from `text` if given, else from its file), and
+    /// fills the limits the scenario leaves out from it: torque limits from the joints' effort,
+    /// the planner's joint speed limits from their velocity.
+    fn resolve_chain(&mut self, text: Option<&str>) -> Result<(), String> {
         let r = &self.robot;
         let chain_arm = matches!(r.kind, RobotKind::Urdf | RobotKind::Dh);
         if r.kind != RobotKind::Urdf
