@@ -1366,6 +1366,26 @@ mod tests {
         assert_eq!(tracker.config().limits, TorqueLimits::symmetric(5.0), "the old limits are kept");
     }
 
+    /// Row of the line q = (0.3 + s, 1.2) (joint 1 alone) with b = ṡ², a = s̈.
+    fn joint1_row<T: Real>(robot: &Planar2<T>, s: f64, b: f64, a: f64) -> Row<T, 2> {
+        let q = Vector2::new(T::of(0.3 + s), T::of(1.2));
+        Row {
+            s: T::of(s),
+            b: T::of(b),
+            a: T::of(a),
+            f: q,
+            df: Vector2::new(T::one(), T::zero()),
+            ddf: Vector2::zeros(),
+            p: robot.tool_position(&q),
+            frame: NaturalFrame {
+                tangent: Vector3::x(),
+                normal: Vector3::y(),
+                binormal: Vector3::z(),
+                curvature: T::zero(),
+            },
+        }
+    }
+
     fn table_bytes_in<T: Real>(robot: &Planar2<T>) -> Vec<u8> {
         let n = 41;
         let len = 0.4;
@@ -1378,23 +1398,8 @@ mod tests {
                 } else {
                     (2.0 * peak_b / len * (len - s), -peak_b / len)
                 };
-                let a = if k == n - 1 { 0.0 } else { a };
-                let q = Vector2::new(T::of(0.3 + s), T::of(1.2));
-                Row {
-                    s: T::of(s),
-                    b: T::of(if k == n - 1 { 0.0 } else { b }),
-                    a: T::of(a),
-                    f: q,
-                    df: Vector2::new(T::one(), T::zero()),
-                    ddf: Vector2::zeros(),
-                    p: robot.tool_position(&q),
-                    frame: NaturalFrame {
-                        tangent: Vector3::x(),
-                        normal: Vector3::y(),
-                        binormal: Vector3::z(),
-                        curvature: T::zero(),
-                    },
-                }
+                let (b, a) = if k == n - 1 { (0.0, 0.0) } else { (b, a) };
+                joint1_row(robot, s, b, a)
             })
             .collect();
         let mut out = std::vec![0u8; table_bytes(n, 2, T::BYTES)];
@@ -1453,28 +1458,13 @@ mod tests {
         let rows: Vec<Row<f64, 2>> = [0.0, 0.05, 0.1, 0.2, 0.3, 0.3998, 0.4]
             .iter()
             .map(|&s| {
-                let q = Vector2::new(0.3 + s, 1.2);
                 let (b, a) = match s {
                     0.0 => (0.0, 2.5),
                     0.4 => (0.0, 0.0),
                     0.3998 => (0.25, -625.0),
                     _ => (0.25, 0.0),
                 };
-                Row {
-                    s,
-                    b,
-                    a,
-                    f: q,
-                    df: Vector2::new(1.0, 0.0),
-                    ddf: Vector2::zeros(),
-                    p: robot.tool_position(&q),
-                    frame: NaturalFrame {
-                        tangent: Vector3::x(),
-                        normal: Vector3::y(),
-                        binormal: Vector3::z(),
-                        curvature: 0.0,
-                    },
-                }
+                joint1_row(&robot, s, b, a)
             })
             .collect();
         let mut bytes = std::vec![0u8; table_bytes(rows.len(), 2, 8)];

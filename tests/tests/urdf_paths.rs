@@ -208,7 +208,7 @@ fn s5_ur5_the_papers_claims_hold() {
 }
 
 /// s6 and s7: PTVC's largest deviation is below PVC's and trajectory tracking's, and its RMS
-/// below PVC's; the paper's "RMS ≤ ½ PVC" is not met on these two (0.56 and 0.67 of PVC's
+/// below PVC's; the paper's "RMS ≤ ½ PVC" is not met on these two (0.54 and 0.61 of PVC's
 /// when this was written; see BENCHMARKS.md), so it is not asserted.
 #[test]
 fn s6_panda_and_s7_so101_ptvc_deviates_least() {
