@@ -206,8 +206,9 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
         Some((b.square_root(), a))
     }
 
-    /// Up to `budget` rows of re-planning with `robot` and `limits`, σ being in interval
-    /// `here`; returns the rows done. A new plan starts when the last one is complete and the
+    /// Up to `budget` rows of re-planning with `robot` and `limits`; rows up to `first` keep
+    /// the last plan (the tracker, in interval `here`, passes `here + MARGIN`; holding at
+    /// rest at the start, 0). Returns the rows done. A new plan starts when the last one is complete and the
     /// model or the limits changed since it started.
     pub fn run<R: Robot<T, N>>(
         &mut self,
@@ -215,7 +216,7 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
         table: &Table<'_, T, N>,
         limits: &TorqueLimits<T, N>,
         config: &ReplanConfig<T>,
-        here: usize,
+        first: usize,
         budget: usize,
     ) -> usize {
         let rows = table.rows();
@@ -227,7 +228,7 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
             match self.phase {
                 Phase::Idle => {
                     // Nothing left to plan if σ is within the margin of the end.
-                    if !self.dirty || here + MARGIN + 1 >= rows {
+                    if !self.dirty || first + 1 >= rows {
                         break;
                     }
                     self.dirty = false;
@@ -240,7 +241,7 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
                     self.phase = Phase::Backward { k: last - 1, lo: T::zero(), hi: T::zero() };
                 }
                 Phase::Backward { k, lo, hi } => {
-                    self.backward(robot, table, limits, config, here, k, lo, hi);
+                    self.backward(robot, table, limits, config, first, k, lo, hi);
                     done += 1;
                 }
                 Phase::Forward { k } => {
@@ -260,7 +261,7 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
         table: &Table<'_, T, N>,
         limits: &TorqueLimits<T, N>,
         config: &ReplanConfig<T>,
-        here: usize,
+        first: usize,
         k: usize,
         lo_next: T,
         hi_next: T,
@@ -287,7 +288,7 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
             }
         };
         let (lo, hi) = range;
-        let start = k <= here + MARGIN || k == 0;
+        let start = k <= first;
         let value = if start { old.smaller(hi) } else { hi };
         if let Some(b) = self.profile.get_mut(k) {
             *b = value;

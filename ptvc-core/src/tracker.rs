@@ -55,6 +55,9 @@ pub enum Status {
     Finished,
     /// Holding the end point (every tick after `Finished`).
     Holding,
+    /// Holding the start point before the reference starts, while the load is identified
+    /// ([`Extensions::identify_at_start`]).
+    Starting,
     /// Stopped short of s_f at [`Tracker::stop_point`], because the limits set by
     /// [`Tracker::set_limits`] cannot hold the robot on the path further on; holding there.
     Stopped,
@@ -100,8 +103,7 @@ pub struct Extensions<T> {
     /// σ within this distance of s_f counts as the end (m).
     pub end_tolerance: T,
     /// Deceleration of the nominal profile towards a stop point (m/s²), see
-    /// [`Tracker::set_limits`]; also the weakest braking [`Extensions::brake_past_end`]
-    /// accepts.
+    /// [`Tracker::set_limits`].
     pub stop_deceleration: T,
     /// PVC and PTVC: when σ reaches s_f still moving (the nominal's last braking is shorter
     /// than a period, or the true arm brakes less than the model said and σ̈ was held by
@@ -110,8 +112,12 @@ pub struct Extensions<T> {
     /// by ≈ ‖f′σ̇‖/(ω0 e) before it comes back. Instead σ carries on past s_f along the
     /// path's end tangent in joint space, f(s_f) + f′(s_f)(σ − s_f), with σ̈ the strongest
     /// braking (47) allows (u_r = −σ̇/Δt into (50)), and the end is reached where σ̇ = 0:
-    /// the hold then pulls the arm back the short way, σ̇²/(2|σ̈|). If (47) allows less than
-    /// [`Extensions::stop_deceleration`] of braking, the reference stops dead as before.
+    /// the hold then pulls the arm back the short way, σ̇²/(2|σ̈|). Only where (47) allows
+    /// no braking at all (σ̈_min ≥ 0) does the reference stop dead as before: the PD part
+    /// brakes within the same limits, so any braking (47) allows is at least as strong, and
+    /// along the path. (An earlier rule also stopped dead below a braking of
+    /// [`Extensions::stop_deceleration`]: at 4.97 m/s² against 5 it left 9 mm of overshoot
+    /// on a generated joint path, `tests/cases`.)
     pub brake_past_end: bool,
     /// Bandwidth K_o (1/s) of the momentum disturbance observer ([`crate::observer`]), or
     /// `None` for the paper's law. With it, PVC and PTVC command (36) minus the torque the
@@ -150,6 +156,18 @@ pub struct Extensions<T> {
     /// throughout. It needs a tracker with room for the table's rows (`P` ≥ rows) and calls
     /// of [`Tracker::background`] between ticks; PVC and PTVC only.
     pub replan: Option<ReplanConfig<T>>,
+    /// PVC and PTVC with adaptation: identify the load at rest before moving, holding the
+    /// start point at most this long (s), or `None` to start at once (the paper's law). A
+    /// heavier arm than the model is driven from the first tick along the model's plan,
+    /// which may accelerate where the true arm cannot brake again (a joint whose gravity
+    /// torque is near its limit has almost nothing left to stop a motion that gravity helps):
+    /// by the time the estimate has settled in motion (5/λ) the state may be one no control
+    /// recovers. At rest the momentum relation of [`crate::adaptation`] is the holding
+    /// torque τ = G(q; θ): every gravity parameter is observed at once. The tracker holds
+    /// f(0) with (36) ([`Status::Starting`]) until the estimator has settled and, with
+    /// [`Extensions::replan`], a plan with the settled estimate covers the whole path; then
+    /// the reference starts. Without an estimator it starts at once.
+    pub identify_at_start: Option<T>,
 }
 
 /// Controller parameters: the paper's gains, this implementation's extensions, and the
@@ -208,6 +226,7 @@ impl<T: Real, const N: usize> TrackerConfig<T, N> {
                 adaptation: AdaptationConfig::off(),
                 lookahead: None,
                 replan: None,
+                identify_at_start: None,
             },
             supervision: SupervisionConfig::standard(),
         }
@@ -244,6 +263,7 @@ impl<T: Real, const N: usize> TrackerConfig<T, N> {
             && ext.adaptation.is_valid()
             && ext.lookahead.is_none_or(|h| h.finite() && h > T::zero())
             && ext.replan.is_none_or(|r| r.is_valid())
+            && ext.identify_at_start.is_none_or(|t| t.finite() && t >= T::zero())
             && self.supervision.is_valid()
     }
 }
@@ -442,6 +462,17 @@ impl<T: Real> Lookahead<T> {
     }
 }
 
+/// The hold at the start ([`Extensions::identify_at_start`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Start<T> {
+    /// The reference has not started yet.
+    holding: bool,
+    /// Time held (s).
+    held: T,
+    /// Plans the replanner had completed when the estimator settled.
+    plans_when_settled: Option<u32>,
+}
+
 /// The tracker: a validated table, the model, the gains and the state (σ, σ̇, γ).
 ///
 /// Its size is fixed by `T`, `N`, `R` and `P`; it never allocates. Cloning it snapshots the
@@ -465,6 +496,8 @@ pub struct Tracker<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize =
     feedback_scaled_ticks: u32,
     /// The period of the last tick that sampled the estimator.
     last_dt: T,
+    /// The hold at the start of [`Extensions::identify_at_start`].
+    start: Start<T>,
     /// The viability look-ahead of [`Extensions::lookahead`].
     lookahead: Lookahead<T>,
     robot: R,
@@ -492,6 +525,7 @@ impl<T: Real, R: Robot<T, N> + Clone, const N: usize, const P: usize> Clone for 
             empty_bound_ticks: self.empty_bound_ticks,
             feedback_scaled_ticks: self.feedback_scaled_ticks,
             last_dt: self.last_dt,
+            start: self.start,
             lookahead: self.lookahead,
             robot: self.robot.clone(),
             table: self.table,
@@ -515,6 +549,7 @@ impl<T: Real, R: Robot<T, N> + Clone, const N: usize, const P: usize> Clone for 
         self.empty_bound_ticks = source.empty_bound_ticks;
         self.feedback_scaled_ticks = source.feedback_scaled_ticks;
         self.last_dt = source.last_dt;
+        self.start = source.start;
         self.lookahead = source.lookahead;
         self.robot.clone_from(&source.robot);
         self.table = source.table;
@@ -602,6 +637,12 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
             empty_bound_ticks: 0,
             feedback_scaled_ticks: 0,
             last_dt: T::zero(),
+            start: Start {
+                holding: config.extensions.identify_at_start.is_some()
+                    && config.mode != Mode::TrajectoryTracking,
+                held: T::zero(),
+                plans_when_settled: None,
+            },
         });
         if replanning && !tracker.replan.start_from(&table) {
             *slot = None;
@@ -717,9 +758,14 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
         // One row of the look-ahead.
         self.look_ahead();
         let Some(config) = self.config.extensions.replan else { return 0 };
-        let here = self.cursor.locate(&self.table, self.sigma);
+        // At rest at the start nothing follows the profile yet: the plan may change every row.
+        let first = if self.start.holding {
+            0
+        } else {
+            self.cursor.locate(&self.table, self.sigma) + crate::replan::MARGIN
+        };
         let limits = self.config.limits.scaled(config.reserve);
-        self.replan.run(&self.robot, &self.table, &limits, &config, here, rows)
+        self.replan.run(&self.robot, &self.table, &limits, &config, first, rows)
     }
 
     /// The re-planned profile ([`Extensions::replan`]).
@@ -825,7 +871,9 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
         let along =
             self.config.extensions.observer_in_tracking && self.config.mode != Mode::TrajectoryTracking;
         match self.observer.as_mut() {
-            Some(o) if self.finished || along => o.update(&self.robot, &m.q, &m.qd, mass, dt),
+            Some(o) if self.finished || self.start.holding || along => {
+                o.update(&self.robot, &m.q, &m.qd, mass, dt)
+            }
             _ => JointVector::zeros(),
         }
     }
@@ -920,9 +968,13 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
         }
         let (lower, upper) = self.config.limits.at(&m.qd);
         if self.finished {
-            return Ok(self.hold(m, &lower, &upper, dt));
+            let end = self.stop_at.unwrap_or(self.table.path_length());
+            return Ok(self.hold(m, end, &lower, &upper, dt));
         }
         self.adapt(m, &(upper - lower), dt);
+        if self.start.holding && !self.ready_to_start(dt) {
+            return Ok(self.hold(m, T::zero(), &lower, &upper, dt));
+        }
         // The parts of the configuration the law reads (not the whole of it: a copy per tick).
         let (mode, gains, pv, sigma_policy) =
             (self.config.mode, self.config.gains, self.config.path_velocity, self.config.extensions.sigma);
@@ -1078,7 +1130,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
             // Braking past the end (PVC and PTVC) while (47) lets σ̈ brake at least at the
             // stop deceleration; else, or once at rest, the end.
             let braking = self.config.mode != Mode::TrajectoryTracking;
-            let brakes_enough = !self.overrun || sigma_ddot <= -self.config.extensions.stop_deceleration;
+            let brakes_enough = !self.overrun || sigma_ddot < T::zero();
             if self.config.extensions.brake_past_end && braking && brakes_enough && next_dot > T::zero() {
                 self.overrun = true;
                 self.sigma = next.larger(s_f);
@@ -1114,15 +1166,44 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
         Status::Tracking
     }
 
-    /// After the end: computed torque (36) to the end point f(s_f) with q̇_r = q̈_r = 0.
+    /// Whether the hold at the start ([`Extensions::identify_at_start`]) is over, or else one
+    /// more period `dt` of it: the estimator has settled and, with re-planning, a plan begun
+    /// after that has completed (the one under way when it settled used the older estimate);
+    /// or the longest hold has passed.
+    fn ready_to_start(&mut self, dt: T) -> bool {
+        let longest = self.config.extensions.identify_at_start.unwrap_or(T::zero());
+        let ready = match self.estimator.as_ref() {
+            None => true,
+            Some(_) if self.start.held >= longest => true,
+            Some(e) if !e.settled(dt) => false,
+            Some(_) if !self.replan.in_use() => true,
+            Some(_) => {
+                let plans = self.replan.plans();
+                let settled_at = *self.start.plans_when_settled.get_or_insert(plans);
+                plans >= settled_at.saturating_add(2)
+            }
+        };
+        self.start.holding = !ready;
+        if !ready {
+            self.start.held += dt;
+        } else if let Some(o) = self.observer.as_mut() {
+            // Its estimate is of the start point's hold; it next runs at the end.
+            o.reset();
+        }
+        ready
+    }
+
+    /// Computed torque (36) to f(s_hold) with q̇_r = q̈_r = 0: after the end (the end or the
+    /// stop point), and at the start while the load is identified
+    /// ([`Extensions::identify_at_start`], s_hold = 0).
     fn hold(
         &mut self,
         m: &Measurement<T, N>,
+        s_hold: T,
         lower: &JointVector<T, N>,
         upper: &JointVector<T, N>,
         dt: T,
     ) -> Command<T, N> {
-        let s_hold = self.stop_at.unwrap_or(self.table.path_length());
         let end = self.cursor.sample(&self.table, s_hold);
         let q_end = end.map_or(m.q, |p| p.f);
         // PTVC keeps steering back across the path while it holds the end point.
@@ -1131,7 +1212,11 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
         let tau =
             computed_torque(&model, m, &reference, &self.config.gains) - self.model_error(m, &model.mass, dt);
         let (torque, torque_clipped) = clip(&tau, lower, upper);
-        let status = if self.stop_at.is_some() { Status::Stopped } else { Status::Holding };
+        let status = match (self.finished, self.stop_at) {
+            (false, _) => Status::Starting,
+            (true, Some(_)) => Status::Stopped,
+            (true, None) => Status::Holding,
+        };
         Command { torque, status, diagnostics: self.idle_diagnostics(torque_clipped) }
     }
 
@@ -1505,6 +1590,45 @@ mod tests {
         // stops it within ≈ v²/(2·70) = 1.8 mm of the end, plus the lag of the position loop.
         assert!(dead > 0.015, "stopped dead: {dead}");
         assert!(braked < 0.5 * dead, "braked: {braked} vs {dead}");
+    }
+
+    /// Ticks of a tracker at rest at the start point (an arm the model matches, held still)
+    /// before its reference starts, and σ over them.
+    fn ticks_before_the_start(adaptation: Adaptation, longest: Option<f64>) -> (usize, f64) {
+        let robot = Planar2::<f64>::paper();
+        let bytes = table_bytes_in(&robot);
+        let table = Table::<f64, 2>::from_bytes(&bytes).unwrap();
+        let mut cfg = TrackerConfig::paper(Mode::Ptvc, 10.0, TorqueLimits::symmetric(40.0));
+        cfg.extensions.adaptation.mode = adaptation;
+        cfg.extensions.identify_at_start = longest;
+        let mut tracker = Tracker::new(robot, table, cfg).unwrap();
+        let m = Measurement { q: Vector2::new(0.3, 1.2), qd: Vector2::zeros() };
+        let mut sigma_max = 0.0f64;
+        for k in 0..2000 {
+            let cmd = tracker.tick(&m, 1e-3).unwrap();
+            tracker.background(16);
+            if cmd.status != Status::Starting {
+                return (k, sigma_max);
+            }
+            // Holding f(0) at rest: the torque is the model's gravity there.
+            let g = robot.gravity(&m.q);
+            assert!((cmd.torque - g).amax() < 1e-9, "{:?} vs {g:?}", cmd.torque);
+            sigma_max = sigma_max.max(tracker.sigma());
+        }
+        (2000, sigma_max)
+    }
+
+    #[test]
+    fn the_start_is_held_until_the_estimate_has_settled() {
+        // The estimator settles after 5/λ = 125 ms of samples (λ = 40 rad/s).
+        let (held, sigma) = ticks_before_the_start(Adaptation::Full, Some(0.5));
+        assert!((125..=130).contains(&held), "held {held} ticks");
+        assert_eq!(sigma, 0.0, "σ stays at 0 while held");
+        // Never longer than the bound, and not at all without an estimator or without the rule.
+        // (50 periods of 1 ms, summed in floating point: 50 or 51 ticks.)
+        assert!((50..=51).contains(&ticks_before_the_start(Adaptation::Full, Some(0.05)).0));
+        assert_eq!(ticks_before_the_start(Adaptation::Off, Some(0.5)).0, 0);
+        assert_eq!(ticks_before_the_start(Adaptation::Full, None).0, 0);
     }
 
     #[test]

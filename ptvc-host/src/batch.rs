@@ -193,6 +193,8 @@ pub struct Settings {
     pub replan_speedup: Option<f64>,
     /// `controller.brake_past_end`.
     pub brake_past_end: bool,
+    /// `controller.identify_at_start` (s; 0 = off).
+    pub identify_at_start: f64,
 }
 
 impl Default for Settings {
@@ -206,6 +208,7 @@ impl Default for Settings {
             replan: ControllerSpec::default().replan,
             replan_speedup: None,
             brake_past_end: ControllerSpec::default().brake_past_end,
+            identify_at_start: ControllerSpec::default().identify_at_start,
         }
     }
 }
@@ -223,6 +226,7 @@ fn run_case(seed: u64, index: usize, settings: Settings, out: Option<&Path>) -> 
         }
         sc.controller.replan = settings.replan;
         sc.controller.brake_past_end = settings.brake_past_end;
+        sc.controller.identify_at_start = settings.identify_at_start;
         if let Some(x) = settings.replan_speedup {
             sc.controller.replan_speedup = x;
         }

@@ -244,6 +244,10 @@ enum Command {
         /// default: the controller's default).
         #[arg(long, action = clap::ArgAction::Set)]
         brake_past_end: Option<bool>,
+        /// Longest hold at the start to identify the load, in every scenario (s, 0 = off;
+        /// `controller.identify_at_start`; default: the controller's default).
+        #[arg(long)]
+        identify_at_start: Option<f64>,
         /// Print the figures as JSON.
         #[arg(long)]
         json: bool,
@@ -437,6 +441,7 @@ fn run(cli: Cli) -> Result<()> {
             replan,
             replan_speedup,
             brake_past_end,
+            identify_at_start,
             json,
         } => {
             let settings = crate::batch::Settings {
@@ -448,6 +453,8 @@ fn run(cli: Cli) -> Result<()> {
                 replan: replan.unwrap_or(crate::batch::Settings::default().replan),
                 replan_speedup,
                 brake_past_end: brake_past_end.unwrap_or(crate::batch::Settings::default().brake_past_end),
+                identify_at_start: identify_at_start
+                    .unwrap_or(crate::batch::Settings::default().identify_at_start),
             };
             let (_, figures) = crate::batch::tracking(seed, count, settings, &out, !json)?;
             if json {

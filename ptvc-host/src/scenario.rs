@@ -538,6 +538,14 @@ pub struct ControllerSpec {
     /// (`ptvc_core::tracker::Extensions::brake_past_end`).
     #[serde(default = "d_true")]
     pub brake_past_end: bool,
+    /// PVC and PTVC with adaptation: hold the start point until the estimate of the load
+    /// has settled (and, with `replan`, the rest is re-planned with it), at most this long
+    /// (s); 0 = start at once (`ptvc_core::tracker::Extensions::identify_at_start`).
+    /// Default 0.5 s: the estimator settles in 5/λ = 0.125 s and a plan of a 400-row grid
+    /// takes 50 periods, so a hold ends after ≈ 0.2 s; the bound only stops a hold that
+    /// would not end.
+    #[serde(default = "d_identify_at_start")]
+    pub identify_at_start: f64,
 }
 
 impl ControllerSpec {
@@ -682,6 +690,7 @@ impl Default for ControllerSpec {
             replan_speedup: 1.0,
             replan_rows: d_replan_rows(),
             brake_past_end: true,
+            identify_at_start: d_identify_at_start(),
         }
     }
 }
@@ -759,6 +768,10 @@ fn d_end_tolerance() -> f64 {
 fn d_settle() -> f64 {
     2.0
 }
+fn d_identify_at_start() -> f64 {
+    0.5
+}
+
 fn d_replan_rows() -> u32 {
     16
 }
