@@ -173,6 +173,15 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
         self.dirty = true;
     }
 
+    /// Abandons the plan under way and starts a new one at the next [`Replanner::run`]: for a
+    /// tracker holding still at the start, which follows no row yet (the rows a backward pass
+    /// has reached hold its bounds, not a profile, until the new plan's forward pass).
+    pub fn restart(&mut self) {
+        self.phase = Phase::Idle;
+        self.carried = None;
+        self.dirty = true;
+    }
+
     /// β̂_k, if the profile covers row k.
     pub fn beta(&self, k: usize) -> Option<T> {
         if k < self.valid_to {

@@ -1168,8 +1168,8 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
 
     /// Whether the hold at the start ([`Extensions::identify_at_start`]) is over, or else one
     /// more period `dt` of it: the estimator has settled and, with re-planning, a plan begun
-    /// after that has completed (the one under way when it settled used the older estimate);
-    /// or the longest hold has passed.
+    /// then has completed (the one under way when it settled, with an older estimate, is
+    /// abandoned); or the longest hold has passed.
     fn ready_to_start(&mut self, dt: T) -> bool {
         let longest = self.config.extensions.identify_at_start.unwrap_or(T::zero());
         let ready = match self.estimator.as_ref() {
@@ -1179,8 +1179,15 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
             Some(_) if !self.replan.in_use() => true,
             Some(_) => {
                 let plans = self.replan.plans();
-                let settled_at = *self.start.plans_when_settled.get_or_insert(plans);
-                plans >= settled_at.saturating_add(2)
+                let settled_at = match self.start.plans_when_settled {
+                    Some(n) => n,
+                    None => {
+                        // The plan under way uses an older estimate: start one with this.
+                        self.replan.restart();
+                        *self.start.plans_when_settled.insert(plans)
+                    }
+                };
+                plans > settled_at
             }
         };
         self.start.holding = !ready;

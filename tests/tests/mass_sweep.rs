@@ -1,5 +1,6 @@
 //! Robustness to mass errors (issue 13's sweep): every true link mass × k for k = 0.7 … 1.5 on
-//! s1 and s3, with this project's defaults (adaptation and the look-ahead) and with the paper's
+//! s1 and s3, with this project's defaults (adaptation, look-ahead, re-planning, braking past the end,
+//! identification at the start) and with the paper's
 //! law (the scenario files' settings). PTVC must finish the path at rest at every k, with a maximum deviation not
 //! above PVC's; s1 with the defaults does not (see `s1_mass_sweep`). Before the forward-only rule (`controller.forward_only`), PTVC on s1 tripped the
 //! following-error limit from k = 1.3 on: its σ̈ far below −σ̇/Δt drove the arm backwards along
@@ -17,7 +18,7 @@ fn runs(sc: &Scenario) -> ptvc_host::Result<[RunSummary; 2]> {
     })
 }
 
-/// The controller settings of a sweep: this project's defaults (adaptation and the look-ahead
+/// The controller settings of a sweep: this project's defaults (adaptation, look-ahead and the rest
 /// on), or the paper's law (the scenario files' settings).
 #[derive(Clone, Copy, Debug)]
 enum Law {
@@ -39,10 +40,13 @@ fn sweep(name: &str, law: Law) {
             base.controller.adaptation = defaults.adaptation;
             base.controller.lookahead = defaults.lookahead;
             base.controller.replan = defaults.replan;
+            base.controller.brake_past_end = defaults.brake_past_end;
+            base.controller.identify_at_start = defaults.identify_at_start;
         }
     }
     println!("{name}, {law:?}:");
     println!("| {name} k | PTVC max / RMS (mm) | PVC max / RMS (mm) | PTVC traversal / t*_true |");
+    let mut failures = Vec::new();
     for step in 0..=8 {
         let k = 0.7 + 0.1 * step as f64;
         let mut sc = base.clone();
@@ -56,15 +60,19 @@ fn sweep(name: &str, law: Law) {
             pvc.rms_path_error_m * 1e3,
             ptvc.traversal_time_s / ptvc.true_optimal_time_s
         );
-        assert!(ptvc.finished, "{name} k = {k:.1}: PTVC did not finish ({:?})", ptvc.stopped);
-        assert!(
-            ptvc.max_path_error_m <= pvc.max_path_error_m,
-            "{name} k = {k:.1}: PTVC max {:.1} mm above PVC's {:.1} mm",
-            ptvc.max_path_error_m * 1e3,
-            pvc.max_path_error_m * 1e3
-        );
         assert_eq!(ptvc.torque_violations, 0);
+        if !ptvc.finished {
+            failures.push(format!("k = {k:.1}: PTVC did not finish ({:?})", ptvc.stopped));
+        } else if ptvc.max_path_error_m > pvc.max_path_error_m {
+            failures.push(format!(
+                "k = {k:.1}: PTVC max {:.1} mm above PVC's {:.1} mm",
+                ptvc.max_path_error_m * 1e3,
+                pvc.max_path_error_m * 1e3
+            ));
+        }
     }
+    // The whole table first, then every k that misses.
+    assert!(failures.is_empty(), "{name}, {law:?}: {}", failures.join("; "));
 }
 
 #[test]
@@ -82,10 +90,11 @@ fn s3_mass_sweep_with_the_papers_law() {
     sweep("s3-3d-arcs", Law::Paper);
 }
 
-/// Not met with the defaults: on s1 from k = 1.3 on, PTVC and PVC with adaptation stall alike
-/// where the heavier arm cannot hold the path at rest (PTVC 0.2 mm above PVC at k = 1.3 and
-/// 1.4), and at k = 1.5 the look-ahead's uniform scaling crawls over the top of the circle and
-/// the run does not finish within the 20 s limit. Run with `--ignored`.
+/// Not met with the defaults: on s1 PTVC finishes at every k, and from k = 1.3 on (where it
+/// used to stall with PVC before the load was identified at the start) its maximum is below
+/// PVC's, but at k = 1.1 and 1.2 it is above it, at a few millimetres (6.1 against 2.1 mm, 4.8
+/// against 3.6), in the stretch where the re-planned nominal keeps joint 1 at its limit. Run
+/// with `--ignored`.
 #[test]
 #[ignore]
 fn s1_mass_sweep() {

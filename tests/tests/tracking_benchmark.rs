@@ -80,10 +80,9 @@ fn the_open_cases_run_within_the_limits() {
 }
 
 /// Regression: cases PTVC failed before adaptation and the look-ahead (0022, 0075, 0087),
-/// before re-planning (0103, 0106, 0162, 0272), before braking past the end (0214, 0222,
-/// 0231), and before the load was identified at the start (0020, 0150; and 0032, 0068, 0110,
-/// 0118, 0281, which PVC did not finish either). 0170, solved by re-planning, is open again
-/// since the identification at the start (PTVC 74 mm against PVC's 17).
+/// before re-planning (0103, 0106, 0162, 0170, 0272), before braking past the end (0214,
+/// 0222, 0231), and before the load was identified at the start (0002, 0020, 0150; and 0032,
+/// 0068, 0110, 0118, 0281, which PVC did not finish either).
 #[test]
 fn ptvc_finishes_the_solved_cases_no_worse_than_pvc() {
     for sc in cases("solved") {
