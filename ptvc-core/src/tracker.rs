@@ -1545,7 +1545,7 @@ mod tests {
     /// along the line); the arm is
     /// the model itself, integrated. Returns how far joint 1 ran past its end
     /// value, whether σ went past s_f, and the ticks to the end.
-    fn stop_from_speed(brake_past_end: bool) -> (f64, bool, usize) {
+    fn stop_from_speed(brake_past_end: bool, stop_deceleration: f64) -> (f64, bool, usize) {
         let robot = Planar2::<f64>::paper();
         let rows: Vec<Row<f64, 2>> = [0.0, 0.05, 0.1, 0.2, 0.3, 0.3998, 0.4]
             .iter()
@@ -1564,6 +1564,7 @@ mod tests {
         let table = Table::<f64, 2>::from_bytes(&bytes).unwrap();
         let mut cfg = TrackerConfig::paper(Mode::Pvc, 10.0, TorqueLimits::symmetric(400.0));
         cfg.extensions.brake_past_end = brake_past_end;
+        cfg.extensions.stop_deceleration = stop_deceleration;
         let mut tracker = Tracker::new(robot, table, cfg).unwrap();
         let mut m = Measurement { q: Vector2::new(0.3, 1.2), qd: Vector2::zeros() };
         let (dt, end) = (1e-3, 0.7);
@@ -1588,8 +1589,8 @@ mod tests {
 
     #[test]
     fn a_reference_that_reaches_the_end_moving_brakes_past_it() {
-        let (dead, overran_dead, _) = stop_from_speed(false);
-        let (braked, overran, ticks) = stop_from_speed(true);
+        let (dead, overran_dead, _) = stop_from_speed(false, 5.0);
+        let (braked, overran, ticks) = stop_from_speed(true, 5.0);
         assert!(!overran_dead && overran, "σ goes past s_f only with the rule");
         assert!(ticks < 5000, "comes to rest");
         // Stopped dead, the PD of (36) stops the arm: it runs past by ≈ v/(ω0 e) = 23 mm at
@@ -1623,6 +1624,17 @@ mod tests {
             sigma_max = sigma_max.max(tracker.sigma());
         }
         (2000, sigma_max)
+    }
+
+    #[test]
+    fn braking_past_the_end_takes_any_braking_the_limits_allow() {
+        // 400 N m brake the arm at ≈ 70 rad/s², less than a stop deceleration of 200: the
+        // reference still brakes past the end (a rule that stopped it dead below the stop
+        // deceleration overshot a generated joint path by 9 mm, gen-2-0175-0).
+        let (dead, _, _) = stop_from_speed(false, 200.0);
+        let (braked, overran, ticks) = stop_from_speed(true, 200.0);
+        assert!(overran && ticks < 5000);
+        assert!(braked < 0.5 * dead, "braked: {braked} vs {dead}");
     }
 
     #[test]
