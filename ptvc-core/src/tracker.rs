@@ -865,9 +865,11 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
         dt: T,
     ) -> JointVector<T, N> {
         // The correction applies while holding the end point (in every mode: the hold is not
-        // part of what the modes compare) and, if configured, along the path in PVC and PTVC.
-        // The estimate runs only where it is applied: from the end of the path it converges
-        // within ≈ 3/K_o, well inside the settling time, and the tick pays for it only there.
+        // part of what the modes compare), while holding the start point to identify the load
+        // (it is reset when the reference starts), and, if configured, along the path in PVC
+        // and PTVC. The estimate runs only where it is applied: from the end of the path it
+        // converges within ≈ 3/K_o, well inside the settling time, and the tick pays for it
+        // only there.
         let along =
             self.config.extensions.observer_in_tracking && self.config.mode != Mode::TrajectoryTracking;
         match self.observer.as_mut() {
