@@ -217,8 +217,8 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
 
     /// Up to `budget` rows of re-planning with `robot` and `limits`; rows up to `first` keep
     /// the last plan (the tracker, in interval `here`, passes `here + MARGIN`; holding at
-    /// rest at the start, 0). Returns the rows done. A new plan starts when the last one is complete and the
-    /// model or the limits changed since it started.
+    /// rest at the start, 0). Returns the rows done. A new plan starts when the last one is
+    /// complete and the model or the limits changed since it started.
     pub fn run<R: Robot<T, N>>(
         &mut self,
         robot: &R,

@@ -1129,8 +1129,8 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
         let next = self.sigma + half * (self.sigma_dot + next_dot) * dt;
         let s_f = self.table.path_length();
         if next >= s_f - self.config.extensions.end_tolerance {
-            // Braking past the end (PVC and PTVC) while (47) lets σ̈ brake at least at the
-            // stop deceleration; else, or once at rest, the end.
+            // Braking past the end (PVC and PTVC) while (47) lets σ̈ brake at all; else, or
+            // once at rest, the end.
             let braking = self.config.mode != Mode::TrajectoryTracking;
             let brakes_enough = !self.overrun || sigma_ddot < T::zero();
             if self.config.extensions.brake_past_end && braking && brakes_enough && next_dot > T::zero() {
@@ -1641,7 +1641,9 @@ mod tests {
 
     #[test]
     fn the_start_is_held_until_the_estimate_has_settled() {
-        // The estimator settles after 5/λ = 125 ms of samples (λ = 40 rad/s).
+        // The estimator settles after 5/λ = 125 ms of samples (λ = 40 rad/s); it takes one
+        // sample per STRIDE = 4 ticks, the first once a stride has a predecessor, so up to
+        // two strides more.
         let (held, sigma) = ticks_before_the_start(Adaptation::Full, Some(0.5));
         assert!((125..=130).contains(&held), "held {held} ticks");
         assert_eq!(sigma, 0.0, "σ stays at 0 while held");

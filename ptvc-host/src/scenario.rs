@@ -1082,6 +1082,9 @@ impl Scenario {
         if !(c.disturbance_observer >= 0.0 && c.disturbance_observer.is_finite()) {
             return Err("controller.disturbance_observer must be a bandwidth ≥ 0 (1/s; 0 = off)".into());
         }
+        if !(c.identify_at_start >= 0.0 && c.identify_at_start.is_finite()) {
+            return Err("controller.identify_at_start must be a hold ≥ 0 (s; 0 = start at once)".into());
+        }
         let sup = &self.supervision;
         finite("supervision", &[sup.max_joint_speed, sup.consistency_tolerance, sup.max_following_error])?;
         if !(sup.max_joint_speed > 0.0 && sup.consistency_tolerance >= 0.0 && sup.max_following_error >= 0.0)

@@ -97,3 +97,15 @@ fn ptvc_finishes_the_open_cases_no_worse_than_pvc() {
         finishes_no_worse_than_pvc(&sc);
     }
 }
+
+/// A hold at the start that is not a duration ≥ 0 is refused with the key's name, not read as
+/// "off" (the host maps 0 to off).
+#[test]
+fn a_negative_hold_at_the_start_is_refused() {
+    let path = format!("{}/../scenarios/s1-circle.toml", env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(&path).unwrap();
+    let bad = text.replace("identify_at_start = 0.0", "identify_at_start = -0.5");
+    assert_ne!(bad, text);
+    let err = ptvc_host::scenario::Scenario::parse(&bad, "bad.toml").unwrap_err().to_string();
+    assert!(err.contains("controller.identify_at_start"), "{err}");
+}
