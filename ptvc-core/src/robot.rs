@@ -43,10 +43,11 @@ pub struct ToolFrame<T: Real, const N: usize> {
 /// The most dynamic parameters a model exposes for adaptation ([`Robot::parameters`]).
 pub const MAX_PARAMETERS: usize = 10;
 
-/// The dynamic parameters θ of a model that enter (24) linearly, τ = Y(q, q̇, q̈) θ: per link
-/// its mass m, first moment h = m c and inertias about the joint J = I + m c², reduced to the
-/// combinations the model's dynamics depend on (its base parameters). For online adaptation
-/// ([`crate::adaptation`]).
+/// The dynamic parameters θ of a model that enter (24) linearly, τ = Y(q, q̇, q̈) θ, for online
+/// adaptation ([`crate::adaptation`]). The paper's two arms expose per link its mass m, first
+/// moment h = m c and inertias about the joint J = I + m c², reduced to the combinations their
+/// dynamics depend on (their base parameters); a [`SerialChain`] of N ≤ 7 joints exposes N + 3:
+/// a scale of every link but the last and the last link's mass and first moment.
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Parameters<T> {
@@ -289,6 +290,80 @@ mod tests {
         }
     }
 
+    /// A six-joint chain with no symmetry: tilted joint frames, oblique axes, off-axis
+    /// centres and full inertia tensors (a massless first link with inertia, as DH tables
+    /// give), a tool off the last axis.
+    fn odd_chain() -> SerialChain<f64, 6> {
+        use nalgebra::{Matrix3, Rotation3};
+        let tensor = |a: f64, b: f64, c: f64, d: f64| {
+            Matrix3::new(a, d, 0.1 * a, d, b, -0.1 * b, 0.1 * a, -0.1 * b, c)
+        };
+        let joint =
+            |rpy: [f64; 3], xyz: [f64; 3], axis: [f64; 3], mass: f64, com: [f64; 3], inertia| ChainJoint {
+                rotation: *Rotation3::from_euler_angles(rpy[0], rpy[1], rpy[2]).matrix(),
+                translation: V3::from(xyz),
+                axis: V3::from(axis).normalize(),
+                mass,
+                com: V3::from(com),
+                inertia,
+            };
+        SerialChain {
+            joints: [
+                joint(
+                    [0.0, 0.0, 0.2],
+                    [0.0, 0.0, 0.1],
+                    [0.0, 0.0, 1.0],
+                    0.0,
+                    [0.0; 3],
+                    tensor(0.2, 0.3, 0.4, 0.05),
+                ),
+                joint(
+                    [1.57, 0.1, 0.0],
+                    [0.05, 0.0, 0.3],
+                    [0.0, 0.1, 1.0],
+                    3.0,
+                    [0.2, 0.02, 0.01],
+                    tensor(0.1, 0.3, 0.35, 0.02),
+                ),
+                joint(
+                    [0.0, -0.2, 0.3],
+                    [0.4, 0.0, 0.0],
+                    [0.2, 0.0, 1.0],
+                    2.0,
+                    [0.15, -0.01, 0.03],
+                    tensor(0.05, 0.1, 0.12, 0.01),
+                ),
+                joint(
+                    [-1.57, 0.0, 0.0],
+                    [0.35, 0.05, 0.0],
+                    [0.0, 0.0, 1.0],
+                    1.0,
+                    [0.0, 0.05, 0.02],
+                    tensor(0.02, 0.03, 0.025, 0.004),
+                ),
+                joint(
+                    [1.2, 0.3, -0.4],
+                    [0.0, 0.1, 0.08],
+                    [1.0, 0.0, 0.3],
+                    0.8,
+                    [0.01, 0.0, 0.04],
+                    tensor(0.01, 0.012, 0.015, 0.002),
+                ),
+                joint(
+                    [0.4, -1.0, 0.2],
+                    [0.02, 0.0, 0.09],
+                    [0.0, 1.0, 0.0],
+                    0.5,
+                    [0.03, -0.02, 0.05],
+                    tensor(0.004, 0.005, 0.006, 0.001),
+                ),
+            ],
+            tool_rotation: *Rotation3::from_euler_angles(0.1, 0.2, 0.3).matrix(),
+            tool_translation: V3::new(0.02, 0.01, 0.12),
+            gravity: V3::new(0.3, -0.2, -9.81),
+        }
+    }
+
     /// The model with parameters θ' (the nominal's, each × its factor) has the momentum and
     /// drift that the nominal's regressor predicts for θ': the regressor is exact and
     /// `set_parameters` represents θ' faithfully.
@@ -332,6 +407,17 @@ mod tests {
                                       f in prop::array::uniform10(0.2..3.0f64)) {
             check_regressor(&Anthropomorphic3::paper(), V3::from(q), V3::from(v), &f);
             check_regressor(&odd_anthropomorphic(), V3::from(q), V3::from(v), &f);
+        }
+
+        #[test]
+        fn chain_regressor(q in prop::array::uniform6(-3.0..3.0f64), v in prop::array::uniform6(-3.0..3.0f64),
+                           f in prop::array::uniform9(0.2..3.0f64)) {
+            let (q6, v6) = (nalgebra::Vector6::from(q), nalgebra::Vector6::from(v));
+            check_regressor(&odd_chain(), q6, v6, &f);
+            let chain3 = SerialChain::anthropomorphic3(&odd_anthropomorphic());
+            check_regressor(&chain3, V3::new(q[0], q[1], q[2]), V3::new(v[0], v[1], v[2]), &f);
+            let chain2 = SerialChain::planar2(&odd_planar());
+            check_regressor(&chain2, Vector2::new(q[0], q[1]), Vector2::new(v[0], v[1]), &f);
         }
 
         #[test]

@@ -7,9 +7,12 @@
 //! `chain_cost ur5-tick|panda-tick SCALAR` runs whole PTVC runs instead: the straight
 //! joint-space move of `ptvc_host::urdf::straight_move_table`, the robot on its reference,
 //! so that callgrind can count `Tracker::tick` per tick; `ur5-6d-tick|panda-6d-tick` the same
-//! with the table's `TOOL_ORIENTATION` flag, so that the tick runs the 6D transversal law.
+//! with the table's `TOOL_ORIENTATION` flag, so that the tick runs the 6D transversal law;
+//! `ur5-adaptive-tick|panda-adaptive-tick` the 3D run with adaptation of every parameter
+//! (the chain's N + 3), whose tick adds the momentum regressor every `STRIDE`-th period.
 
 use nalgebra::SVector;
+use ptvc_core::adaptation::Adaptation;
 use ptvc_core::limits::TorqueLimits;
 use ptvc_core::robot::{Anthropomorphic3, Dynamics, Planar2, PositionJacobian, Robot, SerialChain};
 use ptvc_core::table::Table;
@@ -55,7 +58,13 @@ fn run<T: Real, R: Robot<T, N>, const N: usize>(robot: R) {
 /// A whole PTVC run of the straight move with the robot on its reference; prints the ticks.
 /// `six_d`: the table says the path fixes the tool's orientation too (the 6D law of Section
 /// 8.4, `TOOL_ORIENTATION`; the straight move's orientation is R(f(s)) by construction).
-fn tick_run<T: Real, const N: usize>(chain: &SerialChain<f64, N>, q0: &[f64], limit: f64, six_d: bool) {
+fn tick_run<T: Real, const N: usize>(
+    chain: &SerialChain<f64, N>,
+    q0: &[f64],
+    limit: f64,
+    six_d: bool,
+    adaptive: bool,
+) {
     let q0 = SVector::<f64, N>::from_column_slice(q0);
     let mut bytes = ptvc_host::urdf::straight_move_table::<T, N>(chain, &q0);
     if six_d {
@@ -63,13 +72,17 @@ fn tick_run<T: Real, const N: usize>(chain: &SerialChain<f64, N>, q0: &[f64], li
         ptvc_core::table::reseal(&mut bytes);
     }
     let table = Table::<T, N>::from_bytes(&bytes).unwrap();
-    let cfg = TrackerConfig::paper(Mode::Ptvc, T::of(10.0), TorqueLimits::symmetric(T::of(limit)));
+    let mut cfg = TrackerConfig::paper(Mode::Ptvc, T::of(10.0), TorqueLimits::symmetric(T::of(limit)));
+    if adaptive {
+        cfg.extensions.adaptation.mode = Adaptation::Full;
+    }
     let mut tracker = Tracker::new(chain.cast::<T>(), table, cfg).unwrap();
     let row0 = table.row(0).unwrap();
     let mut m = Measurement { q: row0.f, qd: SVector::zeros() };
     let mut ticks = 0;
     while !tracker.is_finished() && ticks < 20_000 {
         let d = tracker.tick(black_box(&m), T::of(1e-3)).unwrap().diagnostics;
+        black_box(tracker.background(64));
         m.q = row0.f + row0.df * d.sigma;
         m.qd = row0.df * d.sigma_dot;
         ticks += 1;
@@ -107,22 +120,24 @@ fn main() {
             run::<f32, _, 7>(urdf::<7>("panda", "panda_hand_tcp", &panda_locked).cast::<f32>())
         }
         ("panda-chain", _) => run::<f64, _, 7>(urdf::<7>("panda", "panda_hand_tcp", &panda_locked)),
-        ("ur5-tick" | "ur5-6d-tick", scalar) => {
-            let (chain, six_d) = (urdf::<6>("ur5_robot", "tool0", &[]), model.contains("6d"));
+        ("ur5-tick" | "ur5-6d-tick" | "ur5-adaptive-tick", scalar) => {
+            let chain = urdf::<6>("ur5_robot", "tool0", &[]);
+            let (six_d, adaptive) = (model.contains("6d"), model.contains("adaptive"));
             match scalar {
-                "f32" => tick_run::<f32, 6>(&chain, &UR5_START, 150.0, six_d),
-                _ => tick_run::<f64, 6>(&chain, &UR5_START, 150.0, six_d),
+                "f32" => tick_run::<f32, 6>(&chain, &UR5_START, 150.0, six_d, adaptive),
+                _ => tick_run::<f64, 6>(&chain, &UR5_START, 150.0, six_d, adaptive),
             }
         }
-        ("panda-tick" | "panda-6d-tick", scalar) => {
-            let (chain, six_d) = (urdf::<7>("panda", "panda_hand_tcp", &panda_locked), model.contains("6d"));
+        ("panda-tick" | "panda-6d-tick" | "panda-adaptive-tick", scalar) => {
+            let chain = urdf::<7>("panda", "panda_hand_tcp", &panda_locked);
+            let (six_d, adaptive) = (model.contains("6d"), model.contains("adaptive"));
             match scalar {
-                "f32" => tick_run::<f32, 7>(&chain, &PANDA_START, 87.0, six_d),
-                _ => tick_run::<f64, 7>(&chain, &PANDA_START, 87.0, six_d),
+                "f32" => tick_run::<f32, 7>(&chain, &PANDA_START, 87.0, six_d, adaptive),
+                _ => tick_run::<f64, 7>(&chain, &PANDA_START, 87.0, six_d, adaptive),
             }
         }
         _ => {
-            eprintln!("usage: chain_cost planar2-closed|planar2-chain|anthropomorphic3-closed|anthropomorphic3-chain|ur5-chain|panda-chain|ur5-tick|panda-tick|ur5-6d-tick|panda-6d-tick f32|f64");
+            eprintln!("usage: chain_cost planar2-closed|planar2-chain|anthropomorphic3-closed|anthropomorphic3-chain|ur5-chain|panda-chain|ur5-tick|panda-tick|ur5-6d-tick|panda-6d-tick|ur5-adaptive-tick|panda-adaptive-tick f32|f64");
             std::process::exit(2);
         }
     }

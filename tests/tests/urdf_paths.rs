@@ -164,7 +164,12 @@ fn urdf_limits_become_the_scenarios_defaults() {
 }
 
 fn runs(name: &str) -> [RunSummary; 3] {
-    let sc = scenario(name);
+    runs_of(&scenario(name))
+}
+
+fn runs_of(sc: &Scenario) -> [RunSummary; 3] {
+    let name = &sc.name;
+    let sc = sc.clone();
     // The three arms' joint counts only (`with_arm!` would build every size into this test).
     let all = |c| -> RunSummary {
         let options = RunOptions::default();
@@ -221,6 +226,40 @@ fn s6_panda_and_s7_so101_ptvc_deviates_least() {
             "{name}"
         );
         assert!(ptvc.rms_path_error_m < pvc.rms_path_error_m, "{name}");
+    }
+}
+
+/// s5–s7 with adaptation of every chain parameter (the chain's N + 3, `SerialChain`'s
+/// `Robot::parameters`) and the identification at rest before moving: every run still
+/// finishes at rest within 2 mm of the end point, inside the true limits, and PTVC's largest
+/// deviation is below PVC's. Where the true arm differs from the URDF in the last link only
+/// (s6: the hand 20% heavier), the payload mode learns its mass to 5% and its first moment to
+/// 5% of the first moment's scale (issue 16's convergence requirement).
+#[test]
+fn s5_to_s7_with_adaptation_finish_and_learn_the_hand() {
+    use ptvc_host::scenario::AdaptationSpec;
+    for name in ["s5-ur5", "s6-panda", "s7-so101"] {
+        let mut sc = scenario(name);
+        sc.controller.adaptation = AdaptationSpec::Full;
+        let r = runs_of(&sc);
+        check_runs(&r, true);
+        let [ptvc, pvc, _] = &r;
+        assert!(ptvc.max_path_error_m < pvc.max_path_error_m, "{name}");
+        assert!(ptvc.adaptation.is_some(), "{name}: adaptation ran");
+    }
+    let mut sc = scenario("s6-panda");
+    sc.controller.adaptation = AdaptationSpec::Payload;
+    let ptvc = &runs_of(&sc)[0];
+    let a = ptvc.adaptation.as_ref().unwrap();
+    let last = a.last_link.trailing_zeros() as usize;
+    println!("last link: estimate {:?}, truth {:?}", &a.estimate[last..], &a.truth[last..]);
+    assert!((a.estimate[last] - a.truth[last]).abs() < 0.05 * a.truth[last], "the hand's mass");
+    for k in 1..4 {
+        let j = last + k;
+        assert!((a.estimate[j] - a.truth[j]).abs() < 0.05 * a.scales[j], "the hand's first moment, {k}");
+    }
+    for j in 0..last {
+        assert_eq!(a.estimate[j], a.model[j], "θ_{j} is not the last link's");
     }
 }
 

@@ -10,14 +10,19 @@
 //!   base origin, pushed along joint j's unit twist and projected on joint i's, O(N²);
 //! - C(q, q̇) itself (the Christoffel form, Ṁ − 2C skew) from ∂M/∂q_k, which the same composite
 //!   inertias give in closed form, O(N³); only the momentum observer needs it;
-//! - the tool pose and its 6 × N geometric Jacobian.
+//! - the tool pose and its 6 × N geometric Jacobian;
+//! - for adaptation ([`crate::adaptation`]), N + 3 parameters: a scale of every link but the
+//!   last (its mass, with its inertia in proportion: the same shape, denser or lighter), and
+//!   the last link's mass and first moment, its inertia about its origin in proportion to
+//!   the mass (what a payload at the tool changes most), with their momentum regressor.
 //!
 //! Spatial vectors are pairs of 3-vectors at the base origin: a motion (ω, v) with v the
 //! velocity of the body point at the origin, a force (n, f) with n the moment about the
 //! origin.
 
 use super::{
-    christoffel, fingerprint_of, Dynamics, JointMatrix, JointVector, PositionJacobian, Robot, ToolFrame,
+    at_least, christoffel, fingerprint_of, Dynamics, JointMatrix, JointVector, MomentumRegressor, Parameters,
+    PositionJacobian, Robot, ToolFrame, MAX_PARAMETERS,
 };
 use crate::scalar::Real;
 use nalgebra::{Matrix3, SMatrix, Vector3};
@@ -87,6 +92,12 @@ impl<T: Real> Spatial<T> {
     fn dot(&self, f: &Spatial<T>) -> T {
         self.angular.dot(&f.angular) + self.linear.dot(&f.linear)
     }
+    fn zero() -> Self {
+        Spatial { angular: Vector3::zeros(), linear: Vector3::zeros() }
+    }
+    fn add_scaled(&self, m: &Spatial<T>, k: T) -> Self {
+        Spatial { angular: self.angular + m.angular * k, linear: self.linear + m.linear * k }
+    }
 }
 
 /// Spatial inertia about the base origin: mass, first moment h = m c, rotational inertia
@@ -105,11 +116,21 @@ impl<T: Real> Inertia<T> {
     /// A body of mass m, centre c and inertia `about_c` about c (all in base axes).
     fn body(m: T, c: &Vector3<T>, about_c: &Matrix3<T>) -> Self {
         // Parallel axes: I_o = I_c + m (|c|² 1 − c cᵀ).
-        let shift = (Matrix3::identity() * c.norm_squared() - c * c.transpose()) * m;
-        Inertia { mass: m, h: c * m, origin: about_c + shift }
+        Inertia { mass: m, h: c * m, origin: about_c + offset_inertia(c) * m }
     }
     fn add(&self, o: &Inertia<T>) -> Self {
         Inertia { mass: self.mass + o.mass, h: self.h + o.h, origin: self.origin + o.origin }
+    }
+    fn scaled(&self, k: T) -> Self {
+        Inertia { mass: self.mass * k, h: self.h * k, origin: self.origin * k }
+    }
+    /// A first moment `h` (base axes) of a body whose reference point is `p`, with no mass
+    /// of its own, about the base origin: the moment `h` and, from ∫(|r|² 1 − r rᵀ) dm with
+    /// r = p + x, the cross terms 2 (p · h) 1 − p hᵀ − h pᵀ.
+    fn moment_at(p: &Vector3<T>, h: &Vector3<T>) -> Self {
+        let two = T::of(2.0);
+        let origin = Matrix3::identity() * (two * p.dot(h)) - p * h.transpose() - h * p.transpose();
+        Inertia { mass: T::zero(), h: *h, origin }
     }
     /// The momentum (n, f) of a body with this inertia moving with (ω, v):
     /// f = m v + ω × h, n = I_o ω + h × v.
@@ -119,6 +140,24 @@ impl<T: Real> Inertia<T> {
             linear: m.linear * self.mass + m.angular.cross(&self.h),
         }
     }
+}
+
+/// |c|² 1 − c cᵀ: the inertia about a point of a unit mass at offset c from it.
+fn offset_inertia<T: Real>(c: &Vector3<T>) -> Matrix3<T> {
+    Matrix3::identity() * c.norm_squared() - c * c.transpose()
+}
+
+/// A symmetric 3 × 3 matrix is positive semi-definite: every principal minor ≥ 0.
+fn semi_definite<T: Real>(a: &Matrix3<T>) -> bool {
+    let z = T::zero();
+    let minor = |i: usize, j: usize| a[(i, i)] * a[(j, j)] - a[(i, j)] * a[(i, j)];
+    a[(0, 0)] >= z
+        && a[(1, 1)] >= z
+        && a[(2, 2)] >= z
+        && minor(0, 1) >= z
+        && minor(0, 2) >= z
+        && minor(1, 2) >= z
+        && a.determinant() >= z
 }
 
 /// Rotation by `angle` about the unit `axis` (Rodrigues), with the core's sin/cos.
@@ -164,6 +203,27 @@ impl<T: Real, const N: usize> SerialChain<T, N> {
             tool_rotation: m(&self.tool_rotation),
             tool_translation: v(&self.tool_translation),
             gravity: v(&self.gravity),
+        }
+    }
+
+    /// The parameter that scales link j (every link but the last): its mass, or the trace of
+    /// its inertia for a link without mass; the link's shape (centre of mass, inertia per
+    /// unit) stays.
+    fn size(joint: &ChainJoint<T>) -> T {
+        if joint.mass > T::zero() {
+            joint.mass
+        } else {
+            joint.inertia.trace()
+        }
+    }
+
+    /// The last link's inertia about its origin per unit mass, in its frame (zero when it has
+    /// no mass): what stays when its mass and first moment are adapted.
+    fn inertia_per_mass(joint: &ChainJoint<T>) -> Matrix3<T> {
+        if joint.mass > T::zero() {
+            joint.inertia / joint.mass + offset_inertia(&joint.com)
+        } else {
+            Matrix3::zeros()
         }
     }
 
@@ -442,6 +502,160 @@ impl<T: Real, const N: usize> Robot<T, N> for SerialChain<T, N> {
         fingerprint_of(b"serial-chain", params.get(..n).unwrap_or(&params))
     }
 
+    /// θ: links 1 … N − 1 by their size (the mass, or the inertia's trace for a link without
+    /// mass), then the last link's mass and first moment m c (its frame). Scales: the sizes
+    /// themselves; for the last link's mass the larger of it and the mean link mass, and for
+    /// its first moment that mass times the last link's length (the largest of its centre's,
+    /// the tool's and its joint's distance from the previous origin).
+    fn parameters(&self) -> Parameters<T> {
+        let mut p = Parameters::none();
+        let Some(last) = self.joints.last() else {
+            return p;
+        };
+        let inner = N - 1;
+        for ((v, s), joint) in p.values.iter_mut().zip(p.scales.iter_mut()).zip(&self.joints[..inner]) {
+            *v = Self::size(joint);
+            *s = *v;
+        }
+        let length = last.com.norm().larger(self.tool_translation.norm()).larger(last.translation.norm());
+        // A payload is sized by the arm, not by the flange it is bolted to (a UR5's last link
+        // is 4% of its mass; its rated payload 27%): the mean link mass, if larger.
+        let mut total = T::zero();
+        for joint in &self.joints {
+            total += joint.mass;
+        }
+        let mass = last.mass.larger(total / T::of(N as f64));
+        let moment = last.com * last.mass;
+        let values = [last.mass, moment.x, moment.y, moment.z];
+        let scales = [mass, mass * length, mass * length, mass * length];
+        for ((v, s), (&value, &scale)) in
+            p.values.iter_mut().zip(p.scales.iter_mut()).skip(inner).zip(values.iter().zip(&scales))
+        {
+            (*v, *s) = (value, scale);
+        }
+        p.len = (N + 3).min(MAX_PARAMETERS);
+        p.last_link = 0b1111 << inner;
+        p
+    }
+
+    fn set_parameters(&mut self, theta: &Parameters<T>) {
+        let inner = N - 1;
+        for (joint, &value) in self.joints.iter_mut().take(inner).zip(&theta.values) {
+            let size = Self::size(joint);
+            if size > T::zero() && value > T::zero() {
+                let k = value / size;
+                joint.mass *= k;
+                joint.inertia *= k;
+            }
+        }
+        let (Some(last), Some(&[m, hx, hy, hz])) =
+            (self.joints.last_mut(), theta.values.get(inner..inner + 4))
+        else {
+            return;
+        };
+        if m > T::zero() {
+            let per_mass = Self::inertia_per_mass(last);
+            let com = Vector3::new(hx, hy, hz) / m;
+            last.inertia = (per_mass - offset_inertia(&com)) * m;
+            last.com = com;
+            last.mass = m;
+        }
+    }
+
+    /// Every parameter ≥ 10⁻³ of its scale, and the last link's inertia about its centre,
+    /// m (J/m − (|c|² 1 − c cᵀ)), positive semi-definite (a body, so that M stays positive
+    /// definite): where the estimate's centre c would break that, c moves from the model's
+    /// toward it only as far as it holds (bisection; J/m ⪰ |c|² 1 − c cᵀ is convex in c).
+    fn project_parameters(&self, theta: &mut Parameters<T>) {
+        let small = T::of(1e-3);
+        for (v, &s) in theta.values.iter_mut().zip(&theta.scales).take(N) {
+            at_least(v, small * s);
+        }
+        let inner = N - 1;
+        let (Some(last), Some(values)) = (self.joints.last(), theta.values.get_mut(inner..inner + 4)) else {
+            return;
+        };
+        let [m, hx, hy, hz] = values else {
+            return;
+        };
+        let m = *m;
+        if !(m > T::zero()) {
+            return;
+        }
+        let per_mass = Self::inertia_per_mass(last);
+        // Rounding: a centre on the boundary (a thin rod's) stays accepted.
+        let slack = Matrix3::identity() * (per_mass.trace() * T::of(1e-5));
+        let body = |c: &Vector3<T>| semi_definite(&(per_mass - offset_inertia(c) + slack));
+        let (from, to) = (last.com, Vector3::new(*hx, *hy, *hz) / m);
+        if body(&to) {
+            return;
+        }
+        let (mut inside, mut outside) = (T::zero(), T::one());
+        for _ in 0..16 {
+            let mid = T::of(0.5) * (inside + outside);
+            if body(&(from + (to - from) * mid)) {
+                inside = mid;
+            } else {
+                outside = mid;
+            }
+        }
+        let h = (from + (to - from) * inside) * m;
+        (*hx, *hy, *hz) = (h.x, h.y, h.z);
+    }
+
+    /// Column j of link j < N − 1 is its inertia per unit of its size, B_j; the last link's
+    /// are its inertia per unit mass with the first moment held, and a unit first moment along
+    /// each of its frame's axes. For a body B of link j moving with v_j = Σ_{k≤j} S_k q̇_k,
+    /// row i ≤ j of p = M q̇ is S_i · (B v_j); of the drift, ∂T/∂q_i − G_i with
+    /// ∂T/∂q_i = −(S_i × v_i) · (B v_j) (joint i turns the links beyond it against the rest)
+    /// and G_i = S_i · (B a_g), a_g = (0, −g) the base's acceleration that stands for gravity.
+    fn momentum_regressor(&self, q: &JointVector<T, N>, qd: &JointVector<T, N>) -> MomentumRegressor<T, N> {
+        let mut r = MomentumRegressor::zeros();
+        let at = self.place(q);
+        let twists: [Spatial<T>; N] = core::array::from_fn(|i| Spatial::twist(&at.s[i], &at.p[i]));
+        let mut velocity = [Spatial::zero(); N];
+        let mut turn = [Spatial::zero(); N];
+        let mut v = Spatial::zero();
+        for i in 0..N {
+            v = v.add_scaled(&twists[i], qd[i]);
+            velocity[i] = v;
+            turn[i] = twists[i].cross_motion(&v);
+        }
+        let lift = Spatial { angular: Vector3::zeros(), linear: -self.gravity };
+        let mut column = |col: usize, j: usize, basis: &Inertia<T>| {
+            let w = basis.apply(&velocity[j]);
+            let f = basis.apply(&lift);
+            for i in 0..=j {
+                r.momentum[(i, col)] = twists[i].dot(&w);
+                r.drift[(i, col)] = -(turn[i].dot(&w) + twists[i].dot(&f));
+            }
+        };
+        let inner = N - 1;
+        for (j, joint) in self.joints.iter().enumerate().take(inner) {
+            let size = Self::size(joint);
+            if size > T::zero() {
+                column(j, j, &Inertia::body(joint.mass, &at.c[j], &at.inertia[j]).scaled(T::one() / size));
+            }
+        }
+        let last = &self.joints[inner];
+        let p = at.p[inner];
+        let per_mass = if last.mass > T::zero() {
+            let body = Inertia::body(last.mass, &at.c[inner], &at.inertia[inner]);
+            let moment = Inertia::moment_at(&p, &((at.c[inner] - p) * last.mass));
+            body.add(&moment.scaled(-T::one())).scaled(T::one() / last.mass)
+        } else {
+            Inertia { mass: T::one(), h: p, origin: offset_inertia(&p) }
+        };
+        column(inner, inner, &per_mass);
+        // The last link's axes: the tool frame's, turned back by the tool's fixed rotation.
+        let axes = at.tool_rotation * self.tool_rotation.transpose();
+        for k in 0..3 {
+            let axis = axes.column(k).into_owned();
+            column(inner + 1 + k, inner, &Inertia::moment_at(&p, &axis));
+        }
+        r
+    }
+
     fn dynamics(&self, q: &JointVector<T, N>, qd: &JointVector<T, N>) -> Dynamics<T, N> {
         let at = self.place(q);
         let mass = self.mass_at(&at, &self.composites(&at));
@@ -558,6 +772,31 @@ mod tests {
         ] {
             assert_same_model(&chain, &r, &q, &qd, &qdd);
         }
+    }
+
+    #[test]
+    fn an_estimated_centre_the_last_link_cannot_have_is_pulled_back_into_it() {
+        let chain = SerialChain::anthropomorphic3(&Anthropomorphic3::<f64>::paper());
+        let last = chain.joints[2];
+        let mut theta = chain.parameters();
+        // A first moment ten link lengths out, across the link: no body of this inertia has it.
+        theta.values[3] = 0.0;
+        theta.values[4] = 10.0 * last.mass * chain.tool_translation.norm();
+        theta.values[5] = 0.0;
+        chain.project_parameters(&mut theta);
+        let mut adapted = chain;
+        adapted.set_parameters(&theta);
+        let inertia = adapted.joints[2].inertia;
+        assert!(theta.values[4] > last.mass * last.com.y, "moved toward the estimate");
+        assert!(theta.values[4] < 10.0 * last.mass * chain.tool_translation.norm(), "but not all the way");
+        let eig = inertia.symmetric_eigenvalues();
+        assert!(eig.min() > -1e-4 * inertia.trace(), "inertia about the centre {eig}");
+        // An estimate the link can have is left alone.
+        let mut fine = chain.parameters();
+        fine.values[2] *= 1.3;
+        let before = fine;
+        chain.project_parameters(&mut fine);
+        assert_eq!(fine, before);
     }
 
     #[test]
