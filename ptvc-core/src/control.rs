@@ -616,21 +616,43 @@ pub struct PathAcceleration<T> {
     pub feedback_rule: bool,
 }
 
+/// Where σ̇ is against the speed the law aims at, for the trap guard of [`path_acceleration`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Pace {
+    /// At or below it: a forced acceleration only catches up.
+    Within,
+    /// Above the look-ahead's cap on γ only ([`crate::tracker::Extensions::lookahead`]): a
+    /// forecast that the scaled nominal will not fit ahead, not that the robot is failing it
+    /// now.
+    AboveForecast,
+    /// Above γ ṡ with the γ of (48): the robot is faster than the speed it has been keeping.
+    AboveScaled,
+}
+
 /// σ̈ for PVC and PTVC: u_r (49) saturated by (47) as in (50), with the rules of
 /// [`SigmaPolicy`] where (47) is empty, or forces the path to speed up while σ̇ is above the
-/// scaled nominal (`too_fast`). May scale the feedback part of `law`. O(N²) work.
+/// speed the law aims at (`pace`). May scale the feedback part of `law`. O(N²) work.
 pub fn path_acceleration<T: Real, const N: usize>(
     law: &mut Parametrisation<T, N>,
     bounds: &AccelerationBounds<T>,
     u_r: T,
-    too_fast: bool,
+    pace: Pace,
     lower: &JointVector<T, N>,
     upper: &JointVector<T, N>,
     policy: &SigmaPolicy,
 ) -> PathAcceleration<T> {
     // Above the scaled nominal the path must slow down at least as ψ asks (the trap guard);
-    // below it, a forced acceleration only catches up and is allowed.
-    let cap = if policy.trap_guard && too_fast { u_r } else { unbounded::<T>() };
+    // below it, a forced acceleration only catches up and is allowed. Above the look-ahead's
+    // cap only, the path slows down as hard as (47) allows with the whole feedback, and is not
+    // forced to speed up: the cap is a forecast with the horizon's time to act on it, and
+    // braking harder than (47) allows would give up the path now for it (speed goes before
+    // path, not the other way round).
+    let cap = match pace {
+        _ if !policy.trap_guard => unbounded::<T>(),
+        Pace::Within => unbounded::<T>(),
+        Pace::AboveForecast => u_r.larger(bounds.lower.smaller(T::zero())),
+        Pace::AboveScaled => u_r,
+    };
     let empty = bounds.is_empty();
     let trapped = !empty && bounds.lower > cap;
     if !(trapped || empty) {
@@ -749,6 +771,44 @@ mod tests {
                 prop_assert!(worst(v) >= best - 1e-9, "σ̈ = {} beats {}: {} < {}", v, u, worst(v), best);
             }
         }
+    }
+
+    #[test]
+    fn above_the_look_aheads_cap_only_the_path_brakes_within_47() {
+        // τ_i = σ̈ + 5 − 5λ on both joints, limits ±10: with the whole feedback (λ = 1),
+        // σ̈ ∈ [−10, 10]. ψ asks for u_r = −12.
+        let law = Parametrisation {
+            beta1: Vector2::new(1.0, 1.0),
+            beta2: Vector2::new(0.0, 0.0),
+            feedback: Vector2::new(-5.0f64, -5.0),
+        };
+        let law = Parametrisation { beta2: Vector2::repeat(5.0) + law.feedback, ..law };
+        let (lo, hi) = (Vector2::repeat(-10.0), Vector2::repeat(10.0));
+        let policy = SigmaPolicy {
+            empty_bounds: EmptyBoundsRule::ScaleFeedback,
+            trap_guard: true,
+            forward_only: true,
+        };
+        let choose = |pace| {
+            let mut l = law;
+            let b = acceleration_bounds(&l, &lo, &hi);
+            (path_acceleration(&mut l, &b, -12.0, pace, &lo, &hi, &policy), l)
+        };
+        // Above the scaled nominal of (48): ψ's braking, the feedback shrunk to λ = 0.6 so
+        // that it fits.
+        let (scaled, l) = choose(Pace::AboveScaled);
+        assert!((scaled.sigma_ddot + 12.0).abs() < 1e-12 && (scaled.feedback_scale - 0.6).abs() < 1e-12);
+        assert!(l.torque(scaled.sigma_ddot).amax() <= 10.0 + 1e-12);
+        // Above the look-ahead's cap only: as hard as (47) allows with the whole feedback.
+        let (forecast, _) = choose(Pace::AboveForecast);
+        assert_eq!((forecast.sigma_ddot, forecast.feedback_scale), (-10.0, 1.0));
+        // Where (47) would force the path to speed up, it is not forced to (σ̈ ≤ 0).
+        let forced = Parametrisation { beta2: Vector2::repeat(-15.0) + law.feedback, ..law };
+        let mut l = forced;
+        let b = acceleration_bounds(&l, &lo, &hi);
+        assert!(b.lower > 0.0);
+        let r = path_acceleration(&mut l, &b, -12.0, Pace::AboveForecast, &lo, &hi, &policy);
+        assert!(r.sigma_ddot <= 0.0, "σ̈ = {}", r.sigma_ddot);
     }
 
     #[test]

@@ -11,7 +11,7 @@ use crate::adaptation::{Adaptation, AdaptationConfig, Estimator};
 use crate::control::{
     acceleration_bounds, computed_torque, desired_acceleration, joint_transversal_velocity, parametrise,
     path_acceleration, pose_transversal_velocity, scaling_rate, transversal_velocity, AccelerationBounds,
-    EmptyBoundsRule, Gains, JointState, PathAcceleration, PathPoint, Reference, SigmaPolicy,
+    EmptyBoundsRule, Gains, JointState, Pace, PathAcceleration, PathPoint, Reference, SigmaPolicy,
     TransversalGains, TransversalTarget,
 };
 use crate::limits::TorqueLimits;
@@ -628,7 +628,18 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
             cursor: Cursor::new(),
             finished: false,
             supervisor: Supervisor::new(config.supervision, start),
-            observer: config.extensions.disturbance_observer.map(MomentumObserver::new),
+            observer: config.extensions.disturbance_observer.map(|k| {
+                // Holding the start point to identify the load, the observer watches the
+                // momentum the estimator's filter watches, at rest: it runs at that filter's
+                // bandwidth λ, so that the model's gravity error is taken up within ≈ 1/λ
+                // instead of 1/K_o and the arm sags less while the estimate settles.
+                let identifying = estimator.is_some() && config.extensions.identify_at_start.is_some();
+                MomentumObserver::new(if identifying {
+                    k.larger(config.extensions.adaptation.filter_bandwidth)
+                } else {
+                    k
+                })
+            }),
             estimator,
             replan: Replanner::unused(),
             lookahead: Lookahead::new(),
@@ -1036,8 +1047,14 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
                 // Past the end u_r asks for more braking than (47) allows, on purpose: (50)
                 // saturates it there, and the trap guard (which would follow u_r and clip the
                 // torque) stays out of it.
-                let too_fast = !self.overrun && self.sigma_dot > gamma * path.s_dot;
-                path_acceleration(&mut law, &bounds, u_r, too_fast, &lower, &upper, &sigma_policy)
+                let pace = if self.overrun || self.sigma_dot <= gamma * path.s_dot {
+                    Pace::Within
+                } else if self.sigma_dot <= self.gamma * path.s_dot {
+                    Pace::AboveForecast
+                } else {
+                    Pace::AboveScaled
+                };
+                path_acceleration(&mut law, &bounds, u_r, pace, &lower, &upper, &sigma_policy)
             }
         };
         if choice.bounds_empty {
@@ -1195,9 +1212,9 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
         self.start.holding = !ready;
         if !ready {
             self.start.held += dt;
-        } else if let Some(o) = self.observer.as_mut() {
-            // Its estimate is of the start point's hold; it next runs at the end.
-            o.reset();
+        } else if let Some(k) = self.config.extensions.disturbance_observer {
+            // Its estimate is of the start point's hold; it next runs at the end, at K_o.
+            self.observer = Some(MomentumObserver::new(k));
         }
         ready
     }
@@ -1626,6 +1643,54 @@ mod tests {
             sigma_max = sigma_max.max(tracker.sigma());
         }
         (2000, sigma_max)
+    }
+
+    /// The largest joint-space sag while the start is held for identification, on a true arm
+    /// whose second link is 30% heavier than the model, and the static sag of the PD loop
+    /// (36) alone under that gravity error, |M̂⁻¹ ΔG| / ω0².
+    fn sag_while_identifying(observer: f64) -> (f64, f64) {
+        let model = Planar2::<f64>::paper();
+        let truth = Planar2 { m2: 1.3 * model.m2, ..model };
+        let bytes = table_bytes_in(&model);
+        let table = Table::<f64, 2>::from_bytes(&bytes).unwrap();
+        let mut cfg = TrackerConfig::paper(Mode::Ptvc, 10.0, TorqueLimits::symmetric(400.0));
+        cfg.extensions.adaptation.mode = Adaptation::Full;
+        cfg.extensions.identify_at_start = Some(0.5);
+        cfg.extensions.disturbance_observer = Some(observer);
+        let mut tracker = Tracker::new(model, table, cfg).unwrap();
+        let q0 = Vector2::new(0.3, 1.2);
+        let (mut q, mut qd) = (q0, Vector2::zeros());
+        let mut sag = 0.0f64;
+        for _ in 0..2000 {
+            let cmd = tracker.tick(&Measurement { q, qd }, 1e-3).unwrap();
+            tracker.background(16);
+            if cmd.status != Status::Starting {
+                break;
+            }
+            for _ in 0..10 {
+                let d = truth.dynamics(&q, &qd);
+                let qdd = d.mass.try_inverse().unwrap() * (cmd.torque - d.bias);
+                qd += qdd * 1e-4;
+                q += qd * 1e-4;
+            }
+            sag = sag.max((q - q0).norm());
+        }
+        let gravity_error = truth.gravity(&q0) - model.gravity(&q0);
+        let omega0 = cfg.gains.kp[0].sqrt();
+        let static_sag =
+            (model.mass_matrix(&q0).try_inverse().unwrap() * gravity_error).norm() / (omega0 * omega0);
+        (sag, static_sag)
+    }
+
+    #[test]
+    fn holding_the_start_takes_up_the_gravity_error_at_the_estimators_bandwidth() {
+        // The observer runs at λ = 40 rad/s while the start is held: a residual decaying as
+        // e^(−λt) drives the critically damped PD loop (ω0 = 8 rad/s) to a peak of 0.072 of
+        // the static sag; at its own K_o = 8 rad/s it would reach 0.27 (e^(−ω0 t) into the
+        // loop: 2/e²). The bound, 0.1, leaves room for the coupling of the two joints and
+        // is far below the slow observer's peak (this run gives 0.149 at K_o).
+        let (sag, static_sag) = sag_while_identifying(8.0);
+        assert!(sag < 0.1 * static_sag, "sag {sag} rad against a static {static_sag} rad");
     }
 
     #[test]
