@@ -50,8 +50,12 @@ pub struct ReplanConfig<T> {
     /// than the plan, which may carry speed limits (joint speeds, the process) that the table
     /// does not record; above 1 a lighter robot than the model may go faster than planned.
     pub max_speedup: T,
-    /// Fraction of the torque limits the re-plan may use (1: all of them, as the paper's plan
-    /// does, leaving the saturation to (47) and (48)).
+    /// Fraction of each joint's torque headroom — its limit beyond the holding torque G(f(s)),
+    /// the part the motion may spend — that the re-plan uses; the rest is left to the
+    /// feedback of (36). 1: all of it, as the paper's plan does, leaving the saturation to
+    /// (47) and (48). Where G itself is beyond a limit (a point the arm cannot hold) there is
+    /// no headroom to keep, and that limit is used as it is, so no reserve makes a path the
+    /// model can follow infeasible.
     pub reserve: T,
     /// Rows a board re-plans per control period, between ticks ([`crate::Tracker::background`]
     /// is called with it by the simulated board and the firmware): a plan of the rest of the
@@ -100,6 +104,8 @@ pub struct Replanner<T: Real, const N: usize, const P: usize> {
     dirty: bool,
     plans: u32,
     infeasible_rows: u32,
+    /// [`ReplanConfig::reserve`] of the plan under way.
+    headroom: T,
 }
 
 impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
@@ -113,6 +119,7 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
             dirty: false,
             plans: 0,
             infeasible_rows: 0,
+            headroom: T::one(),
         }
     }
 
@@ -232,6 +239,7 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
         if !self.in_use() {
             return 0;
         }
+        self.headroom = config.reserve;
         let mut done = 0;
         while done < budget {
             match self.phase {
@@ -245,8 +253,9 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
                     if let Some(b) = self.profile.get_mut(last) {
                         *b = T::zero();
                     }
-                    self.carried =
-                        table.row(last).map(|row| RowConstraints::new(robot, limits, &row, T::zero()));
+                    self.carried = table
+                        .row(last)
+                        .map(|row| RowConstraints::new(robot, limits, &row, T::zero(), self.headroom));
                     self.phase = Phase::Backward { k: last - 1, lo: T::zero(), hi: T::zero() };
                 }
                 Phase::Backward { k, lo, hi } => {
@@ -285,7 +294,7 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
         let delta = s_next - row.s;
         let b_table = row.b.larger(T::zero());
         let cap = config.max_speedup * config.max_speedup * b_table;
-        let this = RowConstraints::new(robot, limits, &row, old.larger(b_table));
+        let this = RowConstraints::new(robot, limits, &row, old.larger(b_table), self.headroom);
         let pair = Interval { this: &this, next: &next, two_delta: T::of(2.0) * delta };
         let range = match pair.beta_range(Some((lo_next, hi_next)), cap) {
             Some(range) => range,
@@ -305,7 +314,8 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
         if start {
             // Rows below k keep the last plan; the forward pass continues from β_k.
             self.valid_to = k + 1;
-            self.carried = Some(RowConstraints::new(robot, limits, &row, value.larger(b_table)));
+            self.carried =
+                Some(RowConstraints::new(robot, limits, &row, value.larger(b_table), self.headroom));
             self.phase = Phase::Forward { k };
         } else {
             self.valid_to = k;
@@ -330,7 +340,7 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
             return;
         };
         let two_delta = T::of(2.0) * (next_row.s - s_k);
-        let next = RowConstraints::new(robot, limits, &next_row, hi_next.larger(next_row.b));
+        let next = RowConstraints::new(robot, limits, &next_row, hi_next.larger(next_row.b), self.headroom);
         let pair = Interval { this: &this, next: &next, two_delta };
         let alpha = pair.alpha_max(b).smaller((hi_next - b) / two_delta);
         let last = k + 2 >= rows;
@@ -364,7 +374,13 @@ struct RowConstraints<T: Real, const N: usize> {
 impl<T: Real, const N: usize> RowConstraints<T, N> {
     /// (29)–(31) at the row, with the limits' speed dependence and the model's friction
     /// linearised in β about `beta_ref` (see the module documentation).
-    fn new<R: Robot<T, N>>(robot: &R, limits: &TorqueLimits<T, N>, row: &Row<T, N>, beta_ref: T) -> Self {
+    fn new<R: Robot<T, N>>(
+        robot: &R,
+        limits: &TorqueLimits<T, N>,
+        row: &Row<T, N>,
+        beta_ref: T,
+        headroom: T,
+    ) -> Self {
         let d = robot.dynamics(&row.f, &row.df);
         let g = robot.gravity(&row.f);
         let friction = robot.friction_matrix(&row.f) * row.df;
@@ -378,9 +394,9 @@ impl<T: Real, const N: usize> RowConstraints<T, N> {
         let mut c = RowConstraints {
             alpha: gamma1,
             upper_beta: gamma2,
-            upper_rhs: upper - g,
+            upper_rhs: (upper - g).map(|h| if h > T::zero() { h * headroom } else { h }),
             lower_beta: -gamma2,
-            lower_rhs: g - lower,
+            lower_rhs: (g - lower).map(|h| if h > T::zero() { h * headroom } else { h }),
         };
         for i in 0..N {
             // τ_i ≤ upper_i − loss_i √β:  Γ1 α + Γ2 β + (F_i + loss_i) √β ≤ upper_i − G_i.

@@ -775,8 +775,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
         } else {
             self.cursor.locate(&self.table, self.sigma) + crate::replan::MARGIN
         };
-        let limits = self.config.limits.scaled(config.reserve);
-        self.replan.run(&self.robot, &self.table, &limits, &config, first, rows)
+        self.replan.run(&self.robot, &self.table, &self.config.limits, &config, first, rows)
     }
 
     /// The re-planned profile ([`Extensions::replan`]).

@@ -195,6 +195,8 @@ pub struct Settings {
     pub brake_past_end: bool,
     /// `controller.identify_at_start` (s; 0 = off).
     pub identify_at_start: f64,
+    /// `controller.replan_reserve`.
+    pub replan_reserve: f64,
 }
 
 impl Default for Settings {
@@ -209,6 +211,7 @@ impl Default for Settings {
             replan_speedup: None,
             brake_past_end: ControllerSpec::default().brake_past_end,
             identify_at_start: ControllerSpec::default().identify_at_start,
+            replan_reserve: ControllerSpec::default().replan_reserve,
         }
     }
 }
@@ -227,6 +230,7 @@ fn run_case(seed: u64, index: usize, settings: Settings, out: Option<&Path>) -> 
         sc.controller.replan = settings.replan;
         sc.controller.brake_past_end = settings.brake_past_end;
         sc.controller.identify_at_start = settings.identify_at_start;
+        sc.controller.replan_reserve = settings.replan_reserve;
         if let Some(x) = settings.replan_speedup {
             sc.controller.replan_speedup = x;
         }

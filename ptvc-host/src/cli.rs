@@ -248,6 +248,10 @@ enum Command {
         /// `controller.identify_at_start`; default: the controller's default).
         #[arg(long)]
         identify_at_start: Option<f64>,
+        /// Share of the torque headroom the re-plan uses, in every scenario
+        /// (`controller.replan_reserve`; default: the controller's default).
+        #[arg(long)]
+        replan_reserve: Option<f64>,
         /// Print the figures as JSON.
         #[arg(long)]
         json: bool,
@@ -442,6 +446,7 @@ fn run(cli: Cli) -> Result<()> {
             replan_speedup,
             brake_past_end,
             identify_at_start,
+            replan_reserve,
             json,
         } => {
             let settings = crate::batch::Settings {
@@ -455,6 +460,7 @@ fn run(cli: Cli) -> Result<()> {
                 brake_past_end: brake_past_end.unwrap_or(crate::batch::Settings::default().brake_past_end),
                 identify_at_start: identify_at_start
                     .unwrap_or(crate::batch::Settings::default().identify_at_start),
+                replan_reserve: replan_reserve.unwrap_or(crate::batch::Settings::default().replan_reserve),
             };
             let (_, figures) = crate::batch::tracking(seed, count, settings, &out, !json)?;
             if json {

@@ -294,7 +294,7 @@ pub fn tracker_config<T: Real, const N: usize>(
     cfg.extensions.identify_at_start = off_if_zero(c.identify_at_start);
     cfg.extensions.replan = c.replan.then(|| ReplanConfig {
         max_speedup: T::of(c.replan_speedup),
-        reserve: T::one(),
+        reserve: T::of(c.replan_reserve),
         rows_per_period: c.replan_rows,
     });
     cfg.extensions.adaptation.mode = match c.adaptation {

@@ -529,6 +529,15 @@ pub struct ControllerSpec {
     /// plan, which may carry speed limits the table does not record).
     #[serde(default = "d_one")]
     pub replan_speedup: f64,
+    /// Share of each joint's torque headroom (its limit beyond the holding torque) that the
+    /// re-plan uses; the rest is left to the feedback (`ptvc_core::replan::ReplanConfig::
+    /// reserve`). Default 0.95: the 5% of torque the paper gives trajectory tracking's
+    /// feedback (its tracking margin, `limits.trajectory_tracking_margin` = 1.05), here kept
+    /// for PVC's and PTVC's. With all of it (1) the re-planned profile rides the true robot's
+    /// velocity limit wherever the optimum does, and any correction then costs either the
+    /// path or the limits.
+    #[serde(default = "d_replan_reserve")]
+    pub replan_reserve: f64,
     /// Rows of re-planning a board does per control period, after the command
     /// (`ptvc_core::replan::ReplanConfig::rows_per_period`).
     #[serde(default = "d_replan_rows")]
@@ -643,6 +652,9 @@ fn d_true() -> bool {
     true
 }
 
+fn d_replan_reserve() -> f64 {
+    0.95
+}
 fn d_observer() -> f64 {
     8.0
 }
@@ -682,6 +694,7 @@ impl Default for ControllerSpec {
             trap_guard: true,
             forward_only: true,
             disturbance_observer: d_observer(),
+            replan_reserve: d_replan_reserve(),
             observer_in_tracking: false,
             joint_space_transversal: true,
             adaptation: AdaptationSpec::default(),
@@ -1081,6 +1094,9 @@ impl Scenario {
         }
         if !(c.disturbance_observer >= 0.0 && c.disturbance_observer.is_finite()) {
             return Err("controller.disturbance_observer must be a bandwidth ≥ 0 (1/s; 0 = off)".into());
+        }
+        if !(c.replan_reserve > 0.0 && c.replan_reserve <= 1.0) {
+            return Err("controller.replan_reserve must be in (0, 1] (the share of the torque headroom the re-plan uses)".into());
         }
         if !(c.identify_at_start >= 0.0 && c.identify_at_start.is_finite()) {
             return Err("controller.identify_at_start must be a hold ≥ 0 (s; 0 = start at once)".into());

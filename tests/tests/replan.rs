@@ -23,9 +23,10 @@ fn replanned<R: Robot<f64, N> + Clone, const N: usize>(
     robot: R,
     table: Table<'_, f64, N>,
     limits: TorqueLimits<f64, N>,
+    reserve: f64,
 ) -> (Vec<f64>, Vec<f64>) {
     let mut cfg = TrackerConfig::paper(Mode::Pvc, 10.0, limits);
-    cfg.extensions.replan = Some(ReplanConfig { max_speedup: 1e3, reserve: 1.0, rows_per_period: 1 });
+    cfg.extensions.replan = Some(ReplanConfig { max_speedup: 1e3, reserve, rows_per_period: 1 });
     let mut tracker = Tracker::<f64, R, N, REPLAN_ROWS>::with_replanning(robot, table, cfg).unwrap();
     let rows = table.rows();
     let done = tracker.background(4 * rows);
@@ -36,13 +37,15 @@ fn replanned<R: Robot<f64, N> + Clone, const N: usize>(
 }
 
 /// Torque (29) of a profile at row k (α constant on [s_k, s_k+1]), inside `limits` at the
-/// row's joint speed f′ṡ.
+/// row's joint speed f′ṡ, using at most `reserve` of each joint's headroom beyond the holding
+/// torque G where there is headroom.
 fn within_limits<R: Robot<f64, N>, const N: usize>(
     robot: &R,
     table: &Table<'_, f64, N>,
     limits: &TorqueLimits<f64, N>,
     s: &[f64],
     b: &[f64],
+    reserve: f64,
 ) -> Result<(), String> {
     // Rows below MARGIN keep the table's profile (the tracker is on them).
     for k in MARGIN..s.len() - 1 {
@@ -53,6 +56,10 @@ fn within_limits<R: Robot<f64, N>, const N: usize>(
         let qdd = row.df * alpha + row.ddf * b[k];
         let tau = robot.inverse_dynamics(&row.f, &qd, &qdd);
         let (lo, hi) = limits.at(&qd);
+        let g = robot.gravity(&row.f);
+        let up = |limit: f64, g: f64| if limit > g { g + reserve * (limit - g) } else { limit };
+        let down = |limit: f64, g: f64| if limit < g { g + reserve * (limit - g) } else { limit };
+        let (lo, hi) = (lo.zip_map(&g, down), hi.zip_map(&g, up));
         for i in 0..N {
             // Round-off of the elimination: 1e-9 of the torque range.
             let slack = 1e-9 * (hi[i] - lo[i]);
@@ -83,8 +90,8 @@ fn with_the_planning_model_the_replan_is_the_plan() {
                     lower: -nalgebra::SVector::from_column_slice(&sc.limits.plan),
                     upper: nalgebra::SVector::from_column_slice(&sc.limits.plan),
                 };
-                let (s, b) = replanned(prep.model, table, limits);
-                within_limits(&prep.model, &table, &limits, &s, &b).map_err(ptvc_host::Error::Plan)?;
+                let (s, b) = replanned(prep.model, table, limits, 1.0);
+                within_limits(&prep.model, &table, &limits, &s, &b, 1.0).map_err(ptvc_host::Error::Plan)?;
                 Ok((travel_time(&s, &b), prep.planned.plan.time))
             })
         })();
@@ -114,8 +121,8 @@ fn with_the_true_robot_the_replan_finds_t_star_true() {
                 let bytes = prep.planned.table::<f64>(truth.fingerprint())?;
                 let table = Table::<f64, _>::from_bytes(&bytes).unwrap();
                 let limits = actuator_limits::<f64, _>(&sc);
-                let (s, b) = replanned(truth, table, limits);
-                within_limits(&truth, &table, &limits, &s, &b).map_err(ptvc_host::Error::Plan)?;
+                let (s, b) = replanned(truth, table, limits, 1.0);
+                within_limits(&truth, &table, &limits, &s, &b, 1.0).map_err(ptvc_host::Error::Plan)?;
                 let mut physical = sc.clone();
                 physical.limits.plan_reserve = 1.0;
                 let t_true = plan_with_law(&physical, truth, None, &sc.limits.actuator)?.plan.time;
@@ -133,4 +140,31 @@ fn with_the_true_robot_the_replan_finds_t_star_true() {
             assert!(replanned <= t_true * (1.0 + 1e-3), "{name}: {replanned} vs {t_true}");
         }
     }
+}
+
+/// With a reserve r the re-plan spends at most r of each joint's headroom beyond the holding
+/// torque, G + r (limit − G), and keeps the rest for the feedback; the profile is slower than
+/// with all of it, and not slower than with the limits themselves scaled by r (which would
+/// also cut the torque that holds the arm up).
+#[test]
+fn a_reserve_keeps_that_share_of_the_headroom_beyond_gravity() {
+    let sc = scenario("s3-3d-arcs");
+    let times = (|| -> ptvc_host::Result<(f64, f64, f64)> {
+        with_paper_arm!(&sc, arm => {
+            let prep = prepare(&sc, arm)?;
+            let bytes = prep.planned.table::<f64>(prep.model.fingerprint())?;
+            let table = Table::<f64, _>::from_bytes(&bytes).unwrap();
+            let plan = nalgebra::SVector::from_column_slice(&sc.limits.plan);
+            let limits = TorqueLimits::Constant { lower: -plan, upper: plan };
+            let (s, all) = replanned(prep.model, table, limits, 1.0);
+            let (_, kept) = replanned(prep.model, table, limits, 0.8);
+            within_limits(&prep.model, &table, &limits, &s, &kept, 0.8).map_err(ptvc_host::Error::Plan)?;
+            let scaled = TorqueLimits::Constant { lower: -plan * 0.8, upper: plan * 0.8 };
+            let (_, cut) = replanned(prep.model, table, scaled, 1.0);
+            Ok((travel_time(&s, &all), travel_time(&s, &kept), travel_time(&s, &cut)))
+        })
+    })();
+    let (t_all, t_kept, t_cut) = times.unwrap();
+    println!("all the headroom {t_all:.4} s, 80% of it {t_kept:.4} s, 80% of the limits {t_cut:.4} s");
+    assert!(t_kept > t_all && t_kept <= t_cut, "{t_all} {t_kept} {t_cut}");
 }

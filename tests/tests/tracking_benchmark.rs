@@ -84,8 +84,10 @@ fn the_open_cases_run_within_the_limits() {
 /// 0222, 0231), before the load was identified at the start (0002, 0020, 0150; and 0032,
 /// 0068, 0118, 0281, which PVC did not finish either), and before the observer took up the
 /// gravity error at the estimator's bandwidth while the start is held and the look-ahead's
-/// cap stopped braking beyond (47) (gen-1-0070-0, gen-2-0175-0). 0110-0 went back to open
-/// then: PVC's 0.75 mm became 0.26, PTVC's stayed 0.77 (an overshoot of the end point).
+/// cap stopped braking beyond (47) (gen-1-0070-0, gen-2-0175-0), and before the re-plan kept
+/// a share of the torque headroom for the feedback (gen-1-0107-0, which PVC finished and PTVC
+/// did not). 0110-0 went back to open then: PVC's 0.75 mm became 0.26, PTVC's 0.41 (an
+/// overshoot of the end point).
 #[test]
 fn ptvc_finishes_the_solved_cases_no_worse_than_pvc() {
     for sc in cases("solved") {
