@@ -104,8 +104,6 @@ pub struct Replanner<T: Real, const N: usize, const P: usize> {
     dirty: bool,
     plans: u32,
     infeasible_rows: u32,
-    /// [`ReplanConfig::reserve`] of the plan under way.
-    headroom: T,
 }
 
 impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
@@ -119,7 +117,6 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
             dirty: false,
             plans: 0,
             infeasible_rows: 0,
-            headroom: T::one(),
         }
     }
 
@@ -239,7 +236,6 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
         if !self.in_use() {
             return 0;
         }
-        self.headroom = config.reserve;
         let mut done = 0;
         while done < budget {
             match self.phase {
@@ -255,7 +251,7 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
                     }
                     self.carried = table
                         .row(last)
-                        .map(|row| RowConstraints::new(robot, limits, &row, T::zero(), self.headroom));
+                        .map(|row| RowConstraints::new(robot, limits, &row, T::zero(), config.reserve));
                     self.phase = Phase::Backward { k: last - 1, lo: T::zero(), hi: T::zero() };
                 }
                 Phase::Backward { k, lo, hi } => {
@@ -263,7 +259,7 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
                     done += 1;
                 }
                 Phase::Forward { k } => {
-                    self.forward(robot, table, limits, k);
+                    self.forward(robot, table, limits, config, k);
                     done += 1;
                 }
             }
@@ -294,7 +290,7 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
         let delta = s_next - row.s;
         let b_table = row.b.larger(T::zero());
         let cap = config.max_speedup * config.max_speedup * b_table;
-        let this = RowConstraints::new(robot, limits, &row, old.larger(b_table), self.headroom);
+        let this = RowConstraints::new(robot, limits, &row, old.larger(b_table), config.reserve);
         let pair = Interval { this: &this, next: &next, two_delta: T::of(2.0) * delta };
         let range = match pair.beta_range(Some((lo_next, hi_next)), cap) {
             Some(range) => range,
@@ -315,7 +311,7 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
             // Rows below k keep the last plan; the forward pass continues from β_k.
             self.valid_to = k + 1;
             self.carried =
-                Some(RowConstraints::new(robot, limits, &row, value.larger(b_table), self.headroom));
+                Some(RowConstraints::new(robot, limits, &row, value.larger(b_table), config.reserve));
             self.phase = Phase::Forward { k };
         } else {
             self.valid_to = k;
@@ -330,6 +326,7 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
         robot: &R,
         table: &Table<'_, T, N>,
         limits: &TorqueLimits<T, N>,
+        config: &ReplanConfig<T>,
         k: usize,
     ) {
         let rows = table.rows();
@@ -340,7 +337,7 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
             return;
         };
         let two_delta = T::of(2.0) * (next_row.s - s_k);
-        let next = RowConstraints::new(robot, limits, &next_row, hi_next.larger(next_row.b), self.headroom);
+        let next = RowConstraints::new(robot, limits, &next_row, hi_next.larger(next_row.b), config.reserve);
         let pair = Interval { this: &this, next: &next, two_delta };
         let alpha = pair.alpha_max(b).smaller((hi_next - b) / two_delta);
         let last = k + 2 >= rows;
@@ -391,12 +388,14 @@ impl<T: Real, const N: usize> RowConstraints<T, N> {
         // √β ≤ √β_r / 2 + β / (2 √β_r), the tangent at β_r (β_r kept off zero).
         let root = beta_ref.larger(T::of(1e-6)).square_root();
         let (t0, t1) = (root * T::of(0.5), T::of(0.5) / root);
+        // The share `headroom` of what the limit leaves beyond G; none to keep where G is beyond it.
+        let keep = |h: T| if h > T::zero() { h * headroom } else { h };
         let mut c = RowConstraints {
             alpha: gamma1,
             upper_beta: gamma2,
-            upper_rhs: (upper - g).map(|h| if h > T::zero() { h * headroom } else { h }),
+            upper_rhs: (upper - g).map(keep),
             lower_beta: -gamma2,
-            lower_rhs: (g - lower).map(|h| if h > T::zero() { h * headroom } else { h }),
+            lower_rhs: (g - lower).map(keep),
         };
         for i in 0..N {
             // τ_i ≤ upper_i − loss_i √β:  Γ1 α + Γ2 β + (F_i + loss_i) √β ≤ upper_i − G_i.
