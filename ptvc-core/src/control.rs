@@ -973,8 +973,8 @@ mod tests {
             com: V3::new(0.1, 0.0, 0.0),
             inertia: Matrix3::identity() * 0.01,
         };
-        SerialChain {
-            joints: [
+        SerialChain::new(
+            [
                 joint([0.0, 0.0, 0.0], V3::z()),
                 joint([0.0, 0.0, 0.3], V3::y()),
                 joint([0.4, 0.0, 0.0], V3::y()),
@@ -982,10 +982,11 @@ mod tests {
                 joint([0.05, 0.0, 0.0], V3::y()),
                 joint([0.05, 0.0, 0.0], V3::x()),
             ],
-            tool_rotation: Matrix3::identity(),
-            tool_translation: V3::new(0.1, 0.0, 0.0),
-            gravity: V3::new(0.0, 0.0, -9.81),
-        }
+            Matrix3::identity(),
+            V3::new(0.1, 0.0, 0.0),
+            V3::new(0.0, 0.0, -9.81),
+        )
+        .expect("a valid chain")
     }
 
     #[test]

@@ -293,7 +293,7 @@ mod tests {
     /// A six-joint chain with no symmetry: tilted joint frames, oblique axes, off-axis
     /// centres and full inertia tensors (a massless first link with inertia, as DH tables
     /// give), a tool off the last axis.
-    fn odd_chain() -> SerialChain<f64, 6> {
+    pub(super) fn odd_chain() -> SerialChain<f64, 6> {
         use nalgebra::{Matrix3, Rotation3};
         let tensor = |a: f64, b: f64, c: f64, d: f64| {
             Matrix3::new(a, d, 0.1 * a, d, b, -0.1 * b, 0.1 * a, -0.1 * b, c)
@@ -310,8 +310,8 @@ mod tests {
             ([1.2, 0.3, -0.4], [0.0, 0.1, 0.08], [1.0, 0.0, 0.3], 0.8, [0.01, 0.0, 0.04], [0.01, 0.012, 0.015, 0.002]),
             ([0.4, -1.0, 0.2], [0.02, 0.0, 0.09], [0.0, 1.0, 0.0], 0.5, [0.03, -0.02, 0.05], [0.004, 0.005, 0.006, 0.001]),
         ];
-        SerialChain {
-            joints: links.map(|(rpy, xyz, axis, mass, com, [a, b, c, d])| ChainJoint {
+        SerialChain::new(
+            links.map(|(rpy, xyz, axis, mass, com, [a, b, c, d])| ChainJoint {
                 rotation: *Rotation3::from_euler_angles(rpy[0], rpy[1], rpy[2]).matrix(),
                 translation: V3::from(xyz),
                 axis: V3::from(axis).normalize(),
@@ -319,10 +319,11 @@ mod tests {
                 com: V3::from(com),
                 inertia: tensor(a, b, c, d),
             }),
-            tool_rotation: *Rotation3::from_euler_angles(0.1, 0.2, 0.3).matrix(),
-            tool_translation: V3::new(0.02, 0.01, 0.12),
-            gravity: V3::new(0.3, -0.2, -9.81),
-        }
+            *Rotation3::from_euler_angles(0.1, 0.2, 0.3).matrix(),
+            V3::new(0.02, 0.01, 0.12),
+            V3::new(0.3, -0.2, -9.81),
+        )
+        .expect("a valid chain")
     }
 
     /// The model with parameters θ' (the nominal's, each × its factor) has the momentum and

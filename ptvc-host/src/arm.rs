@@ -481,20 +481,25 @@ impl<const N: usize> Arm<N> for ChainArm<N> {
     }
     fn with_masses(&self, masses: &[f64]) -> Self {
         let mut arm = *self;
-        for (j, &m) in arm.chain.joints.iter_mut().zip(masses) {
-            // The same shape, denser: the inertia scales with the mass.
-            if j.mass > 0.0 {
-                j.inertia *= m / j.mass;
+        let chain = arm.chain.with_joints(|joints| {
+            for (j, &m) in joints.iter_mut().zip(masses) {
+                // The same shape, denser: the inertia scales with the mass.
+                if j.mass > 0.0 {
+                    j.inertia *= m / j.mass;
+                }
+                j.mass = m;
             }
-            j.mass = m;
+        });
+        // Masses change nothing `SerialChain::new` checks.
+        if let Ok(chain) = chain {
+            arm.chain = chain;
         }
         arm
     }
     fn with_payload(&self, mass: f64, offset: &Vector3<f64>) -> Option<Self> {
         let mut arm = *self;
-        let chain = &mut arm.chain;
-        let at = chain.tool_translation + chain.tool_rotation * offset;
-        let last = chain.joints.last_mut()?;
+        let at = arm.chain.tool_translation() + arm.chain.tool_rotation() * offset;
+        let last = *arm.chain.joints().last()?;
         let total = last.mass + mass;
         if total <= 0.0 {
             return Some(arm);
@@ -502,9 +507,15 @@ impl<const N: usize> Arm<N> for ChainArm<N> {
         let com = (last.com * last.mass + at * mass) / total;
         let shift =
             |d: Vector3<f64>, m: f64| (Matrix3::identity() * d.norm_squared() - d * d.transpose()) * m;
-        last.inertia += shift(last.com - com, last.mass) + shift(at - com, mass);
-        last.com = com;
-        last.mass = total;
+        let inertia = last.inertia + shift(last.com - com, last.mass) + shift(at - com, mass);
+        arm.chain = arm
+            .chain
+            .with_joints(|joints| {
+                if let Some(j) = joints.last_mut() {
+                    (j.inertia, j.com, j.mass) = (inertia, com, total);
+                }
+            })
+            .ok()?;
         Some(arm)
     }
     fn from_spec(spec: &RobotSpec) -> Result<Self, Error> {
@@ -516,6 +527,6 @@ impl<const N: usize> Arm<N> for ChainArm<N> {
         Ok(ChainArm { chain: arm.chain, limits: JointLimits { lower: arm.lower, upper: arm.upper } })
     }
     fn masses(&self) -> Vec<f64> {
-        self.chain.joints.iter().map(|j| j.mass).collect()
+        self.chain.joints().iter().map(|j| j.mass).collect()
     }
 }

@@ -148,11 +148,10 @@ mod tests {
             row(r.a2, 0.0, 0.0, r.m3, [r.c3, 0.0, 0.0], r.inertia3),
         ];
         let tool = ToolPose { xyz: [r.a3, 0.0, 0.0], rpy: [0.0; 3] };
-        let mut mod_chain =
-            chain(DhConvention::Modified, &modified, &tool).unwrap().arm::<3>(r.g).unwrap().chain;
+        let mod_chain = chain(DhConvention::Modified, &modified, &tool).unwrap().arm::<3>(r.g).unwrap().chain;
         // Link 1's inertia is given in standard DH frame 1, Rot_x(π/2) from the modified one.
         let a1 = rot_x(half_pi);
-        mod_chain.joints[0].inertia = a1 * mod_chain.joints[0].inertia * a1.transpose();
+        let mod_chain = mod_chain.with_joints(|j| j[0].inertia = a1 * j[0].inertia * a1.transpose()).unwrap();
         for (q, qd) in [
             (SVector::from([0.4, -1.1, 0.7]), SVector::from([0.7, -0.3, 1.2])),
             (SVector::from([-2.0, 2.5, -0.3]), SVector::from([-1.5, 2.0, -0.8])),

@@ -105,12 +105,13 @@ impl ChainDescription {
         }
         let limit = |k: usize| SVector::<f64, N>::from_fn(|i, _| self.limits[i][k]);
         Ok(UrdfArm {
-            chain: SerialChain {
-                joints: std::array::from_fn(|i| self.joints[i]),
-                tool_rotation: self.tool_rotation,
-                tool_translation: self.tool_translation,
-                gravity: Vector3::new(0.0, 0.0, -gravity),
-            },
+            chain: SerialChain::new(
+                std::array::from_fn(|i| self.joints[i]),
+                self.tool_rotation,
+                self.tool_translation,
+                Vector3::new(0.0, 0.0, -gravity),
+            )
+            .map_err(|e| e.to_string())?,
             joint_names: self.joint_names.clone(),
             lower: limit(0),
             upper: limit(1),
@@ -453,7 +454,7 @@ mod tests {
         let arm = from_robot::<2>(&urdf("revolute", ""), None, "tool", &[]).unwrap();
         assert_eq!(arm.joint_names, ["j1", "j2"]);
         assert_eq!((arm.lower[1], arm.upper[1], arm.velocity[1], arm.effort[0]), (-2.0, 2.0, 3.0, 40.0));
-        assert_eq!(arm.chain.tool_translation, Vector3::new(0.8, 0.0, 0.0));
+        assert_eq!(*arm.chain.tool_translation(), Vector3::new(0.8, 0.0, 0.0));
         // At q = 0 the tool is 0.5 up, 1 + 0.8 along x.
         let (_, x) = arm.chain.tool_pose(&SVector::zeros());
         assert!((x - Vector3::new(1.8, 0.0, 0.5)).norm() < 1e-12);
@@ -465,7 +466,7 @@ mod tests {
             <inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial></link>
             <joint name="w" type="fixed"><parent link="l2"/><child link="weight"/><origin xyz="0.4 0 0" rpy="0 0 0"/></joint>"#;
         let arm = from_robot::<2>(&urdf("revolute", extra), None, "tool", &[]).unwrap();
-        let body = &arm.chain.joints[1];
+        let body = &arm.chain.joints()[1];
         assert!((body.mass - 3.0).abs() < 1e-12);
         // (1 kg at 0.1 + 2 kg at 0.4) / 3 kg.
         assert!((body.com - Vector3::new(0.3, 0.0, 0.0)).norm() < 1e-12);
@@ -489,7 +490,7 @@ mod tests {
         assert!(err(from_robot(&urdf("revolute", branch), None, "tool", &[])).contains("hangs off the chain"));
         // Locked, the branch is a rigid part of link 2.
         let locked = from_robot::<2>(&urdf("revolute", branch), None, "tool", &[("f", 0.3)]).unwrap();
-        assert!((locked.chain.joints[1].mass - 1.1).abs() < 1e-12);
+        assert!((locked.chain.joints()[1].mass - 1.1).abs() < 1e-12);
         let negative = r#"<link name="bad"><inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="-1.0"/>
             <inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial></link>
             <joint name="b" type="fixed"><parent link="l2"/><child link="bad"/><origin xyz="0 0 0" rpy="0 0 0"/></joint>"#;

@@ -80,8 +80,7 @@ fn check<const N: usize>(name: &str, tool: &str, locked: &[(&str, f64)]) -> [f64
         assert!((cqd - (dynamics.bias - g)).amax() < TOLERANCE, "{name}: C(q, q̇) q̇ against RNEA");
     }
     // The comparison can fail: 1% more mass on the last link moves τ far beyond the tolerance.
-    let mut heavier = chain;
-    heavier.joints[N - 1].mass *= 1.01;
+    let heavier = chain.with_joints(|j| j[N - 1].mass *= 1.01).unwrap();
     let moved = states.iter().any(|v| {
         let (q, qd, qdd) = (s(&vector(&v["q"])), s(&vector(&v["qd"])), s(&vector(&v["qdd"])));
         (heavier.torques(&q, &qd, &qdd) - chain.torques(&q, &qd, &qdd)).amax() > 1e3 * TOLERANCE

@@ -25,7 +25,10 @@ use super::{
     PositionJacobian, Robot, ToolFrame, MAX_PARAMETERS,
 };
 use crate::scalar::Real;
+use links::{Link, Sym3, Turn};
 use nalgebra::{Matrix3, SMatrix, Vector3};
+
+mod links;
 
 /// One joint and the link it moves.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -44,17 +47,54 @@ pub struct ChainJoint<T: Real> {
     pub inertia: Matrix3<T>,
 }
 
-/// A revolute serial chain with N joints (`N ≤ 7`), base frame = the chain's root.
+/// A revolute serial chain with N joints (`N ≤ 7`), base frame = the chain's root. Built by
+/// [`SerialChain::new`], which also turns every link's frame so that its axis is z for the
+/// link-frame algorithms the tick runs (`links.rs`).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SerialChain<T: Real, const N: usize> {
-    /// The joints from the root outwards.
-    pub joints: [ChainJoint<T>; N],
-    /// Orientation of the tool frame in the last link's frame.
-    pub tool_rotation: Matrix3<T>,
-    /// Origin of the tool frame in the last link's frame (m).
-    pub tool_translation: Vector3<T>,
-    /// Gravitational acceleration in the base frame (m/s²), e.g. (0, 0, −9.81).
-    pub gravity: Vector3<T>,
+    joints: [ChainJoint<T>; N],
+    tool_rotation: Matrix3<T>,
+    tool_translation: Vector3<T>,
+    gravity: Vector3<T>,
+    /// Per link, the rotation A_i (its frame's axes in the joint frame's) that puts the axis
+    /// on z.
+    align: [Matrix3<T>; N],
+    /// The links in their turned frames.
+    links: [Link<T>; N],
+    /// The tool frame's origin and orientation in the last link's turned frame.
+    tool_offset: Vector3<T>,
+    tool_turn: Matrix3<T>,
+    /// −g in link 0's turned frame at q = 0, where the link-frame RNEA starts.
+    lift: Vector3<T>,
+}
+
+/// Why [`SerialChain::new`] refused a description.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ChainError {
+    /// Joint `.0`'s axis is zero or not finite.
+    Axis(usize),
+    /// Joint `.0`'s frame rotation is not a rotation (orthonormal, determinant 1, to the
+    /// scalar's frame tolerance).
+    Rotation(usize),
+    /// The tool frame's rotation is not a rotation.
+    ToolRotation,
+}
+
+impl core::fmt::Display for ChainError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            ChainError::Axis(j) => write!(f, "joint {j}: the axis is zero or not finite"),
+            ChainError::Rotation(j) => write!(f, "joint {j}: the origin's rotation is not a rotation"),
+            ChainError::ToolRotation => write!(f, "the tool frame's rotation is not a rotation"),
+        }
+    }
+}
+
+/// Orthonormal with determinant 1, to the scalar's frame tolerance.
+fn is_rotation<T: Real>(r: &Matrix3<T>) -> bool {
+    let tolerance = T::of(T::FRAME_TOLERANCE);
+    (r.transpose() * r - Matrix3::identity()).iter().all(|x| x.abs() <= tolerance)
+        && (r.determinant() - T::one()).abs() <= tolerance
 }
 
 /// Per joint, in the base frame: the joint's axis s and origin p, the link's rotation, its
@@ -184,12 +224,145 @@ impl<T: Real, const N: usize> SerialChain<T, N> {
     /// compile (the fingerprint's buffer, and the scope, end there).
     const AT_MOST_SEVEN_JOINTS: () = assert!(N <= 7, "SerialChain supports at most 7 joints");
 
+    /// The chain of `joints` from the root outwards, the tool frame (`tool_rotation`,
+    /// `tool_translation`) on the last link, gravity in the base frame (m/s², e.g.
+    /// (0, 0, −9.81)). Axes are normalised; an error names the joint whose axis is zero or
+    /// whose frame rotation is not a rotation.
+    pub fn new(
+        joints: [ChainJoint<T>; N],
+        tool_rotation: Matrix3<T>,
+        tool_translation: Vector3<T>,
+        gravity: Vector3<T>,
+    ) -> Result<Self, ChainError> {
+        let mut joints = joints;
+        for (i, j) in joints.iter_mut().enumerate() {
+            let norm = j.axis.norm();
+            if !(norm > T::zero()) || !norm.finite() {
+                return Err(ChainError::Axis(i));
+            }
+            j.axis /= norm;
+            if !is_rotation(&j.rotation) {
+                return Err(ChainError::Rotation(i));
+            }
+        }
+        if !is_rotation(&tool_rotation) {
+            return Err(ChainError::ToolRotation);
+        }
+        Ok(Self::build(joints, tool_rotation, tool_translation, gravity))
+    }
+
+    /// [`SerialChain::new`] for a description known to be valid (unit axes, rotations).
+    fn build(
+        joints: [ChainJoint<T>; N],
+        tool_rotation: Matrix3<T>,
+        tool_translation: Vector3<T>,
+        gravity: Vector3<T>,
+    ) -> Self {
+        let align: [Matrix3<T>; N] = core::array::from_fn(|i| links::align(&joints[i].axis));
+        let mut chain = SerialChain {
+            joints,
+            tool_rotation,
+            tool_translation,
+            gravity,
+            align,
+            links: [Link {
+                turn: Turn::Straight,
+                offset: Vector3::zeros(),
+                mass: T::zero(),
+                moment: Vector3::zeros(),
+                inertia: Sym3::of(&Matrix3::zeros()),
+            }; N],
+            tool_offset: Vector3::zeros(),
+            tool_turn: Matrix3::identity(),
+            lift: Vector3::zeros(),
+        };
+        let mut parent = Matrix3::identity();
+        for (i, (link, j)) in chain.links.iter_mut().zip(&chain.joints).enumerate() {
+            link.turn = Turn::of(&(parent.transpose() * j.rotation * chain.align[i]));
+            link.offset = parent.tr_mul(&j.translation);
+            parent = chain.align[i];
+        }
+        chain.tool_offset = parent.tr_mul(&tool_translation);
+        if let Some(first) = chain.links.first() {
+            chain.lift = first.turn.matrix().tr_mul(&-gravity);
+        }
+        chain.tool_turn = parent.tr_mul(&tool_rotation);
+        chain.place_bodies();
+        chain
+    }
+
+    /// The joints from the root outwards (axes normalised).
+    pub fn joints(&self) -> &[ChainJoint<T>; N] {
+        &self.joints
+    }
+
+    /// The tool frame's orientation in the last link's frame.
+    pub fn tool_rotation(&self) -> &Matrix3<T> {
+        &self.tool_rotation
+    }
+
+    /// The tool frame's origin in the last link's frame (m).
+    pub fn tool_translation(&self) -> &Vector3<T> {
+        &self.tool_translation
+    }
+
+    /// Gravitational acceleration in the base frame (m/s²).
+    pub fn gravity_acceleration(&self) -> &Vector3<T> {
+        &self.gravity
+    }
+
+    /// The same chain with its joints changed by `change` (axes normalised again); an error
+    /// if the changed description is refused ([`SerialChain::new`]).
+    pub fn with_joints(&self, change: impl FnOnce(&mut [ChainJoint<T>; N])) -> Result<Self, ChainError> {
+        let mut joints = self.joints;
+        change(&mut joints);
+        Self::new(joints, self.tool_rotation, self.tool_translation, self.gravity)
+    }
+
+    /// θ into the description: the inner links scaled, the last link's mass and first moment
+    /// set (its inertia about its origin in proportion to the mass).
+    fn set_description_parameters(&mut self, theta: &Parameters<T>) {
+        let inner = N - 1;
+        for (joint, &value) in self.joints.iter_mut().take(inner).zip(&theta.values) {
+            let size = Self::size(joint);
+            if size > T::zero() && value > T::zero() {
+                let k = value / size;
+                joint.mass *= k;
+                joint.inertia *= k;
+            }
+        }
+        let (Some(last), Some(&[m, hx, hy, hz])) =
+            (self.joints.last_mut(), theta.values.get(inner..inner + 4))
+        else {
+            return;
+        };
+        if m > T::zero() {
+            let per_mass = Self::inertia_per_mass(last);
+            let com = Vector3::new(hx, hy, hz) / m;
+            last.inertia = (per_mass - offset_inertia(&com)) * m;
+            last.com = com;
+            last.mass = m;
+        }
+    }
+
+    /// The links' mass, first moment and inertia about their origins in their turned frames,
+    /// from the description's (after a change of the inertial parameters).
+    fn place_bodies(&mut self) {
+        for ((link, j), a) in self.links.iter_mut().zip(&self.joints).zip(&self.align) {
+            let c = a.tr_mul(&j.com);
+            let about_c = a.transpose() * j.inertia * a;
+            link.mass = j.mass;
+            link.moment = c * j.mass;
+            link.inertia = Sym3::of(&(about_c + offset_inertia(&c) * j.mass));
+        }
+    }
+
     /// The same chain in another scalar.
     pub fn cast<U: Real>(&self) -> SerialChain<U, N> {
         let v = |x: &Vector3<T>| x.map(|e| U::of(e.to_f64()));
         let m = |x: &Matrix3<T>| x.map(|e| U::of(e.to_f64()));
-        SerialChain {
-            joints: core::array::from_fn(|i| {
+        SerialChain::<U, N>::build(
+            core::array::from_fn(|i| {
                 let j = &self.joints[i];
                 ChainJoint {
                     rotation: m(&j.rotation),
@@ -200,10 +373,10 @@ impl<T: Real, const N: usize> SerialChain<T, N> {
                     inertia: m(&j.inertia),
                 }
             }),
-            tool_rotation: m(&self.tool_rotation),
-            tool_translation: v(&self.tool_translation),
-            gravity: v(&self.gravity),
-        }
+            m(&self.tool_rotation),
+            v(&self.tool_translation),
+            v(&self.gravity),
+        )
     }
 
     /// The parameter that scales link j (every link but the last): its mass, or the trace of
@@ -266,6 +439,7 @@ impl<T: Real, const N: usize> SerialChain<T, N> {
     }
 
     /// M(q) by the composite-rigid-body algorithm: M_ij = S_i · (I^c_j S_j) for i ≤ j.
+    #[cfg(test)]
     fn mass_at(&self, at: &Placement<T, N>, composite: &[Inertia<T>; N]) -> JointMatrix<T, N> {
         let twists: [Spatial<T>; N] = core::array::from_fn(|i| Spatial::twist(&at.s[i], &at.p[i]));
         let mut m = JointMatrix::zeros();
@@ -282,6 +456,7 @@ impl<T: Real, const N: usize> SerialChain<T, N> {
 
     /// RNEA: the joint torques that give accelerations `qdd` at velocities `qd`, with the base
     /// accelerating at −`gravity` (which is how gravity enters).
+    #[cfg(test)]
     fn rnea(
         &self,
         at: &Placement<T, N>,
@@ -331,8 +506,24 @@ impl<T: Real, const N: usize> SerialChain<T, N> {
         qd: &JointVector<T, N>,
         qdd: &JointVector<T, N>,
     ) -> JointVector<T, N> {
-        let at = self.place(q);
-        self.rnea(&at, qd, qdd, &self.gravity)
+        self.inverse_dynamics(q, qd, qdd)
+    }
+
+    /// M and C q̇ + G (link-frame CRBA and RNEA) at a pose of the links.
+    fn dynamics_at(&self, pose: &links::Pose<T, N>, qd: &JointVector<T, N>) -> Dynamics<T, N> {
+        let mass = links::mass_matrix(&self.links, pose);
+        let bias = links::rnea(&self.links, &pose.cos, &pose.sin, qd, &JointVector::zeros(), &self.lift);
+        Dynamics { mass, bias }
+    }
+
+    /// The tool frame at a pose of the links.
+    fn frame_at(&self, pose: &links::Pose<T, N>) -> ToolFrame<T, N> {
+        let position = links::tool_point(pose, &self.tool_offset);
+        ToolFrame {
+            position,
+            rotation: pose.last() * self.tool_turn,
+            jacobian: links::jacobian(pose, &position),
+        }
     }
 
     /// ∂M/∂q_k for every k, from the composite inertias: for i ≤ j,
@@ -367,17 +558,20 @@ impl<T: Real, const N: usize> SerialChain<T, N> {
 
     /// The tool frame's orientation and position in the base frame.
     pub fn tool_pose(&self, q: &JointVector<T, N>) -> (Matrix3<T>, Vector3<T>) {
-        let at = self.place(q);
-        (at.tool_rotation, at.tool)
+        let pose = links::pose(&self.links, q);
+        (pose.last() * self.tool_turn, links::tool_point(&pose, &self.tool_offset))
     }
 
     /// The tool frame's 6 × N geometric Jacobian: rows 0–2 the linear velocity of its origin,
     /// rows 3–5 its angular velocity, both in base axes.
     pub fn jacobian(&self, q: &JointVector<T, N>) -> SMatrix<T, 6, N> {
-        let at = self.place(q);
-        Self::jacobian_at(&at)
+        let pose = links::pose(&self.links, q);
+        links::jacobian(&pose, &links::tool_point(&pose, &self.tool_offset))
     }
 
+    /// The base-frame forms of the tick's model, which the link-frame ones are checked
+    /// against.
+    #[cfg(test)]
     fn jacobian_at(at: &Placement<T, N>) -> SMatrix<T, 6, N> {
         let mut jac = SMatrix::<T, 6, N>::zeros();
         for i in 0..N {
@@ -404,15 +598,12 @@ impl<T: Real> SerialChain<T, 2> {
             com: Vector3::new(c, z, z),
             inertia: Matrix3::from_diagonal(&Vector3::new(z, z, i)),
         };
-        SerialChain {
-            joints: [
-                joint(Vector3::zeros(), r.m1, r.c1, r.i1),
-                joint(Vector3::new(r.l1, z, z), r.m2, r.c2, r.i2),
-            ],
-            tool_rotation: Matrix3::identity(),
-            tool_translation: Vector3::new(r.l2, z, z),
-            gravity: Vector3::new(z, -r.g, z),
-        }
+        SerialChain::build(
+            [joint(Vector3::zeros(), r.m1, r.c1, r.i1), joint(Vector3::new(r.l1, z, z), r.m2, r.c2, r.i2)],
+            Matrix3::identity(),
+            Vector3::new(r.l2, z, z),
+            Vector3::new(z, -r.g, z),
+        )
     }
 }
 
@@ -429,8 +620,8 @@ impl<T: Real> SerialChain<T, 3> {
             |rotation: Matrix3<T>, translation: Vector3<T>, mass: T, com: Vector3<T>, inertia: Matrix3<T>| {
                 ChainJoint { rotation, translation, axis: Vector3::z(), mass, com, inertia }
             };
-        SerialChain {
-            joints: [
+        SerialChain::build(
+            [
                 joint(
                     Matrix3::identity(),
                     Vector3::zeros(),
@@ -447,17 +638,16 @@ impl<T: Real> SerialChain<T, 3> {
                     diag(r.inertia3),
                 ),
             ],
-            tool_rotation: Matrix3::identity(),
-            tool_translation: Vector3::new(r.a3, z, z),
-            gravity: Vector3::new(z, z, -r.g),
-        }
+            Matrix3::identity(),
+            Vector3::new(r.a3, z, z),
+            Vector3::new(z, z, -r.g),
+        )
     }
 }
 
 impl<T: Real, const N: usize> Robot<T, N> for SerialChain<T, N> {
     fn mass_matrix(&self, q: &JointVector<T, N>) -> JointMatrix<T, N> {
-        let at = self.place(q);
-        self.mass_at(&at, &self.composites(&at))
+        links::mass_matrix(&self.links, &links::pose(&self.links, q))
     }
 
     fn coriolis_matrix(&self, q: &JointVector<T, N>, qd: &JointVector<T, N>) -> JointMatrix<T, N> {
@@ -466,16 +656,17 @@ impl<T: Real, const N: usize> Robot<T, N> for SerialChain<T, N> {
     }
 
     fn gravity(&self, q: &JointVector<T, N>) -> JointVector<T, N> {
-        let at = self.place(q);
-        self.rnea(&at, &JointVector::zeros(), &JointVector::zeros(), &self.gravity)
+        let (cos, sin) = links::angles(q);
+        let zero = JointVector::zeros();
+        links::rnea(&self.links, &cos, &sin, &zero, &zero, &self.lift)
     }
 
     fn tool_position(&self, q: &JointVector<T, N>) -> Vector3<T> {
-        self.place(q).tool
+        links::tool_point(&links::pose(&self.links, q), &self.tool_offset)
     }
 
     fn position_jacobian(&self, q: &JointVector<T, N>) -> PositionJacobian<T, N> {
-        self.jacobian(q).fixed_rows::<3>(0).into_owned()
+        self.kinematics(q).1
     }
 
     fn fingerprint(&self) -> u32 {
@@ -539,29 +730,9 @@ impl<T: Real, const N: usize> Robot<T, N> for SerialChain<T, N> {
     }
 
     fn set_parameters(&mut self, theta: &Parameters<T>) {
-        let inner = N - 1;
-        for (joint, &value) in self.joints.iter_mut().take(inner).zip(&theta.values) {
-            let size = Self::size(joint);
-            if size > T::zero() && value > T::zero() {
-                let k = value / size;
-                joint.mass *= k;
-                joint.inertia *= k;
-            }
-        }
-        let (Some(last), Some(&[m, hx, hy, hz])) =
-            (self.joints.last_mut(), theta.values.get(inner..inner + 4))
-        else {
-            return;
-        };
-        if m > T::zero() {
-            let per_mass = Self::inertia_per_mass(last);
-            let com = Vector3::new(hx, hy, hz) / m;
-            last.inertia = (per_mass - offset_inertia(&com)) * m;
-            last.com = com;
-            last.mass = m;
-        }
+        self.set_description_parameters(theta);
+        self.place_bodies();
     }
-
     /// Every parameter ≥ 10⁻³ of its scale, and the last link's inertia about its centre,
     /// m (J/m − (|c|² 1 − c cᵀ)), positive semi-definite (a body, so that M stays positive
     /// definite): where the estimate's centre c would break that, c moves from the model's
@@ -657,15 +828,13 @@ impl<T: Real, const N: usize> Robot<T, N> for SerialChain<T, N> {
     }
 
     fn dynamics(&self, q: &JointVector<T, N>, qd: &JointVector<T, N>) -> Dynamics<T, N> {
-        let at = self.place(q);
-        let mass = self.mass_at(&at, &self.composites(&at));
-        let bias = self.rnea(&at, qd, &JointVector::zeros(), &self.gravity);
-        Dynamics { mass, bias }
+        self.dynamics_at(&links::pose(&self.links, q), qd)
     }
 
     fn kinematics(&self, q: &JointVector<T, N>) -> (Vector3<T>, PositionJacobian<T, N>) {
-        let at = self.place(q);
-        (at.tool, Self::jacobian_at(&at).fixed_rows::<3>(0).into_owned())
+        let pose = links::pose(&self.links, q);
+        let tool = links::tool_point(&pose, &self.tool_offset);
+        (tool, links::position_jacobian(&pose, &tool))
     }
 
     fn dynamics_and_kinematics(
@@ -673,10 +842,9 @@ impl<T: Real, const N: usize> Robot<T, N> for SerialChain<T, N> {
         q: &JointVector<T, N>,
         qd: &JointVector<T, N>,
     ) -> (Dynamics<T, N>, Vector3<T>, PositionJacobian<T, N>) {
-        let at = self.place(q);
-        let mass = self.mass_at(&at, &self.composites(&at));
-        let bias = self.rnea(&at, qd, &JointVector::zeros(), &self.gravity);
-        (Dynamics { mass, bias }, at.tool, Self::jacobian_at(&at).fixed_rows::<3>(0).into_owned())
+        let pose = links::pose(&self.links, q);
+        let tool = links::tool_point(&pose, &self.tool_offset);
+        (self.dynamics_at(&pose, qd), tool, links::position_jacobian(&pose, &tool))
     }
 
     fn inverse_dynamics(
@@ -685,21 +853,16 @@ impl<T: Real, const N: usize> Robot<T, N> for SerialChain<T, N> {
         qd: &JointVector<T, N>,
         qdd: &JointVector<T, N>,
     ) -> JointVector<T, N> {
-        self.torques(q, qd, qdd)
+        let (cos, sin) = links::angles(q);
+        links::rnea(&self.links, &cos, &sin, qd, qdd, &self.lift)
     }
 
     fn tool_orientation(&self, q: &JointVector<T, N>) -> Option<Matrix3<T>> {
-        // The rotations of the forward pass alone.
-        let mut rotation = Matrix3::<T>::identity();
-        for (i, j) in self.joints.iter().enumerate() {
-            rotation = rotation * j.rotation * axis_angle(&j.axis, q[i]);
-        }
-        Some(rotation * self.tool_rotation)
+        Some(links::pose(&self.links, q).last() * self.tool_turn)
     }
 
     fn tool_frame(&self, q: &JointVector<T, N>) -> Option<ToolFrame<T, N>> {
-        let at = self.place(q);
-        Some(ToolFrame { position: at.tool, rotation: at.tool_rotation, jacobian: Self::jacobian_at(&at) })
+        Some(self.frame_at(&links::pose(&self.links, q)))
     }
 
     fn dynamics_and_tool_frame(
@@ -707,12 +870,8 @@ impl<T: Real, const N: usize> Robot<T, N> for SerialChain<T, N> {
         q: &JointVector<T, N>,
         qd: &JointVector<T, N>,
     ) -> Option<(Dynamics<T, N>, ToolFrame<T, N>)> {
-        let at = self.place(q);
-        let mass = self.mass_at(&at, &self.composites(&at));
-        let bias = self.rnea(&at, qd, &JointVector::zeros(), &self.gravity);
-        let frame =
-            ToolFrame { position: at.tool, rotation: at.tool_rotation, jacobian: Self::jacobian_at(&at) };
-        Some((Dynamics { mass, bias }, frame))
+        let pose = links::pose(&self.links, q);
+        Some((self.dynamics_at(&pose, qd), self.frame_at(&pose)))
     }
 }
 
@@ -736,6 +895,86 @@ mod tests {
         assert!((a.inverse_dynamics(q, qd, qdd) - b.inverse_dynamics(q, qd, qdd)).amax() < 1e-12, "τ");
         assert!((a.tool_position(q) - b.tool_position(q)).amax() < 1e-12, "tool point");
         assert!((a.position_jacobian(q) - b.position_jacobian(q)).amax() < 1e-12, "Jacobian");
+    }
+
+    /// The link-frame forms the tick runs equal the base-frame ones: M, C q̇ + G, τ with q̈,
+    /// the tool pose and the 6 × N Jacobian, within 1e-12.
+    fn assert_link_frames_agree<const N: usize>(chain: &SerialChain<f64, N>, q: &JointVector<f64, N>) {
+        let qd = JointVector::<f64, N>::from_fn(|i, _| 0.7 - 0.3 * i as f64);
+        let qdd = JointVector::<f64, N>::from_fn(|i, _| -1.1 + 0.5 * i as f64);
+        let at = chain.place(q);
+        let m = chain.mass_at(&at, &chain.composites(&at));
+        assert!((chain.mass_matrix(q) - m).amax() < 1e-12, "M");
+        let g = chain.rnea(&at, &JointVector::zeros(), &JointVector::zeros(), &chain.gravity);
+        assert!((chain.gravity(q) - g).amax() < 1e-12, "G");
+        let bias = chain.rnea(&at, &qd, &JointVector::zeros(), &chain.gravity);
+        let d = chain.dynamics(q, &qd);
+        assert!((d.mass - m).amax() < 1e-12 && (d.bias - bias).amax() < 1e-12, "M, C q̇ + G");
+        let tau = chain.rnea(&at, &qd, &qdd, &chain.gravity);
+        assert!((chain.torques(q, &qd, &qdd) - tau).amax() < 1e-12, "τ");
+        let frame = chain.tool_frame(q).unwrap();
+        assert!((frame.position - at.tool).amax() < 1e-12, "tool point");
+        assert!((frame.rotation - at.tool_rotation).amax() < 1e-12, "tool rotation");
+        assert!((frame.jacobian - SerialChain::jacobian_at(&at)).amax() < 1e-12, "Jacobian");
+        let (d2, x, jac) = chain.dynamics_and_kinematics(q, &qd);
+        assert_eq!((d2, x), (d, frame.position));
+        assert_eq!(jac, frame.jacobian.fixed_rows::<3>(0).into_owned());
+        assert_eq!(chain.tool_orientation(q), Some(frame.rotation));
+    }
+
+    #[test]
+    fn the_link_frame_forms_equal_the_base_frame_ones() {
+        let odd = crate::robot::tests::odd_chain();
+        // The same chain with axes along ± every frame axis and right-angle, identity and
+        // other origin rotations: every kind of turn between link frames.
+        let r = |roll: f64, pitch: f64, yaw: f64| {
+            *nalgebra::Rotation3::from_euler_angles(roll, pitch, yaw).matrix()
+        };
+        let quarter = core::f64::consts::FRAC_PI_2;
+        let exact_x = Matrix3::new(1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0);
+        let turns = [
+            Matrix3::identity(),
+            exact_x,
+            r(0.0, -quarter, 0.0),
+            r(0.3, 0.2, -0.1),
+            Matrix3::identity(),
+            r(0.0, 0.0, quarter),
+        ];
+        let axes = [-V3::z(), V3::x(), -V3::y(), V3::y(), -V3::x(), V3::z()];
+        let square = odd
+            .with_joints(|joints| {
+                for ((j, turn), axis) in joints.iter_mut().zip(turns).zip(axes) {
+                    (j.rotation, j.axis) = (turn, axis);
+                }
+            })
+            .unwrap();
+        assert!(matches!(square.links[1].turn, Turn::Axes { .. }), "{:?}", square.links[1].turn);
+        assert!(matches!(square.links[3].turn, Turn::General(_)));
+        for q in [
+            JointVector::<f64, 6>::from([0.4, -1.1, 0.7, 2.0, -0.3, 1.4]),
+            JointVector::<f64, 6>::from([-2.5, 0.2, -1.6, 0.0, 2.9, -0.8]),
+        ] {
+            assert_link_frames_agree(&odd, &q);
+            assert_link_frames_agree(&square, &q);
+        }
+        let planar = SerialChain::planar2(&crate::robot::Planar2::<f64>::paper());
+        assert!(planar.links.iter().all(|l| l.turn == Turn::Straight));
+        assert_link_frames_agree(&planar, &Vector2::new(0.4, -1.1));
+        let arm = SerialChain::anthropomorphic3(&Anthropomorphic3::<f64>::paper());
+        assert!(matches!(arm.links[1].turn, Turn::Axes { .. }));
+        assert_link_frames_agree(&arm, &V3::new(0.3, 0.8, -1.4));
+    }
+
+    #[test]
+    fn a_description_that_is_not_a_chain_is_refused() {
+        let odd = crate::robot::tests::odd_chain();
+        assert_eq!(odd.with_joints(|j| j[2].axis = V3::zeros()), Err(ChainError::Axis(2)));
+        assert_eq!(odd.with_joints(|j| j[4].rotation *= 1.01), Err(ChainError::Rotation(4)));
+        assert_eq!(odd.with_joints(|j| j[1].rotation = -j[1].rotation), Err(ChainError::Rotation(1)));
+        let scaled = odd.with_joints(|j| j[0].axis *= 3.0).unwrap();
+        assert_eq!(scaled.joints()[0].axis, odd.joints()[0].axis, "axes are normalised");
+        let (j, t, g) = (*odd.joints(), *odd.tool_rotation(), *odd.tool_translation());
+        assert_eq!(SerialChain::new(j, t * 2.0, g, V3::zeros()), Err(ChainError::ToolRotation));
     }
 
     #[test]

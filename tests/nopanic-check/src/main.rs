@@ -65,8 +65,8 @@ fn exercise<T: Real, R: Robot<T, N> + Copy, const N: usize>(robot: R, bytes: &[u
 /// alternating between z and y axes, links 0.3 m along x.
 fn chain<T: Real, const N: usize>() -> SerialChain<T, N> {
     let k = black_box(1.0);
-    SerialChain {
-        joints: core::array::from_fn(|i| ChainJoint {
+    let chain = SerialChain::new(
+        core::array::from_fn(|i| ChainJoint {
             rotation: Matrix3::identity(),
             translation: Vector3::new(T::of(0.3 * k), T::zero(), T::zero()),
             axis: if i % 2 == 0 { Vector3::z() } else { Vector3::y() },
@@ -74,10 +74,14 @@ fn chain<T: Real, const N: usize>() -> SerialChain<T, N> {
             com: Vector3::new(T::of(0.15 * k), T::zero(), T::zero()),
             inertia: Matrix3::identity() * T::of(0.01 * k),
         }),
-        tool_rotation: Matrix3::identity(),
-        tool_translation: Vector3::new(T::of(0.1 * k), T::zero(), T::zero()),
-        gravity: Vector3::new(T::zero(), T::zero(), T::of(-9.81 * k)),
-    }
+        Matrix3::identity(),
+        Vector3::new(T::of(0.1 * k), T::zero(), T::zero()),
+        Vector3::new(T::zero(), T::zero(), T::of(-9.81 * k)),
+    );
+    chain.unwrap_or_else(|e| {
+        eprintln!("the check's chain: {e}");
+        std::process::exit(2)
+    })
 }
 
 fn main() {

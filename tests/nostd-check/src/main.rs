@@ -125,11 +125,13 @@ fn chain_run() -> bool {
         com: Vector3::new(0.5, 0.0, 0.0),
         inertia: Matrix3::identity() * 0.05,
     };
-    let robot = SerialChain {
-        joints: [joint(Vector3::z(), 0.0), joint(Vector3::y(), 0.2), joint(Vector3::y(), 1.0)],
-        tool_rotation: Matrix3::identity(),
-        tool_translation: Vector3::new(1.0, 0.0, 0.0),
-        gravity: Vector3::new(0.0, 0.0, -9.81),
+    let Ok(robot) = SerialChain::new(
+        [joint(Vector3::z(), 0.0), joint(Vector3::y(), 0.2), joint(Vector3::y(), 1.0)],
+        Matrix3::identity(),
+        Vector3::new(1.0, 0.0, 0.0),
+        Vector3::new(0.0, 0.0, -9.81),
+    ) else {
+        return false;
     };
     let start = [0.1, -0.6, 1.2];
     let mut buffer = [0u8; table_bytes(3, 3, 4)];

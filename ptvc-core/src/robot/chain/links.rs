@@ -1,0 +1,524 @@
+//! The chain as the tick evaluates it: every link in its own frame, turned once (when the
+//! chain is built) so that its joint axis is z.
+//!
+//! With the axis on z a joint's rotation Rz(q) costs a handful of products, the links'
+//! inertias about their own origins are constants, and the fixed rotation between two link
+//! frames is often none at all (parallel axes) or a right-angle permutation of the axes (the
+//! ±90° twists of DH tables and URDF origins). Dynamics by Featherstone's link-frame forms
+//! ("Rigid Body Dynamics Algorithms", 2008, chapters 5 and 6):
+//! - recursive Newton–Euler, the base accelerating at −g (the paper's (24) with q̈ given);
+//! - M(q) by composite rigid bodies, each composite moved into its parent's frame, each
+//!   column's joint momentum carried down to the base;
+//!
+//! and the tool pose and Jacobian from the link frames' poses in the base frame. The
+//! base-frame forms in `chain.rs` compute the same (checked to 1e-12 in its tests) and serve
+//! what this does not (C(q, q̇), the parameter regressor).
+
+use crate::robot::{JointMatrix, JointVector, PositionJacobian};
+use crate::scalar::Real;
+use nalgebra::{Matrix3, SMatrix, Vector3};
+
+/// A symmetric 3 × 3 matrix (an inertia tensor) by its six entries.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) struct Sym3<T> {
+    xx: T,
+    yy: T,
+    zz: T,
+    xy: T,
+    xz: T,
+    yz: T,
+}
+
+impl<T: Real> Sym3<T> {
+    /// The symmetric part of `m`.
+    pub(super) fn of(m: &Matrix3<T>) -> Self {
+        let half = T::of(0.5);
+        Sym3 {
+            xx: m[(0, 0)],
+            yy: m[(1, 1)],
+            zz: m[(2, 2)],
+            xy: (m[(0, 1)] + m[(1, 0)]) * half,
+            xz: (m[(0, 2)] + m[(2, 0)]) * half,
+            yz: (m[(1, 2)] + m[(2, 1)]) * half,
+        }
+    }
+
+    /// S v.
+    fn times(&self, v: &Vector3<T>) -> Vector3<T> {
+        Vector3::new(
+            self.xx * v.x + self.xy * v.y + self.xz * v.z,
+            self.xy * v.x + self.yy * v.y + self.yz * v.z,
+            self.xz * v.x + self.yz * v.y + self.zz * v.z,
+        )
+    }
+
+    /// Rz S Rzᵀ for Rz the rotation about z with cosine `c` and sine `s`: the x–y block turns
+    /// by twice the angle, the column (xz, yz) by the angle, zz stays.
+    fn turned_about_z(&self, c: T, s: T) -> Self {
+        let c2 = c * c - s * s;
+        let s2 = (c + c) * s;
+        let mean = (self.xx + self.yy) * T::of(0.5);
+        let half_difference = (self.xx - self.yy) * T::of(0.5);
+        let u = c2 * half_difference - s2 * self.xy;
+        Sym3 {
+            xx: mean + u,
+            yy: mean - u,
+            zz: self.zz,
+            xy: s2 * half_difference + c2 * self.xy,
+            xz: c * self.xz - s * self.yz,
+            yz: s * self.xz + c * self.yz,
+        }
+    }
+
+    /// R S Rᵀ.
+    fn turned(&self, r: &Matrix3<T>) -> Self {
+        // B = R S, then the upper triangle of B Rᵀ.
+        let b = |i: usize| {
+            let row = Vector3::new(r[(i, 0)], r[(i, 1)], r[(i, 2)]);
+            self.times(&row)
+        };
+        let (b0, b1, b2) = (b(0), b(1), b(2));
+        let row = |i: usize| Vector3::new(r[(i, 0)], r[(i, 1)], r[(i, 2)]);
+        let (r0, r1, r2) = (row(0), row(1), row(2));
+        Sym3 {
+            xx: b0.dot(&r0),
+            yy: b1.dot(&r1),
+            zz: b2.dot(&r2),
+            xy: b0.dot(&r1),
+            xz: b0.dot(&r2),
+            yz: b1.dot(&r2),
+        }
+    }
+
+    /// The inertia about a point at −`t` from the origin (so that the origin is at `t` from
+    /// it) of a body with this inertia about the origin, mass `m` and first moment `h`:
+    /// I + 2 (t · g) 1 − (t gᵀ + g tᵀ) with g = h + m t / 2 (parallel axes, both terms).
+    fn moved(&self, t: &Vector3<T>, m: T, h: &Vector3<T>) -> Self {
+        let g = h + t * (m * T::of(0.5));
+        let tg = t.dot(&g);
+        let two = T::of(2.0);
+        Sym3 {
+            xx: self.xx + two * (tg - t.x * g.x),
+            yy: self.yy + two * (tg - t.y * g.y),
+            zz: self.zz + two * (tg - t.z * g.z),
+            xy: self.xy - (t.x * g.y + g.x * t.y),
+            xz: self.xz - (t.x * g.z + g.x * t.z),
+            yz: self.yz - (t.y * g.z + g.y * t.z),
+        }
+    }
+
+    fn add(&self, o: &Self) -> Self {
+        Sym3 {
+            xx: self.xx + o.xx,
+            yy: self.yy + o.yy,
+            zz: self.zz + o.zz,
+            xy: self.xy + o.xy,
+            xz: self.xz + o.xz,
+            yz: self.yz + o.yz,
+        }
+    }
+}
+
+/// The fixed rotation F from a link's frame to its parent's at q = 0 (both with their joint
+/// axes on z).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) enum Turn<T> {
+    /// F = 1: the axes parallel, the frames' x and y lined up.
+    Straight,
+    /// F permutes the axes with signs: (F x)_r = `sign`[r] x[`to`[r]], (Fᵀ x)_c =
+    /// `back_sign`[c] x[`from`[c]].
+    Axes { to: [usize; 3], sign: [T; 3], from: [usize; 3], back_sign: [T; 3] },
+    /// Any other rotation.
+    General(Matrix3<T>),
+}
+
+impl<T: Real> Turn<T> {
+    /// F, recognised as one of the cheap kinds when its entries are those of the identity or
+    /// of a signed permutation to a few units of rounding (which is all that tells them apart
+    /// in this scalar).
+    pub(super) fn of(f: &Matrix3<T>) -> Self {
+        let close = T::default_epsilon() * T::of(4.0);
+        let near = |x: T, y: T| (x - y).abs() <= close;
+        if (f - Matrix3::identity()).iter().all(|&x| x.abs() <= close) {
+            return Turn::Straight;
+        }
+        let mut to = [0; 3];
+        let mut sign = [T::one(); 3];
+        let mut from = [0; 3];
+        let mut back_sign = [T::one(); 3];
+        let mut used = [false; 3];
+        for r in 0..3 {
+            let mut found = None;
+            for c in 0..3 {
+                let x = f[(r, c)];
+                if near(x.abs(), T::one()) {
+                    found = Some((c, if x > T::zero() { T::one() } else { -T::one() }));
+                } else if !near(x, T::zero()) {
+                    return Turn::General(*f);
+                }
+            }
+            let Some((c, s)) = found else { return Turn::General(*f) };
+            let Some(seen) = used.get_mut(c) else { return Turn::General(*f) };
+            if *seen {
+                return Turn::General(*f);
+            }
+            *seen = true;
+            (to[r], sign[r], from[c], back_sign[c]) = (c, s, r, s);
+        }
+        Turn::Axes { to, sign, from, back_sign }
+    }
+
+    /// F x.
+    #[inline(always)]
+    fn apply(&self, x: &Vector3<T>) -> Vector3<T> {
+        match self {
+            Turn::Straight => *x,
+            Turn::Axes { to, sign, .. } => {
+                Vector3::new(sign[0] * x[axis(to[0])], sign[1] * x[axis(to[1])], sign[2] * x[axis(to[2])])
+            }
+            Turn::General(f) => f * x,
+        }
+    }
+
+    /// Fᵀ x.
+    #[inline(always)]
+    fn apply_back(&self, x: &Vector3<T>) -> Vector3<T> {
+        match self {
+            Turn::Straight => *x,
+            Turn::Axes { from, back_sign, .. } => Vector3::new(
+                back_sign[0] * x[axis(from[0])],
+                back_sign[1] * x[axis(from[1])],
+                back_sign[2] * x[axis(from[2])],
+            ),
+            Turn::General(f) => f.tr_mul(x),
+        }
+    }
+
+    /// F x for two vectors (one dispatch on the kind).
+    #[inline(always)]
+    fn apply2(&self, x: [Vector3<T>; 2]) -> [Vector3<T>; 2] {
+        match self {
+            Turn::Straight => x,
+            _ => [self.apply(&x[0]), self.apply(&x[1])],
+        }
+    }
+
+    /// Fᵀ x for three vectors (one dispatch on the kind).
+    #[inline(always)]
+    fn apply_back3(&self, x: [Vector3<T>; 3]) -> [Vector3<T>; 3] {
+        match self {
+            Turn::Straight => x,
+            _ => [self.apply_back(&x[0]), self.apply_back(&x[1]), self.apply_back(&x[2])],
+        }
+    }
+
+    /// F S Fᵀ.
+    fn congruence(&self, s: &Sym3<T>) -> Sym3<T> {
+        match self {
+            Turn::Straight => *s,
+            Turn::Axes { to, sign, .. } => {
+                let full = [[s.xx, s.xy, s.xz], [s.xy, s.yy, s.yz], [s.xz, s.yz, s.zz]];
+                let e = |a: usize, b: usize| sign[a] * sign[b] * full[axis(to[a])][axis(to[b])];
+                Sym3 { xx: e(0, 0), yy: e(1, 1), zz: e(2, 2), xy: e(0, 1), xz: e(0, 2), yz: e(1, 2) }
+            }
+            Turn::General(f) => s.turned(f),
+        }
+    }
+
+    /// F as a matrix.
+    pub(super) fn matrix(&self) -> Matrix3<T> {
+        self.after(&Matrix3::identity())
+    }
+
+    /// P F.
+    fn after(&self, p: &Matrix3<T>) -> Matrix3<T> {
+        match self {
+            Turn::Straight => *p,
+            Turn::Axes { from, back_sign, .. } => {
+                let (a, b, c) = (axis(from[0]), axis(from[1]), axis(from[2]));
+                let [u, v, w] = *back_sign;
+                Matrix3::new(
+                    p[(0, a)] * u,
+                    p[(0, b)] * v,
+                    p[(0, c)] * w,
+                    p[(1, a)] * u,
+                    p[(1, b)] * v,
+                    p[(1, c)] * w,
+                    p[(2, a)] * u,
+                    p[(2, b)] * v,
+                    p[(2, c)] * w,
+                )
+            }
+            Turn::General(f) => p * f,
+        }
+    }
+}
+
+/// An axis index as stored in [`Turn::Axes`] (always < 3; clamped so that indexing cannot
+/// fail).
+#[inline(always)]
+fn axis(i: usize) -> usize {
+    i.min(2)
+}
+
+/// Column `k` (< 3) of a frame's rotation.
+#[inline(always)]
+fn column<T: Real>(p: &Matrix3<T>, k: usize) -> Vector3<T> {
+    Vector3::new(p[(0, k)], p[(1, k)], p[(2, k)])
+}
+
+/// A link frame's z: its joint's axis.
+#[inline(always)]
+fn axis_of<T: Real>(p: &Matrix3<T>) -> Vector3<T> {
+    column(p, 2)
+}
+
+/// Rz(q) x for Rz with cosine `c`, sine `s`.
+#[inline(always)]
+fn spin<T: Real>(c: T, s: T, x: &Vector3<T>) -> Vector3<T> {
+    Vector3::new(c * x.x - s * x.y, s * x.x + c * x.y, x.z)
+}
+
+/// Rz(q)ᵀ x.
+#[inline(always)]
+fn spin_back<T: Real>(c: T, s: T, x: &Vector3<T>) -> Vector3<T> {
+    Vector3::new(c * x.x + s * x.y, c * x.y - s * x.x, x.z)
+}
+
+/// One link, its frame turned so that its joint axis is z.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) struct Link<T> {
+    /// The fixed rotation from this frame to the parent's at q = 0.
+    pub(super) turn: Turn<T>,
+    /// This frame's origin (the joint's) in the parent's frame.
+    pub(super) offset: Vector3<T>,
+    /// Mass (kg).
+    pub(super) mass: T,
+    /// First moment m c about the origin (kg m).
+    pub(super) moment: Vector3<T>,
+    /// Inertia about the origin (kg m²).
+    pub(super) inertia: Sym3<T>,
+}
+
+/// The rotation that takes z onto the unit `axis`, a signed permutation when the axis is
+/// one of the frame's own (so that it keeps the turns between links cheap).
+pub(super) fn align<T: Real>(axis: &Vector3<T>) -> Matrix3<T> {
+    let (one, zero) = (T::one(), T::zero());
+    // Turn the axis into the upper half space by Rot_x(π) = diag(1, −1, −1) first.
+    let (flip, a) =
+        if axis.z < zero { (true, Vector3::new(axis.x, -axis.y, -axis.z)) } else { (false, *axis) };
+    // The rotation about z × a taking z onto a: columns (e_x, e_y rotated) and a itself.
+    let k = one / (one + a.z);
+    let r = Matrix3::new(
+        one - a.x * a.x * k,
+        -a.x * a.y * k,
+        a.x,
+        -a.x * a.y * k,
+        one - a.y * a.y * k,
+        a.y,
+        -a.x,
+        -a.y,
+        a.z,
+    );
+    if flip {
+        Matrix3::new(one, zero, zero, zero, -one, zero, zero, zero, -one) * r
+    } else {
+        r
+    }
+}
+
+/// The link frames' poses in the base frame at one q: each frame's rotation P_i (its z the
+/// joint's axis) and origin p_i, and the joints' cosines and sines.
+pub(super) struct Pose<T: Real, const N: usize> {
+    pub(super) frame: [Matrix3<T>; N],
+    pub(super) origin: [Vector3<T>; N],
+    pub(super) cos: [T; N],
+    pub(super) sin: [T; N],
+}
+
+impl<T: Real, const N: usize> Pose<T, N> {
+    /// The last frame's rotation (the base's if there is no joint).
+    pub(super) fn last(&self) -> Matrix3<T> {
+        self.frame.last().copied().unwrap_or_else(Matrix3::identity)
+    }
+}
+
+/// The joints' cosines and sines.
+pub(super) fn angles<T: Real, const N: usize>(q: &JointVector<T, N>) -> ([T; N], [T; N]) {
+    let mut cos = [T::zero(); N];
+    let mut sin = [T::zero(); N];
+    for i in 0..N {
+        (sin[i], cos[i]) = q[i].sincos();
+    }
+    (cos, sin)
+}
+
+/// The forward pass: P_i = P_{i−1} F_i Rz(q_i), p_i = p_{i−1} + P_{i−1} t_i, from the base
+/// (P = 1 at the origin).
+pub(super) fn pose<T: Real, const N: usize>(links: &[Link<T>; N], q: &JointVector<T, N>) -> Pose<T, N> {
+    let (cos, sin) = angles(q);
+    let mut frame = [Matrix3::identity(); N];
+    let mut origin = [Vector3::zeros(); N];
+    let (mut rotation, mut at) = (Matrix3::<T>::identity(), Vector3::<T>::zeros());
+    let slots = frame.iter_mut().zip(origin.iter_mut()).zip(cos.iter().zip(&sin));
+    for (i, (link, ((p, o), (&c, &s)))) in links.iter().zip(slots).enumerate() {
+        let fixed = if i == 0 {
+            at = link.offset;
+            link.turn.matrix()
+        } else {
+            at += rotation * link.offset;
+            link.turn.after(&rotation)
+        };
+        let (x, y) = (fixed.column(0), fixed.column(1));
+        rotation = Matrix3::from_columns(&[x * c + y * s, y * c - x * s, fixed.column(2).into_owned()]);
+        (*p, *o) = (rotation, at);
+    }
+    Pose { frame, origin, cos, sin }
+}
+
+/// A force (n, f) at a frame's origin, in its axes: n the moment about the origin.
+#[derive(Clone, Copy)]
+struct Wrench<T: Real> {
+    moment: Vector3<T>,
+    force: Vector3<T>,
+}
+
+impl<T: Real> Wrench<T> {
+    /// The same wrench at the parent's origin, in the parent's axes: the link's origin is at
+    /// `link.offset` there, its axes turned by F Rz(q).
+    #[inline(always)]
+    fn moved_to_parent(&self, link: &Link<T>, c: T, s: T) -> Self {
+        let [force, moment] = link.turn.apply2([spin(c, s, &self.force), spin(c, s, &self.moment)]);
+        Wrench { moment: moment + link.offset.cross(&force), force }
+    }
+}
+
+/// τ = M q̈ + C q̇ + G by recursive Newton–Euler in link frames, the base accelerating at
+/// −g; `lift` is −g in link 0's turned frame at q = 0 (F_0ᵀ(−g)).
+pub(super) fn rnea<T: Real, const N: usize>(
+    links: &[Link<T>; N],
+    cos: &[T; N],
+    sin: &[T; N],
+    qd: &JointVector<T, N>,
+    qdd: &JointVector<T, N>,
+    lift: &Vector3<T>,
+) -> JointVector<T, N> {
+    let mut wrench = [Wrench { moment: Vector3::zeros(), force: Vector3::zeros() }; N];
+    // The parent frame's angular velocity and acceleration and its origin's acceleration,
+    // in its axes.
+    let (mut omega, mut alpha, mut accel) = (Vector3::<T>::zeros(), Vector3::<T>::zeros(), Vector3::zeros());
+    for (i, link) in links.iter().enumerate() {
+        let (c, s) = (cos[i], sin[i]);
+        let (w, dw, a) = if i == 0 {
+            // The base: at rest, accelerating at −g.
+            (Vector3::zeros(), Vector3::zeros(), spin_back(c, s, lift))
+        } else {
+            // The joint's origin is a point of the parent body; then into this link's axes,
+            // Rz(q)ᵀ Fᵀ.
+            let t = &link.offset;
+            let a = accel + alpha.cross(t) + omega.cross(&omega.cross(t));
+            let [w, dw, a] = link.turn.apply_back3([omega, alpha, a]);
+            (spin_back(c, s, &w), spin_back(c, s, &dw), spin_back(c, s, &a))
+        };
+        accel = a;
+        // ω_i = ω + q̇ z, α_i = α + ω × q̇ z + q̈ z.
+        omega = Vector3::new(w.x, w.y, w.z + qd[i]);
+        alpha = Vector3::new(dw.x + w.y * qd[i], dw.y - w.x * qd[i], dw.z + qdd[i]);
+        // The link's own: f = m a + α × h + ω × (ω × h), n = I α + ω × (I ω) + h × a.
+        let h = &link.moment;
+        let force = accel * link.mass + alpha.cross(h) + omega.cross(&omega.cross(h));
+        let inertia = &link.inertia;
+        let moment = inertia.times(&alpha) + omega.cross(&inertia.times(&omega)) + h.cross(&accel);
+        wrench[i] = Wrench { moment, force };
+    }
+    let mut tau = JointVector::zeros();
+    for i in (0..N).rev() {
+        tau[i] = wrench[i].moment.z;
+        if i > 0 {
+            let outer = wrench[i].moved_to_parent(&links[i], cos[i], sin[i]);
+            let inner = &mut wrench[i - 1];
+            inner.moment += outer.moment;
+            inner.force += outer.force;
+        }
+    }
+    tau
+}
+
+/// M(q) by composite rigid bodies: each composite built in its own link frame, which gives
+/// the diagonal; its momentum turning at unit rate about its joint, moved to the base, gives
+/// the column above it as M_ij = z_i · n + (p_i × z_i) · f (n about the base origin).
+pub(super) fn mass_matrix<T: Real, const N: usize>(
+    links: &[Link<T>; N],
+    pose: &Pose<T, N>,
+) -> JointMatrix<T, N> {
+    let mut m = JointMatrix::<T, N>::zeros();
+    // The joints' unit twists at the base origin: (z_i, p_i × z_i).
+    let mut lever = [Vector3::zeros(); N];
+    for ((l, f), o) in lever.iter_mut().zip(&pose.frame).zip(&pose.origin) {
+        *l = o.cross(&axis_of(f));
+    }
+    // Composite of links j…N in frame j, built outwards in: mass, first moment, inertia.
+    let (mut mass, mut moment, mut inertia) = (T::zero(), Vector3::<T>::zeros(), Sym3::of(&Matrix3::zeros()));
+    let parts = links.iter().zip(&pose.frame).zip(&pose.origin).zip(pose.cos.iter().zip(&pose.sin));
+    for (j, (((link, p), o), (&c, &s))) in parts.enumerate().rev() {
+        mass += link.mass;
+        moment += link.moment;
+        inertia = inertia.add(&link.inertia);
+        if let Some(diagonal) = m.get_mut((j, j)) {
+            *diagonal = inertia.zz;
+        }
+        if j == 0 {
+            break;
+        }
+        // n = I z, f = z × h in frame j, then in base axes about the base origin.
+        let (x, y, z) = (column(p, 0), column(p, 1), axis_of(p));
+        let force = y * moment.x - x * moment.y;
+        let about = x * inertia.xz + y * inertia.yz + z * inertia.zz + o.cross(&force);
+        for (i, (f, l)) in pose.frame.iter().zip(&lever).enumerate().take(j) {
+            let v = axis_of(f).dot(&about) + l.dot(&force);
+            if let Some(upper) = m.get_mut((i, j)) {
+                *upper = v;
+            }
+            if let Some(lower) = m.get_mut((j, i)) {
+                *lower = v;
+            }
+        }
+        // Into the parent's frame: turn by F Rz(q), then move to its origin.
+        let h = link.turn.apply(&spin(c, s, &moment));
+        let turned = link.turn.congruence(&inertia.turned_about_z(c, s));
+        inertia = turned.moved(&link.offset, mass, &h);
+        moment = h + link.offset * mass;
+    }
+    m
+}
+
+/// The tool point (`tool`: its origin in the last link's turned frame).
+pub(super) fn tool_point<T: Real, const N: usize>(pose: &Pose<T, N>, tool: &Vector3<T>) -> Vector3<T> {
+    let last = pose.origin.last().copied().unwrap_or_else(Vector3::zeros);
+    last + pose.last() * tool
+}
+
+/// The 3 × N position Jacobian of the point `x`: column i is z_i × (x − p_i).
+pub(super) fn position_jacobian<T: Real, const N: usize>(
+    pose: &Pose<T, N>,
+    x: &Vector3<T>,
+) -> PositionJacobian<T, N> {
+    let mut jac = PositionJacobian::<T, N>::zeros();
+    for (i, (f, p)) in pose.frame.iter().zip(&pose.origin).enumerate() {
+        jac.set_column(i, &f.column(2).cross(&(x - p)));
+    }
+    jac
+}
+
+/// The 6 × N geometric Jacobian of the frame at `x`: the linear rows of
+/// [`position_jacobian`], the angular rows z_i.
+pub(super) fn jacobian<T: Real, const N: usize>(pose: &Pose<T, N>, x: &Vector3<T>) -> SMatrix<T, 6, N> {
+    let mut jac = SMatrix::<T, 6, N>::zeros();
+    for (i, (f, p)) in pose.frame.iter().zip(&pose.origin).enumerate() {
+        let z = f.column(2);
+        let mut column = jac.column_mut(i);
+        column.fixed_rows_mut::<3>(0).copy_from(&z.cross(&(x - p)));
+        column.fixed_rows_mut::<3>(3).copy_from(&z);
+    }
+    jac
+}
