@@ -56,9 +56,6 @@ pub struct SerialChain<T: Real, const N: usize> {
     tool_rotation: Matrix3<T>,
     tool_translation: Vector3<T>,
     gravity: Vector3<T>,
-    /// Per link, the rotation A_i (its frame's axes in the joint frame's) that puts the axis
-    /// on z.
-    align: [Matrix3<T>; N],
     /// The links in their turned frames.
     links: [Link<T>; N],
     /// The tool frame's origin and orientation in the last link's turned frame.
@@ -258,13 +255,11 @@ impl<T: Real, const N: usize> SerialChain<T, N> {
         tool_translation: Vector3<T>,
         gravity: Vector3<T>,
     ) -> Self {
-        let align: [Matrix3<T>; N] = core::array::from_fn(|i| links::align(&joints[i].axis));
         let mut chain = SerialChain {
             joints,
             tool_rotation,
             tool_translation,
             gravity,
-            align,
             links: [Link {
                 turn: Turn::Straight,
                 offset: Vector3::zeros(),
@@ -277,10 +272,12 @@ impl<T: Real, const N: usize> SerialChain<T, N> {
             lift: Vector3::zeros(),
         };
         let mut parent = Matrix3::identity();
-        for (i, (link, j)) in chain.links.iter_mut().zip(&chain.joints).enumerate() {
-            link.turn = Turn::of(&(parent.transpose() * j.rotation * chain.align[i]));
+        for (link, j) in chain.links.iter_mut().zip(&chain.joints) {
+            // A_i, the link frame's axes in the joint frame's, puts the axis on z.
+            let align = links::align(&j.axis);
+            link.turn = Turn::of(&(parent.transpose() * j.rotation * align));
             link.offset = parent.tr_mul(&j.translation);
-            parent = chain.align[i];
+            parent = align;
         }
         chain.tool_offset = parent.tr_mul(&tool_translation);
         if let Some(first) = chain.links.first() {
@@ -348,7 +345,8 @@ impl<T: Real, const N: usize> SerialChain<T, N> {
     /// The links' mass, first moment and inertia about their origins in their turned frames,
     /// from the description's (after a change of the inertial parameters).
     fn place_bodies(&mut self) {
-        for ((link, j), a) in self.links.iter_mut().zip(&self.joints).zip(&self.align) {
+        for (link, j) in self.links.iter_mut().zip(&self.joints) {
+            let a = links::align(&j.axis);
             let c = a.tr_mul(&j.com);
             let about_c = a.transpose() * j.inertia * a;
             link.mass = j.mass;

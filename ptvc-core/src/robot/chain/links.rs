@@ -127,7 +127,7 @@ pub(super) enum Turn<T> {
     Straight,
     /// F permutes the axes with signs: (F x)_r = `sign`[r] x[`to`[r]], (Fᵀ x)_c =
     /// `back_sign`[c] x[`from`[c]].
-    Axes { to: [usize; 3], sign: [T; 3], from: [usize; 3], back_sign: [T; 3] },
+    Axes { to: [u8; 3], sign: [T; 3], from: [u8; 3], back_sign: [T; 3] },
     /// Any other rotation.
     General(Matrix3<T>),
 }
@@ -163,7 +163,7 @@ impl<T: Real> Turn<T> {
                 return Turn::General(*f);
             }
             *seen = true;
-            (to[r], sign[r], from[c], back_sign[c]) = (c, s, r, s);
+            (to[r], sign[r], from[c], back_sign[c]) = (c as u8, s, r as u8, s);
         }
         Turn::Axes { to, sign, from, back_sign }
     }
@@ -257,8 +257,8 @@ impl<T: Real> Turn<T> {
 /// An axis index as stored in [`Turn::Axes`] (always < 3; clamped so that indexing cannot
 /// fail).
 #[inline(always)]
-fn axis(i: usize) -> usize {
-    i.min(2)
+fn axis(i: u8) -> usize {
+    usize::from(i.min(2))
 }
 
 /// Column `k` (< 3) of a frame's rotation.
