@@ -63,6 +63,11 @@ pub struct SerialChain<T: Real, const N: usize> {
     tool_turn: Matrix3<T>,
     /// −g in link 0's turned frame at q = 0, where the link-frame RNEA starts.
     lift: Vector3<T>,
+    /// Every joint axis parallel to the first, the frames lined up (every turn none, as in a
+    /// planar arm): the dynamics run in link frames, where each link then costs only its
+    /// joint's rotation about z. Otherwise in base axes, where the turns cost nothing and each
+    /// link's terms do not wait for the previous link's (`links.rs`).
+    parallel: bool,
 }
 
 /// Why [`SerialChain::new`] refused a description.
@@ -270,6 +275,7 @@ impl<T: Real, const N: usize> SerialChain<T, N> {
             tool_offset: Vector3::zeros(),
             tool_turn: Matrix3::identity(),
             lift: Vector3::zeros(),
+            parallel: false,
         };
         let mut parent = Matrix3::identity();
         for (link, j) in chain.links.iter_mut().zip(&chain.joints) {
@@ -283,6 +289,7 @@ impl<T: Real, const N: usize> SerialChain<T, N> {
         if let Some(first) = chain.links.first() {
             chain.lift = first.turn.matrix().tr_mul(&-gravity);
         }
+        chain.parallel = chain.links.iter().all(|l| l.turn == Turn::Straight);
         chain.tool_turn = parent.tr_mul(&tool_rotation);
         chain.place_bodies();
         chain
@@ -509,9 +516,29 @@ impl<T: Real, const N: usize> SerialChain<T, N> {
 
     /// M and C q̇ + G (link-frame CRBA and RNEA) at a pose of the links.
     fn dynamics_at(&self, pose: &links::Pose<T, N>, qd: &JointVector<T, N>) -> Dynamics<T, N> {
-        let mass = links::mass_matrix(&self.links, pose);
-        let bias = links::rnea(&self.links, &pose.cos, &pose.sin, qd, &JointVector::zeros(), &self.lift);
+        if self.parallel {
+            let mass = links::mass_matrix(&self.links, pose);
+            let bias = links::rnea(&self.links, &pose.cos, &pose.sin, qd, &JointVector::zeros(), &self.lift);
+            return Dynamics { mass, bias };
+        }
+        let bodies = links::bodies(&self.links, pose);
+        let mass = links::mass_matrix_base(&self.links, pose, &bodies);
+        let bias = links::rnea_base(&self.links, pose, &bodies, qd, &JointVector::zeros(), &self.gravity);
         Dynamics { mass, bias }
+    }
+
+    /// τ = M q̈ + C q̇ + G at a pose.
+    fn torques_at(
+        &self,
+        pose: &links::Pose<T, N>,
+        qd: &JointVector<T, N>,
+        qdd: &JointVector<T, N>,
+    ) -> JointVector<T, N> {
+        if self.parallel {
+            links::rnea(&self.links, &pose.cos, &pose.sin, qd, qdd, &self.lift)
+        } else {
+            links::rnea_base(&self.links, pose, &links::bodies(&self.links, pose), qd, qdd, &self.gravity)
+        }
     }
 
     /// The tool frame at a pose of the links.
@@ -645,7 +672,12 @@ impl<T: Real> SerialChain<T, 3> {
 
 impl<T: Real, const N: usize> Robot<T, N> for SerialChain<T, N> {
     fn mass_matrix(&self, q: &JointVector<T, N>) -> JointMatrix<T, N> {
-        links::mass_matrix(&self.links, &links::pose(&self.links, q))
+        let pose = links::pose(&self.links, q);
+        if self.parallel {
+            links::mass_matrix(&self.links, &pose)
+        } else {
+            links::mass_matrix_base(&self.links, &pose, &links::bodies(&self.links, &pose))
+        }
     }
 
     fn coriolis_matrix(&self, q: &JointVector<T, N>, qd: &JointVector<T, N>) -> JointMatrix<T, N> {
@@ -654,9 +686,8 @@ impl<T: Real, const N: usize> Robot<T, N> for SerialChain<T, N> {
     }
 
     fn gravity(&self, q: &JointVector<T, N>) -> JointVector<T, N> {
-        let (cos, sin) = links::angles(q);
         let zero = JointVector::zeros();
-        links::rnea(&self.links, &cos, &sin, &zero, &zero, &self.lift)
+        self.torques_at(&links::pose(&self.links, q), &zero, &zero)
     }
 
     fn tool_position(&self, q: &JointVector<T, N>) -> Vector3<T> {
@@ -851,8 +882,7 @@ impl<T: Real, const N: usize> Robot<T, N> for SerialChain<T, N> {
         qd: &JointVector<T, N>,
         qdd: &JointVector<T, N>,
     ) -> JointVector<T, N> {
-        let (cos, sin) = links::angles(q);
-        links::rnea(&self.links, &cos, &sin, qd, qdd, &self.lift)
+        self.torques_at(&links::pose(&self.links, q), qd, qdd)
     }
 
     fn tool_orientation(&self, q: &JointVector<T, N>) -> Option<Matrix3<T>> {
@@ -910,6 +940,15 @@ mod tests {
         assert!((d.mass - m).amax() < 1e-12 && (d.bias - bias).amax() < 1e-12, "M, C q̇ + G");
         let tau = chain.rnea(&at, &qd, &qdd, &chain.gravity);
         assert!((chain.torques(q, &qd, &qdd) - tau).amax() < 1e-12, "τ");
+        // Both turned forms, whichever the chain runs.
+        let pose = links::pose(&chain.links, q);
+        let bodies = links::bodies(&chain.links, &pose);
+        assert!((links::mass_matrix(&chain.links, &pose) - m).amax() < 1e-12, "M, link frames");
+        assert!((links::mass_matrix_base(&chain.links, &pose, &bodies) - m).amax() < 1e-12, "M, base axes");
+        let linked = links::rnea(&chain.links, &pose.cos, &pose.sin, &qd, &qdd, &chain.lift);
+        assert!((linked - tau).amax() < 1e-12, "τ, link frames");
+        let based = links::rnea_base(&chain.links, &pose, &bodies, &qd, &qdd, &chain.gravity);
+        assert!((based - tau).amax() < 1e-12, "τ, base axes");
         let frame = chain.tool_frame(q).unwrap();
         assert!((frame.position - at.tool).amax() < 1e-12, "tool point");
         assert!((frame.rotation - at.tool_rotation).amax() < 1e-12, "tool rotation");
@@ -956,7 +995,7 @@ mod tests {
             assert_link_frames_agree(&square, &q);
         }
         let planar = SerialChain::planar2(&crate::robot::Planar2::<f64>::paper());
-        assert!(planar.links.iter().all(|l| l.turn == Turn::Straight));
+        assert!(planar.parallel && !odd.parallel && !square.parallel);
         assert_link_frames_agree(&planar, &Vector2::new(0.4, -1.1));
         let arm = SerialChain::anthropomorphic3(&Anthropomorphic3::<f64>::paper());
         assert!(matches!(arm.links[1].turn, Turn::Axes { .. }));

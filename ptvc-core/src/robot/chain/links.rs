@@ -72,14 +72,11 @@ impl<T: Real> Sym3<T> {
 
     /// R S Rᵀ.
     fn turned(&self, r: &Matrix3<T>) -> Self {
-        // B = R S, then the upper triangle of B Rᵀ.
-        let b = |i: usize| {
-            let row = Vector3::new(r[(i, 0)], r[(i, 1)], r[(i, 2)]);
-            self.times(&row)
-        };
-        let (b0, b1, b2) = (b(0), b(1), b(2));
-        let row = |i: usize| Vector3::new(r[(i, 0)], r[(i, 1)], r[(i, 2)]);
-        let (r0, r1, r2) = (row(0), row(1), row(2));
+        // The rows of R, of B = R S, then the upper triangle of B Rᵀ.
+        let r0 = Vector3::new(r[(0, 0)], r[(0, 1)], r[(0, 2)]);
+        let r1 = Vector3::new(r[(1, 0)], r[(1, 1)], r[(1, 2)]);
+        let r2 = Vector3::new(r[(2, 0)], r[(2, 1)], r[(2, 2)]);
+        let (b0, b1, b2) = (self.times(&r0), self.times(&r1), self.times(&r2));
         Sym3 {
             xx: b0.dot(&r0),
             yy: b1.dot(&r1),
@@ -488,6 +485,112 @@ pub(super) fn mass_matrix<T: Real, const N: usize>(
         let turned = link.turn.congruence(&inertia.turned_about_z(c, s));
         inertia = turned.moved(&link.offset, mass, &h);
         moment = h + link.offset * mass;
+    }
+    m
+}
+
+/// The links' bodies in base axes at a pose: mass, first moment and inertia about the joint's
+/// origin p_i (P h, P I Pᵀ).
+pub(super) struct Bodies<T: Real, const N: usize> {
+    moment: [Vector3<T>; N],
+    inertia: [Sym3<T>; N],
+}
+
+/// Every link's body turned into base axes (independent of one another).
+pub(super) fn bodies<T: Real, const N: usize>(links: &[Link<T>; N], pose: &Pose<T, N>) -> Bodies<T, N> {
+    let mut out = Bodies { moment: [Vector3::zeros(); N], inertia: [Sym3::of(&Matrix3::zeros()); N] };
+    let slots = out.moment.iter_mut().zip(out.inertia.iter_mut());
+    for ((h, i), (link, p)) in slots.zip(links.iter().zip(&pose.frame)) {
+        *h = p * link.moment;
+        *i = link.inertia.turned(p);
+    }
+    out
+}
+
+/// τ = M q̈ + C q̇ + G by recursive Newton–Euler in base axes (the bodies from [`bodies`]),
+/// the base accelerating at −`gravity`: only the joints' accelerations are carried from link
+/// to link; each body's terms depend on its own link alone.
+pub(super) fn rnea_base<T: Real, const N: usize>(
+    links: &[Link<T>; N],
+    pose: &Pose<T, N>,
+    bodies: &Bodies<T, N>,
+    qd: &JointVector<T, N>,
+    qdd: &JointVector<T, N>,
+    gravity: &Vector3<T>,
+) -> JointVector<T, N> {
+    let mut force = [Vector3::zeros(); N];
+    let mut moment = [Vector3::zeros(); N];
+    let (mut omega, mut alpha, mut accel) = (Vector3::<T>::zeros(), Vector3::<T>::zeros(), -gravity);
+    let mut previous = Vector3::<T>::zeros();
+    let parts =
+        links.iter().zip(&pose.frame).zip(&pose.origin).zip(bodies.moment.iter().zip(&bodies.inertia));
+    let rates = qd.iter().zip(qdd.iter());
+    for (((((link, p), o), (h, inertia)), (f, n)), (&rate, &acceleration)) in
+        parts.zip(force.iter_mut().zip(moment.iter_mut())).zip(rates)
+    {
+        // p_i is a point of the parent body.
+        let r = o - previous;
+        accel += alpha.cross(&r) + omega.cross(&omega.cross(&r));
+        let z = axis_of(p);
+        let spin = z * rate;
+        alpha += omega.cross(&spin) + z * acceleration;
+        omega += spin;
+        *f = accel * link.mass + alpha.cross(h) + omega.cross(&omega.cross(h));
+        *n = inertia.times(&alpha) + omega.cross(&inertia.times(&omega)) + h.cross(&accel);
+        previous = *o;
+    }
+    let mut tau = JointVector::<T, N>::zeros();
+    let (mut f_out, mut n_out, mut p_out) =
+        (Vector3::<T>::zeros(), Vector3::<T>::zeros(), Vector3::<T>::zeros());
+    for i in (0..N).rev() {
+        let (Some(t), Some(p), Some(o), Some(f), Some(n)) =
+            (tau.get_mut(i), pose.frame.get(i), pose.origin.get(i), force.get(i), moment.get(i))
+        else {
+            continue;
+        };
+        // The outer links' wrench, moved from p_{i+1} to p_i.
+        n_out = n + n_out + (p_out - o).cross(&f_out);
+        f_out += f;
+        p_out = *o;
+        *t = axis_of(p).dot(&n_out);
+    }
+    tau
+}
+
+/// M(q) by composite rigid bodies in base axes about the base origin: M_ij = S_i · (I^c_j S_j)
+/// for the unit twists S_i = (z_i, p_i × z_i).
+pub(super) fn mass_matrix_base<T: Real, const N: usize>(
+    links: &[Link<T>; N],
+    pose: &Pose<T, N>,
+    bodies: &Bodies<T, N>,
+) -> JointMatrix<T, N> {
+    let mut m = JointMatrix::<T, N>::zeros();
+    let mut lever = [Vector3::zeros(); N];
+    for ((l, f), o) in lever.iter_mut().zip(&pose.frame).zip(&pose.origin) {
+        *l = o.cross(&axis_of(f));
+    }
+    let (mut mass, mut moment, mut inertia) = (T::zero(), Vector3::<T>::zeros(), Sym3::of(&Matrix3::zeros()));
+    let parts =
+        links.iter().zip(&pose.frame).zip(&pose.origin).zip(bodies.moment.iter().zip(&bodies.inertia));
+    for (j, ((((link, p), o), (h, body)), u)) in parts.zip(&lever).enumerate().rev() {
+        // The body about the base origin, added to the composite of the links beyond.
+        inertia = inertia.add(&body.moved(o, link.mass, h));
+        moment += h + o * link.mass;
+        mass += link.mass;
+        let z = axis_of(p);
+        // The composite's momentum turning about joint j at unit rate: f = m u + z × h,
+        // n = I z + h × u.
+        let f = u * mass + z.cross(&moment);
+        let n = inertia.times(&z) + moment.cross(u);
+        for (i, (fi, l)) in pose.frame.iter().zip(&lever).enumerate().take(j + 1) {
+            let v = axis_of(fi).dot(&n) + l.dot(&f);
+            if let Some(upper) = m.get_mut((i, j)) {
+                *upper = v;
+            }
+            if let Some(lower) = m.get_mut((j, i)) {
+                *lower = v;
+            }
+        }
     }
     m
 }
