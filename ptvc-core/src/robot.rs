@@ -9,7 +9,7 @@ mod chain;
 mod planar2;
 
 pub use anthropomorphic3::Anthropomorphic3;
-pub use chain::{ChainJoint, SerialChain};
+pub use chain::{ChainError, ChainJoint, SerialChain};
 pub use planar2::Planar2;
 
 /// Keeps `x` at or above `floor` (the projection's lower bounds).

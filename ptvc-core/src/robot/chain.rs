@@ -92,6 +92,8 @@ impl core::fmt::Display for ChainError {
     }
 }
 
+impl core::error::Error for ChainError {}
+
 /// Orthonormal with determinant 1, to the scalar's frame tolerance.
 fn is_rotation<T: Real>(r: &Matrix3<T>) -> bool {
     let tolerance = T::of(T::FRAME_TOLERANCE);
@@ -230,6 +232,34 @@ impl<T: Real, const N: usize> SerialChain<T, N> {
     /// `tool_translation`) on the last link, gravity in the base frame (m/s², e.g.
     /// (0, 0, −9.81)). Axes are normalised; an error names the joint whose axis is zero or
     /// whose frame rotation is not a rotation.
+    ///
+    /// ```
+    /// use nalgebra::{Matrix3, Vector2, Vector3};
+    /// use ptvc_core::robot::{ChainError, ChainJoint, Robot, SerialChain};
+    ///
+    /// // Two 0.5 m links turning about z in the x–y plane, gravity along −y.
+    /// let link = |x: f64| ChainJoint {
+    ///     rotation: Matrix3::identity(),
+    ///     translation: Vector3::new(x, 0.0, 0.0),
+    ///     axis: Vector3::z(),
+    ///     mass: 1.0,
+    ///     com: Vector3::new(0.25, 0.0, 0.0),
+    ///     inertia: Matrix3::from_diagonal(&Vector3::new(0.0, 0.02, 0.02)),
+    /// };
+    /// let tool = Vector3::new(0.5, 0.0, 0.0);
+    /// let gravity = Vector3::new(0.0, -9.81, 0.0);
+    /// let arm = SerialChain::new([link(0.0), link(0.5)], Matrix3::identity(), tool, gravity)?;
+    ///
+    /// // Stretched out along x, the shoulder holds both links: 9.81 (0.25 + 0.75) N m.
+    /// let q = Vector2::new(0.0, 0.0);
+    /// assert!((arm.gravity(&q)[0] - 9.81).abs() < 1e-12);
+    /// assert!((arm.tool_position(&q) - Vector3::new(1.0, 0.0, 0.0)).norm() < 1e-12);
+    ///
+    /// // A joint without an axis is refused by name.
+    /// let broken = arm.with_joints(|j| j[1].axis = Vector3::zeros());
+    /// assert_eq!(broken, Err(ChainError::Axis(1)));
+    /// # Ok::<(), ChainError>(())
+    /// ```
     pub fn new(
         joints: [ChainJoint<T>; N],
         tool_rotation: Matrix3<T>,
