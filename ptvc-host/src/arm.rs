@@ -481,19 +481,18 @@ impl<const N: usize> Arm<N> for ChainArm<N> {
     }
     fn with_masses(&self, masses: &[f64]) -> Self {
         let mut arm = *self;
-        let chain = arm.chain.with_joints(|joints| {
-            for (j, &m) in joints.iter_mut().zip(masses) {
-                // The same shape, denser: the inertia scales with the mass.
-                if j.mass > 0.0 {
-                    j.inertia *= m / j.mass;
+        arm.chain = arm
+            .chain
+            .with_joints(|joints| {
+                for (j, &m) in joints.iter_mut().zip(masses) {
+                    // The same shape, denser: the inertia scales with the mass.
+                    if j.mass > 0.0 {
+                        j.inertia *= m / j.mass;
+                    }
+                    j.mass = m;
                 }
-                j.mass = m;
-            }
-        });
-        // Masses change nothing `SerialChain::new` checks.
-        if let Ok(chain) = chain {
-            arm.chain = chain;
-        }
+            })
+            .expect("masses change nothing SerialChain::new checks");
         arm
     }
     fn with_payload(&self, mass: f64, offset: &Vector3<f64>) -> Option<Self> {
@@ -515,7 +514,7 @@ impl<const N: usize> Arm<N> for ChainArm<N> {
                     (j.inertia, j.com, j.mass) = (inertia, com, total);
                 }
             })
-            .ok()?;
+            .expect("a payload changes nothing SerialChain::new checks");
         Some(arm)
     }
     fn from_spec(spec: &RobotSpec) -> Result<Self, Error> {

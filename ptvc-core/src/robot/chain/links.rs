@@ -191,24 +191,6 @@ impl<T: Real> Turn<T> {
         }
     }
 
-    /// F x for two vectors (one dispatch on the kind).
-    #[inline(always)]
-    fn apply2(&self, x: [Vector3<T>; 2]) -> [Vector3<T>; 2] {
-        match self {
-            Turn::Straight => x,
-            _ => [self.apply(&x[0]), self.apply(&x[1])],
-        }
-    }
-
-    /// Fᵀ x for three vectors (one dispatch on the kind).
-    #[inline(always)]
-    fn apply_back3(&self, x: [Vector3<T>; 3]) -> [Vector3<T>; 3] {
-        match self {
-            Turn::Straight => x,
-            _ => [self.apply_back(&x[0]), self.apply_back(&x[1]), self.apply_back(&x[2])],
-        }
-    }
-
     /// F S Fᵀ.
     fn congruence(&self, s: &Sym3<T>) -> Sym3<T> {
         match self {
@@ -268,6 +250,17 @@ fn column<T: Real>(p: &Matrix3<T>, k: usize) -> Vector3<T> {
 #[inline(always)]
 fn axis_of<T: Real>(p: &Matrix3<T>) -> Vector3<T> {
     column(p, 2)
+}
+
+/// M_ij = M_ji = `v` (indices out of range are left alone, which the callers' loops never give).
+#[inline(always)]
+fn set_symmetric<T: Real, const N: usize>(m: &mut JointMatrix<T, N>, i: usize, j: usize, v: T) {
+    if let Some(upper) = m.get_mut((i, j)) {
+        *upper = v;
+    }
+    if let Some(lower) = m.get_mut((j, i)) {
+        *lower = v;
+    }
 }
 
 /// Rz(q) x for Rz with cosine `c`, sine `s`.
@@ -385,7 +378,8 @@ impl<T: Real> Wrench<T> {
     /// `link.offset` there, its axes turned by F Rz(q).
     #[inline(always)]
     fn moved_to_parent(&self, link: &Link<T>, c: T, s: T) -> Self {
-        let [force, moment] = link.turn.apply2([spin(c, s, &self.force), spin(c, s, &self.moment)]);
+        let force = link.turn.apply(&spin(c, s, &self.force));
+        let moment = link.turn.apply(&spin(c, s, &self.moment));
         Wrench { moment: moment + link.offset.cross(&force), force }
     }
 }
@@ -414,7 +408,8 @@ pub(super) fn rnea<T: Real, const N: usize>(
             // Rz(q)ᵀ Fᵀ.
             let t = &link.offset;
             let a = accel + alpha.cross(t) + omega.cross(&omega.cross(t));
-            let [w, dw, a] = link.turn.apply_back3([omega, alpha, a]);
+            let (w, dw, a) =
+                (link.turn.apply_back(&omega), link.turn.apply_back(&alpha), link.turn.apply_back(&a));
             (spin_back(c, s, &w), spin_back(c, s, &dw), spin_back(c, s, &a))
         };
         accel = a;
@@ -473,12 +468,7 @@ pub(super) fn mass_matrix<T: Real, const N: usize>(
         let about = x * inertia.xz + y * inertia.yz + z * inertia.zz + o.cross(&force);
         for (i, (f, l)) in pose.frame.iter().zip(&lever).enumerate().take(j) {
             let v = axis_of(f).dot(&about) + l.dot(&force);
-            if let Some(upper) = m.get_mut((i, j)) {
-                *upper = v;
-            }
-            if let Some(lower) = m.get_mut((j, i)) {
-                *lower = v;
-            }
+            set_symmetric(&mut m, i, j, v);
         }
         // Into the parent's frame: turn by F Rz(q), then move to its origin.
         let h = link.turn.apply(&spin(c, s, &moment));
@@ -584,12 +574,7 @@ pub(super) fn mass_matrix_base<T: Real, const N: usize>(
         let n = inertia.times(&z) + moment.cross(u);
         for (i, (fi, l)) in pose.frame.iter().zip(&lever).enumerate().take(j + 1) {
             let v = axis_of(fi).dot(&n) + l.dot(&f);
-            if let Some(upper) = m.get_mut((i, j)) {
-                *upper = v;
-            }
-            if let Some(lower) = m.get_mut((j, i)) {
-                *lower = v;
-            }
+            set_symmetric(&mut m, i, j, v);
         }
     }
     m
