@@ -11,7 +11,7 @@ use crate::adaptation::{Adaptation, AdaptationConfig, Estimator};
 use crate::control::{
     acceleration_bounds, computed_torque, desired_acceleration, joint_transversal_velocity, parametrise,
     path_acceleration, pose_transversal_velocity, scaling_rate, transversal_velocity, AccelerationBounds,
-    EmptyBoundsRule, Gains, JointState, Pace, PathAcceleration, PathPoint, Reference, SigmaPolicy,
+    EmptyBoundsRule, Gains, JointState, Pace, PathAcceleration, PathEnd, PathPoint, Reference, SigmaPolicy,
     TransversalGains, TransversalTarget,
 };
 use crate::limits::TorqueLimits;
@@ -1020,7 +1020,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
         }
         // References (43)–(45), with the transversal term (41)/(42) in PTVC.
         let point = PathPoint { f: path.f, df: path.df, ddf: path.ddf };
-        let (model, transversal) = self.model_and_transversal(m, Some(&path));
+        let (model, transversal) = self.model_and_transversal(m, Some(&path), PathEnd::Inside);
         let mut law = parametrise(&model, m, &point, self.sigma_dot, &transversal, &gains);
         // τ = (36) − r̂: the torque the model misses enters the law and (47) alike.
         law.beta2 -= self.model_error(m, &model.mass, dt);
@@ -1095,12 +1095,13 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
         &self,
         m: &Measurement<T, N>,
         path: Option<&PathSample<T, N>>,
+        at: PathEnd,
     ) -> (crate::robot::Dynamics<T, N>, JointVector<T, N>) {
         let gains = &self.config.transversal;
         match path {
             Some(p) if self.config.mode == Mode::Ptvc && self.joint_space_law() => {
                 let point = PathPoint { f: p.f, df: p.df, ddf: p.ddf };
-                (self.robot.dynamics(&m.q, &m.qd), joint_transversal_velocity(&m.q, &point, gains))
+                (self.robot.dynamics(&m.q, &m.qd), joint_transversal_velocity(&m.q, &point, at, gains))
             }
             Some(p) if self.config.mode == Mode::Ptvc && self.orientation_law() => {
                 // A 6D path (Section 8.4): the reference orientation is the tool's at f(σ).
@@ -1231,8 +1232,14 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
     ) -> Command<T, N> {
         let end = self.cursor.sample(&self.table, s_hold);
         let q_end = end.map_or(m.q, |p| p.f);
-        // PTVC keeps steering back across the path while it holds the end point.
-        let (model, qd_r) = self.model_and_transversal(m, end.as_ref());
+        // PTVC keeps steering back to the path while it holds an end of it; the path lies on
+        // one side of that point only. (An early stop point lies inside the path.)
+        let at = match (self.finished, self.stop_at) {
+            (false, _) => PathEnd::Start,
+            (true, None) => PathEnd::End,
+            (true, Some(_)) => PathEnd::Inside,
+        };
+        let (model, qd_r) = self.model_and_transversal(m, end.as_ref(), at);
         let reference = Reference { q: q_end, qd: qd_r, qdd: JointVector::zeros() };
         let tau =
             computed_torque(&model, m, &reference, &self.config.gains) - self.model_error(m, &model.mass, dt);

@@ -103,6 +103,28 @@ fn ptvc_finishes_the_open_cases_no_worse_than_pvc() {
     }
 }
 
+/// Regression: joint paths on which a heavier arm sags while the start is held to identify the
+/// load (gen-1-0074-1 on planar2, gen-1-0295-0 on anthropomorphic3). PTVC steered only the part
+/// of the sag across the path's tangent back, and so led the arm onto the tangent's extension
+/// behind the start, off the path: its maximum was 3.00 and 5.64 mm against PVC's 2.53 and
+/// 4.98, both during the hold. Steering back to the nearest point of the path, which behind the
+/// start is the start point itself (`ptvc_core::control::PathEnd`), gives 1.93 and 3.81 mm.
+/// Asserted: the robustness issue's PTVC max ≤ PVC max, and finished.
+#[test]
+fn a_sag_behind_the_held_start_is_steered_back_to_the_start_point() {
+    for sc in cases("held-start") {
+        let runs = batch::run_scenario(&sc).unwrap();
+        assert!(batch::finished(&runs[0]), "{}: PTVC did not finish", sc.name);
+        assert!(
+            runs[0].max_path_error_m <= runs[1].max_path_error_m,
+            "{}: PTVC max {:.2} mm above PVC's {:.2} mm",
+            sc.name,
+            runs[0].max_path_error_m * 1e3,
+            runs[1].max_path_error_m * 1e3
+        );
+    }
+}
+
 /// A hold at the start that is not a duration ≥ 0 is refused with the key's name, not read as
 /// "off" (the host maps 0 to off).
 #[test]
