@@ -670,14 +670,14 @@ pub fn path_acceleration<T: Real, const N: usize>(
 ) -> PathAcceleration<T> {
     // Above the scaled nominal the path must slow down at least as ψ asks (the trap guard);
     // below it, a forced acceleration only catches up and is allowed. Above the look-ahead's
-    // cap only, the path slows down as hard as (47) allows with the whole feedback, and is not
-    // forced to speed up: the cap is a forecast with the horizon's time to act on it, and
-    // braking harder than (47) allows would give up the path now for it (speed goes before
-    // path, not the other way round).
+    // cap only, the path slows down as hard as (47) allows with the whole feedback, and where
+    // (47) forces it to speed up it speeds up as little as (47) allows: the cap is a forecast
+    // with the horizon's time to act on it, and braking harder than (47) allows, or not
+    // speeding up where (47) says the torque needs it, would give up the path now for it.
     let cap = match pace {
         _ if !policy.trap_guard => unbounded::<T>(),
         Pace::Within => unbounded::<T>(),
-        Pace::AboveForecast => u_r.larger(bounds.lower.smaller(T::zero())),
+        Pace::AboveForecast => u_r.larger(bounds.lower),
         Pace::AboveScaled => u_r,
     };
     let empty = bounds.is_empty();
@@ -829,13 +829,17 @@ mod tests {
         // Above the look-ahead's cap only: as hard as (47) allows with the whole feedback.
         let (forecast, _) = choose(Pace::AboveForecast);
         assert_eq!((forecast.sigma_ddot, forecast.feedback_scale), (-10.0, 1.0));
-        // Where (47) would force the path to speed up, it is not forced to (σ̈ ≤ 0).
+        // Where (47) forces the path to speed up (σ̈ ∈ [10, 30] here), it speeds up as little
+        // as (47) allows, with the whole feedback, and the torque stays within the limits:
+        // a forecast does not give up the path now. (Held at σ̈ ≤ 0 instead, τ was clipped at
+        // the limit and gen-4-0222-1 left the path by 11.9 mm against PVC's 1.9.)
         let forced = Parametrisation { beta2: Vector2::repeat(-15.0) + law.feedback, ..law };
         let mut l = forced;
         let b = acceleration_bounds(&l, &lo, &hi);
         assert!(b.lower > 0.0);
         let r = path_acceleration(&mut l, &b, -12.0, Pace::AboveForecast, &lo, &hi, &policy);
-        assert!(r.sigma_ddot <= 0.0, "σ̈ = {}", r.sigma_ddot);
+        assert_eq!((r.sigma_ddot, r.feedback_scale), (b.lower, 1.0));
+        assert!(l.torque(r.sigma_ddot).amax() <= 10.0 + 1e-12);
     }
 
     #[test]

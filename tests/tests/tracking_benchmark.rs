@@ -103,16 +103,21 @@ fn ptvc_finishes_the_open_cases_no_worse_than_pvc() {
     }
 }
 
-/// Regression: joint paths on which a heavier arm sags while the start is held to identify the
-/// load (gen-1-0074-1 on planar2, gen-1-0295-0 on anthropomorphic3). PTVC steered only the part
-/// of the sag across the path's tangent back, and so led the arm onto the tangent's extension
-/// behind the start, off the path: its maximum was 3.00 and 5.64 mm against PVC's 2.53 and
-/// 4.98, both during the hold. Steering back to the nearest point of the path, which behind the
-/// start is the start point itself (`ptvc_core::control::PathEnd`), gives 1.93 and 3.81 mm.
-/// Asserted: the robustness issue's PTVC max ≤ PVC max, and finished.
+/// Regression cases where PTVC's maximum was above PVC's, each for a cause fixed in general;
+/// asserted: finished, and the robustness issue's PTVC max ≤ PVC max.
+/// - Joint paths on which a heavier arm sags while the start is held to identify the load
+///   (gen-1-0074-1 on planar2, gen-1-0295-0 on anthropomorphic3). PTVC steered only the part
+///   of the sag across the path's tangent back, which led the arm onto the tangent's extension
+///   behind the start, off the path: 3.00 and 5.64 mm against PVC's 2.53 and 4.98, both during
+///   the hold. Steering back to the nearest point of the path, which behind the start is the
+///   start point itself (`ptvc_core::control::PathEnd`), gives 1.93 and 3.81 mm.
+/// - gen-4-0222-1 (planar2, joint path): above the look-ahead's cap only, σ̈ was held at ≤ 0
+///   where (47) forced the path to speed up; τ1 was clipped at its limit and the arm left the
+///   path by 11.9 mm against PVC's 1.9. Speeding up as little as (47) allows
+///   (`ptvc_core::control::Pace::AboveForecast`) gives 1.46 mm.
 #[test]
-fn a_sag_behind_the_held_start_is_steered_back_to_the_start_point() {
-    for sc in cases("held-start") {
+fn ptvc_deviates_no_more_than_pvc_on_the_regression_cases() {
+    for sc in cases("at-most-pvc") {
         let runs = batch::run_scenario(&sc).unwrap();
         assert!(batch::finished(&runs[0]), "{}: PTVC did not finish", sc.name);
         assert!(
