@@ -256,7 +256,8 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// The main job: the paper's three scenarios, all controllers, summary and plots.
+    /// The main job: the paper's three scenarios and the URDF arms' s5–s7, all controllers,
+    /// summary and plots.
     Demo {
         /// Output folder.
         #[arg(long, default_value = "out")]
