@@ -547,8 +547,10 @@ fn bounded_rate<T: Real, const N: usize>(qd: JointVector<T, N>, max_rate: T) -> 
     }
 }
 
-/// Where on the path the transversal law steers: inside it, or at one of its ends, which the
-/// tracker holds before the motion starts and after it ends.
+/// Where on the path the joint-space transversal law ([`joint_transversal_velocity`]) steers:
+/// inside it, or at one of its ends, which the tracker holds before the motion starts and
+/// after it ends. The Cartesian laws (41)/(42) do not need it: they steer along n and b only,
+/// which adds nothing to an error beyond an end.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum PathEnd {
     /// Along the path: the path passes f(σ) on both sides.
