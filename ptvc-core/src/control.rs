@@ -505,9 +505,10 @@ pub fn transversal_velocity<T: Real, const N: usize>(
     x: &Vector3<T>,
     jac: &PositionJacobian<T, N>,
     target: &TransversalTarget<T>,
+    held: Option<&HeldEnd<T>>,
     gains: &TransversalGains<T, N>,
 ) -> JointVector<T, N> {
-    let v = target.direction(x);
+    let v = target.direction(x) + held.map_or(Vector3::zeros(), |h| h.beyond(x));
     let qd =
         gains.k_perp.component_mul(&damped_inverse_apply(jac, &v, gains.dls_threshold, gains.dls_damping));
     bounded_rate(qd, gains.max_correction_rate)
@@ -523,9 +524,10 @@ pub fn pose_transversal_velocity<T: Real, const N: usize>(
     tool: &ToolFrame<T, N>,
     reference: &Matrix3<T>,
     target: &TransversalTarget<T>,
+    held: Option<&HeldEnd<T>>,
     gains: &TransversalGains<T, N>,
 ) -> JointVector<T, N> {
-    let v = target.direction(&tool.position);
+    let v = target.direction(&tool.position) + held.map_or(Vector3::zeros(), |h| h.beyond(&tool.position));
     let w = orientation_error(reference, &tool.rotation);
     let twist = SVector::<T, 6>::new(v.x, v.y, v.z, w.x, w.y, w.z);
     let qd = gains.k_perp.component_mul(&damped_inverse_apply(
@@ -547,10 +549,9 @@ fn bounded_rate<T: Real, const N: usize>(qd: JointVector<T, N>, max_rate: T) -> 
     }
 }
 
-/// Where on the path the joint-space transversal law ([`joint_transversal_velocity`]) steers:
-/// inside it, or at one of its ends, which the tracker holds before the motion starts and
-/// after it ends. The Cartesian laws (41)/(42) do not need it: they steer along n and b only,
-/// which adds nothing to an error beyond an end.
+/// Where on the path the transversal laws steer: inside it, or at one of its ends, which the
+/// tracker holds before the motion starts and after it ends ([`joint_transversal_velocity`],
+/// [`HeldEnd`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum PathEnd {
     /// Along the path: the path passes f(σ) on both sides.
@@ -559,6 +560,39 @@ pub enum PathEnd {
     Start,
     /// Holding the end point f(s_f): the path lies behind it only.
     End,
+}
+
+/// An end of a Cartesian path while the tracker holds it, for (41)/(42)
+/// ([`transversal_velocity`], [`pose_transversal_velocity`]).
+///
+/// (41)/(42) steer along n and b only, which is the whole distance to the path inside it. At
+/// an end the nearest point of the path to a tool behind the start or past the end is the end
+/// point itself, so the distance there also has a part along the tangent π that (41)/(42)
+/// leave to the PD of (36) alone. That part, −((x − x_e)·π) π where it lies beyond the end
+/// and 0 elsewhere, is steered like (42) (K_⊥ in 1/s). It is 0 where (x − x_e)·π = 0, so the
+/// reference stays continuous; it is the Cartesian form of the joint-space law's rule at an
+/// end. Not in the paper, which does not treat the holds.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct HeldEnd<T: Real> {
+    /// The tool point x_e of the held end, f(0) or f(s_f) (m).
+    pub point: Vector3<T>,
+    /// The path's unit tangent π there.
+    pub tangent: Vector3<T>,
+    /// Which end ([`PathEnd::Inside`] adds nothing).
+    pub at: PathEnd,
+}
+
+impl<T: Real> HeldEnd<T> {
+    /// The correction along π beyond the end at the tool point `x`, before K_⊥ J⁻¹.
+    pub fn beyond(&self, x: &Vector3<T>) -> Vector3<T> {
+        let along = (x - self.point).dot(&self.tangent);
+        let beyond = match self.at {
+            PathEnd::Inside => T::zero(),
+            PathEnd::Start => along.smaller(T::zero()),
+            PathEnd::End => along.larger(T::zero()),
+        };
+        -(self.tangent * beyond)
+    }
 }
 
 /// The transversal velocity reference for a path given in joint space, where (41)/(42)'s
@@ -933,12 +967,16 @@ mod tests {
         let far = robot.tool_position(&q) + V3::new(0.0, 3.0, 0.0);
         let jac = robot.position_jacobian(&q);
         let target = TransversalTarget::of(&fr, &anchor, gains.kappa_low, || anchor);
-        let qd = transversal_velocity(&far, &jac, &target, &gains);
+        let qd = transversal_velocity(&far, &jac, &target, None, &gains);
         assert!((qd.amax() - 1.0).abs() < 1e-12, "scaled to the bound: {qd}");
         let near = anchor + V3::new(0.0, 0.01, 0.0);
-        let small = transversal_velocity(&near, &jac, &target, &gains);
+        let small = transversal_velocity(&near, &jac, &target, None, &gains);
         let unbounded = TransversalGains { max_correction_rate: f64::MAX, ..gains };
-        assert_eq!(small, transversal_velocity(&near, &jac, &target, &unbounded), "untouched near the path");
+        assert_eq!(
+            small,
+            transversal_velocity(&near, &jac, &target, None, &unbounded),
+            "untouched near the path"
+        );
     }
 
     #[test]
@@ -1070,6 +1108,50 @@ mod tests {
     }
 
     #[test]
+    fn at_a_held_end_the_cartesian_laws_steer_back_to_the_end_point_from_beyond_it() {
+        // A straight end along x at x_e = (1, 2, 0.5), n = y, b = z; (42) steers the y and z
+        // parts of the error, the held end the part along x beyond the end.
+        let frame = NaturalFrame { tangent: V3::x(), normal: V3::y(), binormal: V3::z(), curvature: 0.0 };
+        let x_e = V3::new(1.0, 2.0, 0.5);
+        let line = TransversalTarget::of(&frame, &x_e, 0.05, || x_e);
+        let held = |at| HeldEnd { point: x_e, tangent: V3::x(), at };
+        let (past, short) = (V3::new(0.03, -0.01, 0.02), V3::new(-0.03, -0.01, 0.02));
+        let across = V3::new(0.0, 0.01, -0.02);
+        let total = |e: V3<f64>, at| line.direction(&(x_e + e)) + held(at).beyond(&(x_e + e));
+        let same = |a: V3<f64>, b: V3<f64>| (a - b).amax() < 1e-15;
+        // Inside, and on the path's side of either end: (42) alone.
+        for e in [past, short] {
+            assert!(same(total(e, PathEnd::Inside), across));
+        }
+        assert!(same(total(past, PathEnd::Start), across));
+        assert!(same(total(short, PathEnd::End), across));
+        // Beyond the end, or behind the start: all of the error, toward the end point.
+        assert!(same(total(past, PathEnd::End), -past));
+        assert!(same(total(short, PathEnd::Start), -short));
+        // On the normal plane through the end point the forms agree (continuity).
+        let normal = V3::new(0.0, -0.01, 0.02);
+        for at in [PathEnd::Inside, PathEnd::Start, PathEnd::End] {
+            assert!(same(total(normal, at), -normal));
+        }
+        // Through the Jacobian: with J = I (a point robot), K_⊥ times the direction.
+        let gains = TransversalGains {
+            k_perp: V3::repeat(10.0),
+            kappa_low: 0.05,
+            dls_threshold: 1e-9,
+            dls_damping: 0.05,
+            max_correction_rate: f64::MAX,
+        };
+        let qd = transversal_velocity(
+            &(x_e + past),
+            &Matrix3::identity(),
+            &line,
+            Some(&held(PathEnd::End)),
+            &gains,
+        );
+        assert!((qd + past * 10.0).amax() < 1e-12, "{qd}");
+    }
+
+    #[test]
     fn the_6d_correction_turns_the_tool_and_leaves_its_point() {
         use nalgebra::Rotation3;
         let arm = six_joint_arm();
@@ -1087,7 +1169,7 @@ mod tests {
         let line = TransversalTarget::of(&fr, &tool.position, 0.05, || tool.position);
         let turn = V3::new(0.02, -0.01, 0.03);
         let reference = Rotation3::from_scaled_axis(turn).matrix() * tool.rotation;
-        let qd = pose_transversal_velocity(&tool, &reference, &line, &gains);
+        let qd = pose_transversal_velocity(&tool, &reference, &line, None, &gains);
         let twist = tool.jacobian * qd;
         let e = orientation_error(&reference, &tool.rotation);
         assert!(twist.fixed_rows::<3>(0).amax() < 1e-12, "the tool point stays: {twist}");
@@ -1095,7 +1177,7 @@ mod tests {
         // Off the line, with no orientation error: the point moves back, the tool does not turn.
         let off = V3::new(0.0, 0.01, -0.02);
         let line = TransversalTarget::of(&fr, &(tool.position + off), 0.05, || tool.position + off);
-        let twist = tool.jacobian * pose_transversal_velocity(&tool, &tool.rotation, &line, &gains);
+        let twist = tool.jacobian * pose_transversal_velocity(&tool, &tool.rotation, &line, None, &gains);
         assert!((twist.fixed_rows::<3>(0) - off).amax() < 1e-12, "(42) across the line");
         assert!(twist.fixed_rows::<3>(3).amax() < 1e-12, "no turn");
     }

@@ -11,8 +11,8 @@ use crate::adaptation::{Adaptation, AdaptationConfig, Estimator};
 use crate::control::{
     acceleration_bounds, computed_torque, desired_acceleration, joint_transversal_velocity, parametrise,
     path_acceleration, pose_transversal_velocity, scaling_rate, transversal_velocity, AccelerationBounds,
-    EmptyBoundsRule, Gains, JointState, Pace, PathAcceleration, PathEnd, PathPoint, Reference, SigmaPolicy,
-    TransversalGains, TransversalTarget,
+    EmptyBoundsRule, Gains, HeldEnd, JointState, Pace, PathAcceleration, PathEnd, PathPoint, Reference,
+    SigmaPolicy, TransversalGains, TransversalTarget,
 };
 use crate::limits::TorqueLimits;
 use crate::observer::MomentumObserver;
@@ -1110,14 +1110,16 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
                 match (self.robot.dynamics_and_tool_frame(&m.q, &m.qd), self.robot.tool_orientation(&p.f)) {
                     (Some((model, tool)), Some(reference)) => {
                         let target = self.transversal_target(p);
-                        (model, pose_transversal_velocity(&tool, &reference, &target, gains))
+                        let held = self.held_end(p, at);
+                        (model, pose_transversal_velocity(&tool, &reference, &target, held.as_ref(), gains))
                     }
                     _ => (self.robot.dynamics(&m.q, &m.qd), JointVector::zeros()),
                 }
             }
             Some(p) if self.config.mode == Mode::Ptvc => {
                 let (model, x, jac) = self.robot.dynamics_and_kinematics(&m.q, &m.qd);
-                (model, transversal_velocity(&x, &jac, &self.transversal_target(p), gains))
+                let held = self.held_end(p, at);
+                (model, transversal_velocity(&x, &jac, &self.transversal_target(p), held.as_ref(), gains))
             }
             _ => (self.robot.dynamics(&m.q, &m.qd), JointVector::zeros()),
         }
@@ -1132,6 +1134,16 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
     /// PTVC's transversal law works in joint space (see [`Extensions::joint_space_transversal`]).
     fn joint_space_law(&self) -> bool {
         self.config.extensions.joint_space_transversal && self.table.header().flags & JOINT_SPACE_PATH != 0
+    }
+
+    /// The held end of a Cartesian path for (41)/(42) ([`HeldEnd`]), `None` along the path;
+    /// one more FK, in the holds only.
+    fn held_end(&self, path: &PathSample<T, N>, at: PathEnd) -> Option<HeldEnd<T>> {
+        (at != PathEnd::Inside).then(|| HeldEnd {
+            point: self.robot.tool_position(&path.f),
+            tangent: path.frame.tangent,
+            at,
+        })
     }
 
     /// What (41)/(42) steers toward on the interval of `path`: decided once, from κ.

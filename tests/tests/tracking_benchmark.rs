@@ -130,6 +130,28 @@ fn ptvc_deviates_no_more_than_pvc_on_the_regression_cases() {
     }
 }
 
+/// Cartesian paths on which a heavier arm sags behind the start point while it is held to
+/// identify the load (gen-2-0036-0 and gen-4-0000-0, planar2). The laws (41)/(42) steer along n
+/// and b only, so a sag along the tangent behind f(0) was left to the PD of (36), as in PVC:
+/// both reached 7.56 and 2.76 mm, exactly PVC's, during the hold. Behind the start the nearest
+/// point of the path is the start point itself, and PTVC now steers that part back as well
+/// (`ptvc_core::control::HeldEnd`): 5.81 and 2.13 mm. Asserted: finished, and PTVC's maximum
+/// strictly below PVC's (the two laws are equal in the hold without it).
+#[test]
+fn at_a_held_start_ptvc_steers_back_a_sag_behind_it_on_cartesian_paths() {
+    for sc in cases("held-start-cartesian") {
+        let runs = batch::run_scenario(&sc).unwrap();
+        assert!(batch::finished(&runs[0]), "{}: PTVC did not finish", sc.name);
+        assert!(
+            runs[0].max_path_error_m < runs[1].max_path_error_m,
+            "{}: PTVC max {:.2} mm not below PVC's {:.2} mm",
+            sc.name,
+            runs[0].max_path_error_m * 1e3,
+            runs[1].max_path_error_m * 1e3
+        );
+    }
+}
+
 /// A hold at the start that is not a duration ≥ 0 is refused with the key's name, not read as
 /// "off" (the host maps 0 to off).
 #[test]
