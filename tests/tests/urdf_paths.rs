@@ -203,30 +203,39 @@ fn check_runs(runs: &[RunSummary; 3], orientation: bool) {
     }
 }
 
+/// s5 and s6: the paper's claims, RMS ≤ ½ PVC's and the largest deviation below PVC's and
+/// trajectory tracking's. s6 meets the first since the held end of the Cartesian laws
+/// (`ptvc_core::control::HeldEnd`: its hand runs past the end point along the tangent; 0.56
+/// of PVC's before, 0.47 after).
 #[test]
-fn s5_ur5_the_papers_claims_hold() {
-    let r = runs("s5-ur5");
-    check_runs(&r, true);
-    let [ptvc, pvc, tt] = &r;
-    assert!(ptvc.rms_path_error_m <= 0.5 * pvc.rms_path_error_m, "RMS ≤ ½ PVC");
-    assert!(ptvc.max_path_error_m < pvc.max_path_error_m && ptvc.max_path_error_m < tt.max_path_error_m);
-}
-
-/// s6 and s7: PTVC's largest deviation is below PVC's and trajectory tracking's, and its RMS
-/// below PVC's; the paper's "RMS ≤ ½ PVC" is not met on these two (0.54 and 0.61 of PVC's
-/// when this was written; see BENCHMARKS.md), so it is not asserted.
-#[test]
-fn s6_panda_and_s7_so101_ptvc_deviates_least() {
-    for name in ["s6-panda", "s7-so101"] {
+fn s5_ur5_and_s6_panda_the_papers_claims_hold() {
+    for name in ["s5-ur5", "s6-panda"] {
         let r = runs(name);
         check_runs(&r, true);
         let [ptvc, pvc, tt] = &r;
+        assert!(ptvc.rms_path_error_m <= 0.5 * pvc.rms_path_error_m, "{name}: RMS ≤ ½ PVC");
         assert!(
             ptvc.max_path_error_m < pvc.max_path_error_m && ptvc.max_path_error_m < tt.max_path_error_m,
             "{name}"
         );
-        assert!(ptvc.rms_path_error_m < pvc.rms_path_error_m, "{name}");
     }
+}
+
+/// s7: PTVC's largest deviation is below PVC's and trajectory tracking's, and its RMS below
+/// PVC's; the paper's "RMS ≤ ½ PVC" is not met (0.62 of PVC's when this was written: the path
+/// takes 0.18 s, less than the correction's time constant; see BENCHMARKS.md), so it is not
+/// asserted.
+#[test]
+fn s7_so101_ptvc_deviates_least() {
+    let name = "s7-so101";
+    let r = runs(name);
+    check_runs(&r, true);
+    let [ptvc, pvc, tt] = &r;
+    assert!(
+        ptvc.max_path_error_m < pvc.max_path_error_m && ptvc.max_path_error_m < tt.max_path_error_m,
+        "{name}"
+    );
+    assert!(ptvc.rms_path_error_m < pvc.rms_path_error_m, "{name}");
 }
 
 /// s5–s7 with adaptation of every chain parameter (the chain's N + 3, `SerialChain`'s
