@@ -562,6 +562,18 @@ pub enum PathEnd {
     End,
 }
 
+impl PathEnd {
+    /// Of an error `along` the tangent from the held point (f(σ) or the end point), the part
+    /// that lies beyond the path: behind the start (< 0) or past the end (> 0); 0 inside it.
+    pub fn beyond<T: Real>(self, along: T) -> T {
+        match self {
+            PathEnd::Inside => T::zero(),
+            PathEnd::Start => along.smaller(T::zero()),
+            PathEnd::End => along.larger(T::zero()),
+        }
+    }
+}
+
 /// An end of a Cartesian path while the tracker holds it, for (41)/(42)
 /// ([`transversal_velocity`], [`pose_transversal_velocity`]).
 ///
@@ -585,13 +597,7 @@ pub struct HeldEnd<T: Real> {
 impl<T: Real> HeldEnd<T> {
     /// The correction along π beyond the end at the tool point `x`, before K_⊥ J⁻¹.
     pub fn beyond(&self, x: &Vector3<T>) -> Vector3<T> {
-        let along = (x - self.point).dot(&self.tangent);
-        let beyond = match self.at {
-            PathEnd::Inside => T::zero(),
-            PathEnd::Start => along.smaller(T::zero()),
-            PathEnd::End => along.larger(T::zero()),
-        };
-        -(self.tangent * beyond)
+        -(self.tangent * self.at.beyond((x - self.point).dot(&self.tangent)))
     }
 }
 
@@ -619,12 +625,7 @@ pub fn joint_transversal_velocity<T: Real, const N: usize>(
     let across = if speed > T::zero() {
         let tangent = path.df / speed;
         let along = e.dot(&tangent);
-        let along = match at {
-            PathEnd::Inside => along,
-            PathEnd::Start => along.larger(T::zero()),
-            PathEnd::End => along.smaller(T::zero()),
-        };
-        e - tangent * along
+        e - tangent * (along - at.beyond(along))
     } else {
         e
     };

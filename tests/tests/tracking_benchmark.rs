@@ -118,16 +118,16 @@ fn ptvc_finishes_the_open_cases_no_worse_than_pvc() {
 #[test]
 fn ptvc_deviates_no_more_than_pvc_on_the_regression_cases() {
     for sc in cases("at-most-pvc") {
-        let runs = batch::run_scenario(&sc).unwrap();
-        assert!(batch::finished(&runs[0]), "{}: PTVC did not finish", sc.name);
-        assert!(
-            runs[0].max_path_error_m <= runs[1].max_path_error_m,
-            "{}: PTVC max {:.2} mm above PVC's {:.2} mm",
-            sc.name,
-            runs[0].max_path_error_m * 1e3,
-            runs[1].max_path_error_m * 1e3
-        );
+        let (ptvc, pvc) = finished_maxima(&sc);
+        assert!(ptvc <= pvc, "{}: PTVC max {:.2} mm above PVC's {:.2} mm", sc.name, ptvc * 1e3, pvc * 1e3);
     }
+}
+
+/// PTVC's and PVC's maximum deviation (m) on `sc`, once PTVC is asserted to have finished.
+fn finished_maxima(sc: &ptvc_host::scenario::Scenario) -> (f64, f64) {
+    let runs = batch::run_scenario(sc).unwrap();
+    assert!(batch::finished(&runs[0]), "{}: PTVC did not finish", sc.name);
+    (runs[0].max_path_error_m, runs[1].max_path_error_m)
 }
 
 /// Cartesian paths on which a heavier arm sags behind the start point while it is held to
@@ -140,15 +140,8 @@ fn ptvc_deviates_no_more_than_pvc_on_the_regression_cases() {
 #[test]
 fn at_a_held_start_ptvc_steers_back_a_sag_behind_it_on_cartesian_paths() {
     for sc in cases("held-start-cartesian") {
-        let runs = batch::run_scenario(&sc).unwrap();
-        assert!(batch::finished(&runs[0]), "{}: PTVC did not finish", sc.name);
-        assert!(
-            runs[0].max_path_error_m < runs[1].max_path_error_m,
-            "{}: PTVC max {:.2} mm not below PVC's {:.2} mm",
-            sc.name,
-            runs[0].max_path_error_m * 1e3,
-            runs[1].max_path_error_m * 1e3
-        );
+        let (ptvc, pvc) = finished_maxima(&sc);
+        assert!(ptvc < pvc, "{}: PTVC max {:.2} mm not below PVC's {:.2} mm", sc.name, ptvc * 1e3, pvc * 1e3);
     }
 }
 
