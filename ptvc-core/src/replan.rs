@@ -27,10 +27,13 @@
 //! Velocity-dependent limits (the back-EMF law of Section 7.2) and a model's viscous friction
 //! D f′ṡ (31) enter the torque through √β, which makes (34) non-convex. They are linearised
 //! conservatively: where √β enters a constraint with a positive coefficient it is replaced by
-//! its tangent at a reference β_r (the previous plan's β, at least the table's), which lies
-//! above √β everywhere; where the coefficient is negative the term is dropped (it only helps).
-//! The plan is therefore exact for constant limits without friction and on the safe side
-//! otherwise; every new plan is linearised about the last one.
+//! its tangent at a reference β_r, which lies above √β everywhere; where the coefficient is
+//! negative the term is dropped (it only helps). The backward pass starts from β_r = the
+//! previous plan's β (at least the table's) and, where the row's bound comes out well below
+//! it, takes the tangent again at that bound (see `Replanner::backward`); the bound it stores
+//! is that tangent's point, and the forward pass linearises the row there too, so both passes
+//! see the same constraints. The plan is therefore exact for constant limits without friction,
+//! exact at the bound where the speed is limited, and on the safe side otherwise.
 
 use crate::limits::TorqueLimits;
 use crate::robot::{JointVector, Robot};
@@ -40,6 +43,9 @@ use crate::table::{Row, Table};
 /// Rows between σ's interval and the first row a new plan changes: the forward pass must
 /// be ahead of σ before the tracker reaches the rows it rewrites.
 pub const MARGIN: usize = 4;
+
+/// Most re-linearisations of a row's √β terms in the backward pass (see `Replanner::backward`).
+const TANGENT_STEPS: usize = 3;
 
 /// How the rest of the path is re-planned ([`crate::tracker::Extensions::replan`]).
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
@@ -290,18 +296,48 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
         let delta = s_next - row.s;
         let b_table = row.b.larger(T::zero());
         let cap = config.max_speedup * config.max_speedup * b_table;
-        let this = RowConstraints::new(robot, limits, &row, old.larger(b_table), config.reserve);
-        let pair = Interval { this: &this, next: &next, two_delta: T::of(2.0) * delta };
-        let range = match pair.beta_range(Some((lo_next, hi_next)), cap) {
+        let mut this = RowConstraints::new(robot, limits, &row, old.larger(b_table), config.reserve);
+        let two_delta = T::of(2.0) * delta;
+        let reach = Some((lo_next, hi_next));
+        let mut range = Interval { this: &this, next: &next, two_delta }.beta_range(reach, cap);
+        if !this.is_linear() {
+            // The tangent at β_r overstates the √β terms by loss (√β_r − √β)² / (2 √β_r) at
+            // β, which near rest is loss √β_r / 2. Where the row's bound lies well below β_r
+            // (an arm heavier than the model, a drive weaker than the plan's), that alone can
+            // leave no headroom to move off rest, and a plan that stops short of the end would
+            // stay that way, every new plan linearised about the same β_r. So the tangent is
+            // taken again at the bound found (or nearer rest if there is none): exact there,
+            // so every β_k feasible before stays feasible and the bound only rises. A few
+            // steps, none of them a new model evaluation.
+            for _ in 0..TANGENT_STEPS {
+                let (beta_ref, hi) = (this.beta_ref, range.map_or(T::zero(), |(_, hi)| hi));
+                if hi >= T::of(0.9) * beta_ref || beta_ref <= T::of(1e-6) {
+                    break;
+                }
+                this = this.about(hi.larger(beta_ref * T::of(1.0 / 16.0)));
+                range = Interval { this: &this, next: &next, two_delta }.beta_range(reach, cap);
+            }
+            // The forward pass linearises row k at the bound stored for it; the bound is made
+            // that linearisation's point, so that both passes see the same constraints (the
+            // bound from any other tangent would not be one the forward pass can keep to).
+            if let Some((_, hi)) = range.filter(|&(_, hi)| hi != this.beta_ref) {
+                this = this.about(hi);
+                range = Interval { this: &this, next: &next, two_delta }
+                    .beta_range(reach, cap)
+                    .map(|(lo, top)| (lo.smaller(hi), top.smaller(hi)));
+            }
+        }
+        let (lo, hi) = match range {
             Some(range) => range,
             None => {
                 // The model cannot reach the end from this row within its limits: keep to
                 // the interval's own limits (the law's (47) and (48) take what follows).
                 self.infeasible_rows = self.infeasible_rows.saturating_add(1);
-                pair.beta_range(None, cap).unwrap_or((T::zero(), cap))
+                Interval { this: &this, next: &next, two_delta }
+                    .beta_range(None, cap)
+                    .unwrap_or((T::zero(), cap))
             }
         };
-        let (lo, hi) = range;
         let start = k <= first;
         let value = if start { old.smaller(hi) } else { hi };
         if let Some(b) = self.profile.get_mut(k) {
@@ -310,8 +346,8 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
         if start {
             // Rows below k keep the last plan; the forward pass continues from β_k.
             self.valid_to = k + 1;
-            self.carried =
-                Some(RowConstraints::new(robot, limits, &row, value.larger(b_table), config.reserve));
+            // Linearised at the speed the forward pass leaves from, where it is then exact.
+            self.carried = Some(this.about(value));
             self.phase = Phase::Forward { k };
         } else {
             self.valid_to = k;
@@ -337,7 +373,9 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
             return;
         };
         let two_delta = T::of(2.0) * (next_row.s - s_k);
-        let next = RowConstraints::new(robot, limits, &next_row, hi_next.larger(next_row.b), config.reserve);
+        // Linearised at the backward pass's bound, which β_k+1 does not exceed: of the tangents
+        // above it, the one nearest to where β_k+1 lies.
+        let next = RowConstraints::new(robot, limits, &next_row, hi_next, config.reserve);
         let pair = Interval { this: &this, next: &next, two_delta };
         let alpha = pair.alpha_max(b).smaller((hi_next - b) / two_delta);
         let last = k + 2 >= rows;
@@ -358,7 +396,10 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
 }
 
 /// One row's torque limits as constraints on (α, β) there: for joint i,
-/// `alpha[i] α + upper_beta[i] β ≤ upper_rhs[i]` and `−alpha[i] α + lower_beta[i] β ≤ lower_rhs[i]`.
+/// `alpha[i] α + upper_beta[i] β ≤ upper_rhs[i]` and `−alpha[i] α + lower_beta[i] β ≤ lower_rhs[i]`,
+/// with the √β terms replaced by their tangent at `beta_ref`; the terms before that
+/// replacement are kept, so that the row can be linearised again ([`RowConstraints::about`])
+/// without evaluating the model again.
 #[derive(Clone, Copy, Debug)]
 struct RowConstraints<T: Real, const N: usize> {
     alpha: JointVector<T, N>,
@@ -366,6 +407,14 @@ struct RowConstraints<T: Real, const N: usize> {
     upper_rhs: JointVector<T, N>,
     lower_beta: JointVector<T, N>,
     lower_rhs: JointVector<T, N>,
+    /// The β coefficient Γ2 of (31) and the headroom left on each side, before the tangent.
+    gamma2: JointVector<T, N>,
+    upper_room: JointVector<T, N>,
+    lower_room: JointVector<T, N>,
+    /// The coefficients of √β on each side (friction and the limits' speed loss), ≥ 0.
+    up: JointVector<T, N>,
+    down: JointVector<T, N>,
+    beta_ref: T,
 }
 
 impl<T: Real, const N: usize> RowConstraints<T, N> {
@@ -385,33 +434,47 @@ impl<T: Real, const N: usize> RowConstraints<T, N> {
         let gamma1 = d.mass * row.df;
         let gamma2 = d.mass * row.ddf + (d.bias - g - friction);
         let (lower, upper, loss) = limits.along_path(&row.df);
-        // √β ≤ √β_r / 2 + β / (2 √β_r), the tangent at β_r (β_r kept off zero).
-        let root = beta_ref.larger(T::of(1e-6)).square_root();
-        let (t0, t1) = (root * T::of(0.5), T::of(0.5) / root);
         // The share `headroom` of what the limit leaves beyond G; none to keep where G is beyond it.
         let keep = |h: T| if h > T::zero() { h * headroom } else { h };
-        let mut c = RowConstraints {
+        // τ_i ≤ upper_i − loss_i √β:  Γ1 α + Γ2 β + (F_i + loss_i) √β ≤ upper_i − G_i, and
+        // τ_i ≥ lower_i + loss_i √β:  −Γ1 α − Γ2 β + (loss_i − F_i) √β ≤ G_i − lower_i; a
+        // negative coefficient of √β only helps and is dropped.
+        let positive = |x: T| x.larger(T::zero());
+        let linear = RowConstraints {
             alpha: gamma1,
             upper_beta: gamma2,
             upper_rhs: (upper - g).map(keep),
             lower_beta: -gamma2,
             lower_rhs: (g - lower).map(keep),
+            gamma2,
+            upper_room: (upper - g).map(keep),
+            lower_room: (g - lower).map(keep),
+            up: (friction + loss).map(positive),
+            down: (loss - friction).map(positive),
+            beta_ref: T::zero(),
         };
-        for i in 0..N {
-            // τ_i ≤ upper_i − loss_i √β:  Γ1 α + Γ2 β + (F_i + loss_i) √β ≤ upper_i − G_i.
-            let up = friction[i] + loss[i];
-            if up > T::zero() {
-                c.upper_beta[i] += up * t1;
-                c.upper_rhs[i] -= up * t0;
-            }
-            // τ_i ≥ lower_i + loss_i √β:  −Γ1 α − Γ2 β + (loss_i − F_i) √β ≤ G_i − lower_i.
-            let down = loss[i] - friction[i];
-            if down > T::zero() {
-                c.lower_beta[i] += down * t1;
-                c.lower_rhs[i] -= down * t0;
-            }
+        linear.about(beta_ref)
+    }
+
+    /// The same row linearised about `beta_ref` instead: √β ≤ √β_r / 2 + β / (2 √β_r), the
+    /// tangent at β_r (kept off zero), which lies above √β and touches it at β_r.
+    fn about(&self, beta_ref: T) -> Self {
+        let beta_ref = beta_ref.larger(T::of(1e-6));
+        let root = beta_ref.square_root();
+        let (t0, t1) = (root * T::of(0.5), T::of(0.5) / root);
+        RowConstraints {
+            upper_beta: self.gamma2 + self.up * t1,
+            upper_rhs: self.upper_room - self.up * t0,
+            lower_beta: -self.gamma2 + self.down * t1,
+            lower_rhs: self.lower_room - self.down * t0,
+            beta_ref,
+            ..*self
         }
-        c
+    }
+
+    /// True when no constraint has a √β term: the row is exact whatever `beta_ref`.
+    fn is_linear(&self) -> bool {
+        self.up.iter().chain(self.down.iter()).all(|&x| x == T::zero())
     }
 
     /// Constraint `j` of the row's 2N as (c_α, c_β, rhs) of c_α α + c_β β' ≤ rhs at the row's β'.

@@ -64,7 +64,13 @@ fn within_limits<R: Robot<f64, N>, const N: usize>(
             // Round-off of the elimination: 1e-9 of the torque range.
             let slack = 1e-9 * (hi[i] - lo[i]);
             if tau[i] > hi[i] + slack || tau[i] < lo[i] - slack {
-                return Err(format!("row {k} joint {i}: τ = {} outside [{}, {}]", tau[i], lo[i], hi[i]));
+                return Err(format!(
+                    "row {k} joint {i}: τ = {} outside [{}, {}]; β {:?}",
+                    tau[i],
+                    lo[i],
+                    hi[i],
+                    &b[k.saturating_sub(3)..(k + 4).min(b.len())]
+                ));
             }
         }
     }
@@ -106,8 +112,11 @@ fn with_the_planning_model_the_replan_is_the_plan() {
 /// constant limits, as above. Its first `MARGIN` rows keep the table's faster profile (the
 /// tracker is on them), so it may come out faster than t*_true by what those rows save; the
 /// allowance for that, 2/grid, is a stated bound, not derived (measured: 0.03% on s1). With
-/// back-EMF limits (s2) the re-plan linearises them conservatively: it may be slower, and it is
-/// never outside the limits.
+/// back-EMF limits (s2) the re-plan linearises them conservatively, at the bound of the backward
+/// pass, which the profile touches where its speed is limited: there it is exact, and elsewhere
+/// conservative by the tangent's second-order term, loss (√β_r − √β)² / (2 √β_r), so the same
+/// 0.1% is asserted (measured 1.8787 s against t*_true 1.8822 s, the margin rows ahead; with
+/// the tangent at the table's β, as before 2026-12-22, 1.8798 s). Never outside the limits.
 #[test]
 fn with_the_true_robot_the_replan_finds_t_star_true() {
     for name in ["s1-circle", "s2-arcs-line", "s3-3d-arcs"] {
@@ -135,10 +144,7 @@ fn with_the_true_robot_the_replan_finds_t_star_true() {
         let grid = sc.planner.grid as f64;
         println!("{name}: re-planned {replanned:.4} s, t*_true {t_true:.4} s");
         assert!(replanned >= t_true * (1.0 - 2.0 / grid), "{name}: {replanned} faster than {t_true}");
-        let constant = matches!(sc.limits.actuator, ptvc_host::scenario::LimitLaw::Constant { .. });
-        if constant {
-            assert!(replanned <= t_true * (1.0 + 1e-3), "{name}: {replanned} vs {t_true}");
-        }
+        assert!(replanned <= t_true * (1.0 + 1e-3), "{name}: {replanned} vs {t_true}");
     }
 }
 

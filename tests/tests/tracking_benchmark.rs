@@ -156,3 +156,25 @@ fn a_negative_hold_at_the_start_is_refused() {
     let err = ptvc_host::scenario::Scenario::parse(&bad, "bad.toml").unwrap_err().to_string();
     assert!(err.contains("controller.identify_at_start"), "{err}");
 }
+
+/// Back-EMF cases whose re-plan stalled short of the end (seeds 1–4 of 2026-12-22: gen-1-0239-0,
+/// gen-1-0287-1, gen-3-0271-0 on anthropomorphic3 joint paths, gen-3-0121-1 a Cartesian one,
+/// gen-2-0144-1, gen-4-0044-0, gen-4-0070-0 on planar2), so that neither PTVC nor PVC finished:
+/// the arm came to rest mid-path and fell away from it (1.8–4.5 m). The re-plan replaces √β in
+/// the speed-dependent limits by a tangent, which was always taken at the table's β. For an arm
+/// heavier than the model the plan there is far slower, and near rest the tangent overstated
+/// the back-EMF loss by loss·√β_table / 2 — more than a joint holding its weight near its limit
+/// has left — so the plan came to β = 0 and stayed there, as every new plan was linearised
+/// about the same point. The tangent is now taken again at the bound it gives
+/// (`ptvc_core::replan`). Asserted: both finish within the true limits. PTVC's maxima are not
+/// all within 1.25× PVC's (gen-3-0271-0: 31.5 against 15.5 mm, gen-1-0287-1: 88.1 against 70.0).
+#[test]
+fn a_heavier_arm_on_back_emf_limits_is_not_re_planned_to_a_stop() {
+    for sc in cases("back-emf-replan") {
+        let runs = batch::run_scenario(&sc).unwrap();
+        for r in &runs[..2] {
+            assert_eq!(r.torque_violations, 0, "{} {}", sc.name, r.controller.label());
+            assert!(batch::finished(r), "{}: {} did not finish", sc.name, r.controller.label());
+        }
+    }
+}
