@@ -47,6 +47,12 @@ pub const MARGIN: usize = 4;
 /// Most re-linearisations of a row's √β terms in the backward pass (see `Replanner::backward`).
 const TANGENT_STEPS: usize = 3;
 
+/// Most work one row of the backward pass counts against [`Replanner::run`]'s budget: its
+/// elimination, [`TANGENT_STEPS`] more with the tangent taken again, one at the bound, one
+/// with the row's own limits where the end cannot be reached. A period's work, and so its
+/// time, stays bounded by the budget; such a plan only takes more periods.
+pub const MAX_ROW_WORK: usize = TANGENT_STEPS + 3;
+
 /// How the rest of the path is re-planned ([`crate::tracker::Extensions::replan`]).
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -65,7 +71,9 @@ pub struct ReplanConfig<T> {
     pub reserve: T,
     /// Rows a board re-plans per control period, between ticks ([`crate::Tracker::background`]
     /// is called with it by the simulated board and the firmware): a plan of the rest of the
-    /// path takes about 2 × rows left / rows_per_period periods.
+    /// path takes about 2 × rows left / rows_per_period periods. A row whose speed-dependent
+    /// limits are linearised again counts as several ([`MAX_ROW_WORK`] at most), so that a
+    /// period's work stays within rows_per_period + [`MAX_ROW_WORK`] − 1 rows' worth.
     pub rows_per_period: u32,
 }
 
@@ -227,7 +235,9 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
 
     /// Up to `budget` rows of re-planning with `robot` and `limits`; rows up to `first` keep
     /// the last plan (the tracker, in interval `here`, passes `here + MARGIN`; holding at
-    /// rest at the start, 0). Returns the rows done. A new plan starts when the last one is
+    /// rest at the start, 0). A row of the backward pass whose speed-dependent limits are
+    /// linearised again counts once per elimination (at most [`MAX_ROW_WORK`]), so the budget
+    /// bounds the work, not only the rows. Returns the work done. A new plan starts when the last one is
     /// complete and the model or the limits changed since it started.
     pub fn run<R: Robot<T, N>>(
         &mut self,
@@ -261,8 +271,7 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
                     self.phase = Phase::Backward { k: last - 1, lo: T::zero(), hi: T::zero() };
                 }
                 Phase::Backward { k, lo, hi } => {
-                    self.backward(robot, table, limits, config, first, k, lo, hi);
-                    done += 1;
+                    done += self.backward(robot, table, limits, config, first, k, lo, hi);
                 }
                 Phase::Forward { k } => {
                     self.forward(robot, table, limits, config, k);
@@ -273,7 +282,8 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
         done
     }
 
-    /// One row of the backward pass.
+    /// One row of the backward pass; returns its work, the eliminations it did (one, and up to
+    /// [`MAX_ROW_WORK`] where the row is linearised again).
     #[allow(clippy::too_many_arguments)]
     fn backward<R: Robot<T, N>>(
         &mut self,
@@ -285,13 +295,13 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
         k: usize,
         lo_next: T,
         hi_next: T,
-    ) {
+    ) -> usize {
         let (Some(row), Some(s_next), Some(&old), Some(next)) =
             (table.row(k), table.s(k + 1), self.profile.get(k), self.carried)
         else {
             // An unreadable table: give up this plan, keep what was valid.
             self.phase = Phase::Idle;
-            return;
+            return 1;
         };
         let delta = s_next - row.s;
         let b_table = row.b.larger(T::zero());
@@ -300,6 +310,7 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
         let two_delta = T::of(2.0) * delta;
         let reach = Some((lo_next, hi_next));
         let mut range = Interval { this: &this, next: &next, two_delta }.beta_range(reach, cap);
+        let mut work = 1;
         if !this.is_linear() {
             // The tangent at β_r overstates the √β terms by loss (√β_r − √β)² / (2 √β_r) at
             // β, which near rest is loss √β_r / 2. Where the row's bound lies well below β_r
@@ -316,6 +327,7 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
                 }
                 this = this.about(hi.larger(beta_ref * T::of(1.0 / 16.0)));
                 range = Interval { this: &this, next: &next, two_delta }.beta_range(reach, cap);
+                work += 1;
             }
             // The forward pass linearises row k at the bound stored for it; the bound is made
             // that linearisation's point, so that both passes see the same constraints (the
@@ -325,6 +337,7 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
                 range = Interval { this: &this, next: &next, two_delta }
                     .beta_range(reach, cap)
                     .map(|(lo, top)| (lo.smaller(hi), top.smaller(hi)));
+                work += 1;
             }
         }
         let (lo, hi) = match range {
@@ -333,6 +346,7 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
                 // The model cannot reach the end from this row within its limits: keep to
                 // the interval's own limits (the law's (47) and (48) take what follows).
                 self.infeasible_rows = self.infeasible_rows.saturating_add(1);
+                work += 1;
                 Interval { this: &this, next: &next, two_delta }
                     .beta_range(None, cap)
                     .unwrap_or((T::zero(), cap))
@@ -354,6 +368,7 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
             self.carried = Some(this);
             self.phase = Phase::Backward { k: k - 1, lo, hi };
         }
+        work
     }
 
     /// One row of the forward pass: β_k+1 from β_k.

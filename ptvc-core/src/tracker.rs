@@ -746,7 +746,8 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
     /// ([`Extensions::replan`], [`crate::replan`]). Returns the rows of re-planning done (0
     /// also when the path is finished, a fault latched, or the model and the limits did not
     /// change since the last plan). Each re-planning row costs about one evaluation of the
-    /// model's dynamics. Call it once per control period after the command is out (the
+    /// model's dynamics and one elimination; a row whose speed-dependent limits are linearised
+    /// again counts once per elimination ([`crate::replan::MAX_ROW_WORK`] at most). Call it once per control period after the command is out (the
     /// firmware's idle share of the period), with as many rows as the time to the next tick
     /// allows. The law never depends on it for safety: without it the model is not adapted,
     /// γ is not capped ahead, and the nominal stays the last plan's (at first, the table's).

@@ -2,7 +2,7 @@
 //! (32)–(34) solved by reachability in the core and by the convex program on the host.
 
 use ptvc_core::limits::TorqueLimits;
-use ptvc_core::replan::{ReplanConfig, MARGIN};
+use ptvc_core::replan::{ReplanConfig, MARGIN, MAX_ROW_WORK};
 use ptvc_core::robot::Robot;
 use ptvc_core::table::Table;
 use ptvc_core::tracker::{Mode, Tracker, TrackerConfig};
@@ -29,7 +29,8 @@ fn replanned<R: Robot<f64, N> + Clone, const N: usize>(
     cfg.extensions.replan = Some(ReplanConfig { max_speedup: 1e3, reserve, rows_per_period: 1 });
     let mut tracker = Tracker::<f64, R, N, REPLAN_ROWS>::with_replanning(robot, table, cfg).unwrap();
     let rows = table.rows();
-    let done = tracker.background(4 * rows);
+    // Both passes, each row of the backward one counting up to MAX_ROW_WORK.
+    let done = tracker.background((MAX_ROW_WORK + 1) * rows);
     assert!(done > 0 && !tracker.replanner().busy() && tracker.replanner().plans() == 1, "{done} rows");
     let s = (0..rows).map(|k| table.s(k).unwrap()).collect();
     let b = (0..rows).map(|k| tracker.replanner().beta(k).unwrap()).collect();
