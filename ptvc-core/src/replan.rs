@@ -48,7 +48,7 @@ pub const MARGIN: usize = 4;
 const TANGENT_STEPS: usize = 3;
 
 /// Most work one row of the backward pass counts against [`Replanner::run`]'s budget: its
-/// elimination, [`TANGENT_STEPS`] more with the tangent taken again, one at the bound, one
+/// elimination, three more with the tangent taken again, one at the bound, one
 /// with the row's own limits where the end cannot be reached. A period's work, and so its
 /// time, stays bounded by the budget; such a plan only takes more periods.
 pub const MAX_ROW_WORK: usize = TANGENT_STEPS + 3;
