@@ -585,3 +585,69 @@ impl<T: Real, const N: usize> Interval<'_, T, N> {
         hi
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::frame::NaturalFrame;
+    use crate::robot::Planar2;
+    use nalgebra::{Vector2, Vector3};
+
+    fn row() -> Row<f64, 2> {
+        Row {
+            s: 0.3,
+            b: 2.0,
+            a: 0.0,
+            f: Vector2::new(0.4, 1.1),
+            df: Vector2::new(0.8, -0.5),
+            ddf: Vector2::new(0.3, 0.2),
+            p: Vector3::zeros(),
+            frame: NaturalFrame {
+                tangent: Vector3::x(),
+                normal: Vector3::y(),
+                binormal: Vector3::z(),
+                curvature: 0.0,
+            },
+        }
+    }
+
+    /// A row linearised again ([`RowConstraints::about`]) is the row linearised there from the
+    /// start, bit for bit; and at every β its constraints are the true ones, with √β, or
+    /// tighter — by exactly the tangent's excess loss (√β_r/2 + β/(2√β_r) − √β) ≥ 0, which is
+    /// 0 at β_r.
+    #[test]
+    fn a_row_linearised_again_is_exact_at_its_point_and_conservative_elsewhere() {
+        let robot = Planar2::<f64>::paper();
+        let limits = TorqueLimits::BackEmf { stall: Vector2::new(45.0, 45.0), slope: Vector2::new(5.0, 5.0) };
+        let r = row();
+        let at_table = RowConstraints::new(&robot, &limits, &r, r.b, 0.95);
+        assert!(!at_table.is_linear());
+        for beta_ref in [1e-3, 0.1, 0.7, 2.0, 5.0] {
+            let again = at_table.about(beta_ref);
+            let fresh = RowConstraints::new(&robot, &limits, &r, beta_ref, 0.95);
+            for j in 0..4 {
+                assert_eq!(again.get(j), fresh.get(j), "β_r {beta_ref}, constraint {j}");
+            }
+            for beta in [0.0, 1e-4, 0.05, 0.5, 1.0, 3.0, 8.0] {
+                let alpha = 0.7;
+                let excess = (beta_ref.sqrt() / 2.0 + beta / (2.0 * beta_ref.sqrt()) - beta.sqrt()).max(0.0);
+                for j in 0..4 {
+                    let (ca, cb, rhs) = again.get(j);
+                    let linear_slack = rhs - ca * alpha - cb * beta;
+                    // The true constraint j: ±(Γ1 α + Γ2 β) + c √β ≤ room.
+                    let i = j % 2;
+                    let (sign, c, room) = if j < 2 {
+                        (1.0, again.up[i], again.upper_room[i])
+                    } else {
+                        (-1.0, again.down[i], again.lower_room[i])
+                    };
+                    let true_slack =
+                        room - sign * (again.alpha[i] * alpha + again.gamma2[i] * beta) - c * beta.sqrt();
+                    let gap = true_slack - linear_slack;
+                    assert!(gap >= -1e-12, "β_r {beta_ref}, β {beta}, constraint {j}: {gap}");
+                    assert!((gap - c * excess).abs() <= 1e-9 * (1.0 + c * excess), "{gap} vs {}", c * excess);
+                }
+            }
+        }
+    }
+}
