@@ -118,6 +118,18 @@ enum Command {
         /// scenario's).
         #[arg(long, action = clap::ArgAction::Set)]
         replan: Option<bool>,
+        /// Horizon (s) of the viability look-ahead in PVC and PTVC (`controller.lookahead`;
+        /// 0 = off; default: the scenario's).
+        #[arg(long)]
+        lookahead: Option<f64>,
+        /// Longest hold at the start to identify the load (s, 0 = off;
+        /// `controller.identify_at_start`; default: the scenario's).
+        #[arg(long)]
+        identify_at_start: Option<f64>,
+        /// Share of the torque headroom the re-plan uses (`controller.replan_reserve`;
+        /// default: the scenario's).
+        #[arg(long)]
+        replan_reserve: Option<f64>,
         /// With `--target qemu`: corrupt one bit of every k-th sample frame on the link.
         #[arg(long)]
         corrupt_every: Option<u32>,
@@ -386,6 +398,9 @@ fn run(cli: Cli) -> Result<()> {
             firmware,
             adaptation,
             replan,
+            lookahead,
+            identify_at_start,
+            replan_reserve,
             corrupt_every,
         } => {
             let board = (target == Target::Qemu).then_some(BoardChoice { firmware, corrupt_every });
@@ -400,8 +415,7 @@ fn run(cli: Cli) -> Result<()> {
                     log.as_deref(),
                     faults,
                     board,
-                    adaptation,
-                    replan,
+                    Overrides { adaptation, replan, lookahead, identify_at_start, replan_reserve },
                 ),
             )
         }
@@ -787,6 +801,39 @@ struct BoardChoice {
     corrupt_every: Option<u32>,
 }
 
+/// The `[controller]` keys `ptvc simulate` may override, each `None` to keep the scenario's.
+struct Overrides {
+    adaptation: Option<AdaptationSpec>,
+    replan: Option<bool>,
+    lookahead: Option<f64>,
+    identify_at_start: Option<f64>,
+    replan_reserve: Option<f64>,
+}
+
+impl Overrides {
+    /// Sets the keys given, then checks the scenario as its file is checked (a hold < 0 or a
+    /// reserve outside (0, 1] is refused with the key's name, as in the file).
+    fn apply(&self, sc: &mut Scenario) -> Result<()> {
+        let c = &mut sc.controller;
+        if let Some(a) = self.adaptation {
+            c.adaptation = a;
+        }
+        if let Some(r) = self.replan {
+            c.replan = r;
+        }
+        if let Some(h) = self.lookahead {
+            c.lookahead = Some(h);
+        }
+        if let Some(h) = self.identify_at_start {
+            c.identify_at_start = h;
+        }
+        if let Some(r) = self.replan_reserve {
+            c.replan_reserve = r;
+        }
+        sc.check().map_err(Error::Input)
+    }
+}
+
 #[allow(clippy::too_many_arguments)]
 fn simulate_cmd(
     path: &Path,
@@ -797,16 +844,10 @@ fn simulate_cmd(
     log: Option<&Path>,
     faults: Vec<Fault>,
     board: Option<BoardChoice>,
-    adaptation: Option<AdaptationSpec>,
-    replan: Option<bool>,
+    overrides: Overrides,
 ) -> Result<()> {
     let mut sc = Scenario::load(path)?;
-    if let Some(a) = adaptation {
-        sc.controller.adaptation = a;
-    }
-    if let Some(r) = replan {
-        sc.controller.replan = r;
-    }
+    overrides.apply(&mut sc)?;
     let table = match table {
         Some(t) => Some(std::fs::read(t).map_err(|e| Error::Io(format!("{}: {e}", t.display())))?),
         None => None,

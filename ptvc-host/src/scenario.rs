@@ -947,7 +947,7 @@ impl Scenario {
         Ok(())
     }
 
-    fn check(&self) -> Result<(), String> {
+    pub(crate) fn check(&self) -> Result<(), String> {
         let n = self.joints();
         let finite = |name: &str, v: &[f64]| -> Result<(), String> {
             match v.iter().position(|x| !x.is_finite()) {

@@ -198,3 +198,32 @@ fn retime_plans_a_waypoint_csv_and_says_why_it_cannot() {
     assert_eq!(ptvc(&["retime", path, "--vlim", "1,2"]).status.code(), Some(2), "wrong count");
     assert_eq!(ptvc(&["retime", path, "--alim", "5:-3"]).status.code(), Some(2), "empty range");
 }
+
+/// The `[controller]` keys `simulate` overrides are checked as the file's are: a bad value is
+/// refused with the key's name and exit status 2, and a good one is the run's.
+#[test]
+fn simulate_overrides_are_checked_like_the_file() {
+    let s1 = repo("scenarios/s1-circle.toml");
+    for (flag, key) in [
+        ("--replan-reserve=1.5", "controller.replan_reserve"),
+        ("--identify-at-start=-0.5", "controller.identify_at_start"),
+        ("--lookahead=-1", "controller.lookahead"),
+    ] {
+        let o = ptvc(&["simulate", &s1, flag]);
+        assert_eq!(o.status.code(), Some(2), "{flag}: {}", stderr(&o));
+        assert!(stderr(&o).contains(key), "{flag}: {}", stderr(&o));
+    }
+    let run = |extra: &[&str]| {
+        let mut args = vec!["simulate", s1.as_str(), "--controller", "pvc", "--json"];
+        args.extend_from_slice(extra);
+        let o = ptvc(&args);
+        assert!(o.status.success(), "{extra:?}: {}", stderr(&o));
+        serde_json::from_slice::<serde_json::Value>(&o.stdout).unwrap()
+    };
+    // s1 keeps the paper's law; a re-plan that spends 80% of the headroom beyond gravity is
+    // slower than the table at every row, so σ reaches s_f later.
+    let paper = run(&[]);
+    let reserved = run(&["--replan", "true", "--replan-reserve", "0.8"]);
+    let time = |v: &serde_json::Value| v["path_time_s"].as_f64().unwrap();
+    assert!(time(&reserved) > time(&paper), "{} vs {}", time(&reserved), time(&paper));
+}
