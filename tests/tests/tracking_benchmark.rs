@@ -43,11 +43,13 @@ fn tracking_benchmark_small() {
     std::fs::remove_dir_all(&out).ok();
 }
 
-/// The worst cases of full runs (seed 1), kept as files: `cases/open/` holds those of the
-/// latest run that PVC finishes and PTVC does not, or where PTVC's maximum deviation is above
-/// 1.25× PVC's (mostly joint-space paths whose robot is far heavier than its model, some on
-/// paths the true robot cannot hold at rest); `cases/solved/` those of the run before that
-/// adaptation and the look-ahead solved. All run without a torque outside the true limits.
+/// The worst cases of full runs, kept as files: `cases/open/` holds those of the latest runs
+/// (seeds 1–4 of 2026-12-22; gen-1-0110-0 and gen-1-0187-0 since earlier) that PTVC does not
+/// finish, or where PTVC's maximum deviation is above 1.25× PVC's: mostly joint-space paths
+/// whose robot is far heavier than its model, several on paths the true robot cannot hold at
+/// rest (gen-2-0158-1, gen-2-0190-0 and gen-4-0066-0 neither law finishes; gen-2-0153-0, which
+/// it can hold, neither law finishes with adaptation); `cases/solved/` those of the run before
+/// that adaptation and the look-ahead solved. All run without a torque outside the true limits.
 fn cases(which: &str) -> Vec<ptvc_host::scenario::Scenario> {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("cases").join(which);
     let mut files: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().path()).collect();
