@@ -48,9 +48,9 @@ pub const MARGIN: usize = 4;
 const TANGENT_STEPS: usize = 3;
 
 /// Most work one row of the backward pass counts against [`Replanner::run`]'s budget: its
-/// elimination, three more with the tangent taken again, one at the bound, one
-/// with the row's own limits where the end cannot be reached. A period's work, and so its
-/// time, stays bounded by the budget; such a plan only takes more periods.
+/// elimination, three more with the tangent taken again, one at the bound, one with the row's
+/// own limits where the end cannot be reached. A period's work, and so its time, stays bounded
+/// by the budget; such a plan only takes more periods.
 pub const MAX_ROW_WORK: usize = TANGENT_STEPS + 3;
 
 /// How the rest of the path is re-planned ([`crate::tracker::Extensions::replan`]).
@@ -237,8 +237,8 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
     /// the last plan (the tracker, in interval `here`, passes `here + MARGIN`; holding at
     /// rest at the start, 0). A row of the backward pass whose speed-dependent limits are
     /// linearised again counts once per elimination (at most [`MAX_ROW_WORK`]), so the budget
-    /// bounds the work, not only the rows. Returns the work done. A new plan starts when the last one is
-    /// complete and the model or the limits changed since it started.
+    /// bounds the work, not only the rows. Returns the work done. A new plan starts when the
+    /// last one is complete and the model or the limits changed since it started.
     pub fn run<R: Robot<T, N>>(
         &mut self,
         robot: &R,
