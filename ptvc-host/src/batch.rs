@@ -234,6 +234,8 @@ fn run_case(seed: u64, index: usize, settings: Settings, out: Option<&Path>) -> 
         if let Some(x) = settings.replan_speedup {
             sc.controller.replan_speedup = x;
         }
+        // The settings are the user's: checked as a scenario file's keys are, by name.
+        sc.check().map_err(|e| Error::Input(format!("bench settings: {e}")))?;
         match run_scenario(&sc).and_then(|runs| Ok((runs, held_at_rest(&sc)?))) {
             Ok((runs, held_at_rest)) => {
                 if let Some(dir) = out {

@@ -199,8 +199,8 @@ fn retime_plans_a_waypoint_csv_and_says_why_it_cannot() {
     assert_eq!(ptvc(&["retime", path, "--alim", "5:-3"]).status.code(), Some(2), "empty range");
 }
 
-/// The `[controller]` keys `simulate` overrides are checked as the file's are: a bad value is
-/// refused with the key's name and exit status 2, and a good one is the run's.
+/// The `[controller]` keys `simulate` and `bench` override are checked as the file's are: a bad
+/// value is refused with the key's name and exit status 2, and a good one is the run's.
 #[test]
 fn simulate_overrides_are_checked_like_the_file() {
     let s1 = repo("scenarios/s1-circle.toml");
@@ -213,6 +213,10 @@ fn simulate_overrides_are_checked_like_the_file() {
         assert_eq!(o.status.code(), Some(2), "{flag}: {}", stderr(&o));
         assert!(stderr(&o).contains(key), "{flag}: {}", stderr(&o));
     }
+    // The bench's settings are checked the same way (a negative hold was read as "off").
+    let o = ptvc(&["bench", "tracking", "--count", "1", "--identify-at-start=-0.5"]);
+    assert_eq!(o.status.code(), Some(2), "bench: {}", stderr(&o));
+    assert!(stderr(&o).contains("controller.identify_at_start"), "bench: {}", stderr(&o));
     let run = |extra: &[&str]| {
         let mut args = vec!["simulate", s1.as_str(), "--controller", "pvc", "--json"];
         args.extend_from_slice(extra);
