@@ -319,7 +319,10 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
             // stay that way, every new plan linearised about the same β_r. So the tangent is
             // taken again at the bound found (or nearer rest if there is none): exact there,
             // so every β_k feasible before stays feasible and the bound only rises. A few
-            // steps, none of them a new model evaluation.
+            // steps, none of them a new model evaluation. Below 0.9 β_r: above it the
+            // tangent's excess at the bound, loss (√β_r − √β)² / (2 √β_r), is under 0.14% of
+            // loss √β_r, nothing to gain. At most 16× nearer rest a step (√β_r 4× smaller), so
+            // TANGENT_STEPS = 3 bring the excess near rest from loss √β_r / 2 to 1/64 of it.
             for _ in 0..TANGENT_STEPS {
                 let (beta_ref, hi) = (this.beta_ref, range.map_or(T::zero(), |(_, hi)| hi));
                 if hi >= T::of(0.9) * beta_ref || beta_ref <= T::of(1e-6) {
