@@ -333,20 +333,31 @@ pub fn velocity_feedback<T: Real>(gamma: T, s_dot: T, sigma_dot: T, xi_fb: T) ->
 }
 
 /// The desired path acceleration u_r = ψ + ρ s̈(σ) of Section 5.6.2, with ρ = γ² as in the
-/// paper except while the plan brakes (s̈ < 0) and the path is slower than the scaled nominal
-/// (σ̇ < γṡ): then ρ = (σ̇/ṡ)², the braking of the nominal profile scaled through the current
-/// state. This is continuous at σ̇ = γṡ and changes nothing on the nominal, but it removes a
-/// stall of the plain law: at rest on a braking interval u_r = ψ + γ²s̈ is negative as soon
-/// as b(σ) < 2|s̈|/ξ_fb, and σ would stop short of s_f for ever.
+/// paper except while the plan brakes (s̈ < 0): there ρ = (σ̇/ṡ)², the braking of the nominal
+/// profile scaled through the current state. This is continuous at σ̇ = γṡ and changes nothing
+/// on the nominal. With it, β/b (b = ṡ²) follows d(β/b)/dσ = ξ_fb (γ² − β/b) on a braking
+/// interval: the *ratio* to the nominal converges, so σ̇ comes to rest where ṡ does (at s_f,
+/// or an early stop point). With the paper's ρ = γ² the offset β − γ²b converges instead, at
+/// the same rate per unit of σ, and what is left of it near s_f, where b → 0, is a speed at
+/// s_f: ψ = ξ_fb/2 (γ²b − β) is quadratic in speed and has no authority near rest. Below the
+/// nominal the same ρ removes a stall of the plain law: at rest on a braking interval
+/// u_r = ψ + γ²s̈ is negative as soon as b(σ) < 2|s̈|/ξ_fb, and σ would stop short of s_f for
+/// ever. Above the scaled nominal the trap guard still holds σ̈ to the paper's u_r
+/// ([`paper_acceleration`]; [`Pace::AboveScaled`]): this ρ only chooses within (47).
 pub fn desired_acceleration<T: Real>(gamma: T, s_dot: T, s_ddot: T, sigma_dot: T, xi_fb: T) -> T {
-    let scaled = gamma * s_dot;
-    let rho = if s_ddot < T::zero() && sigma_dot < scaled && s_dot > T::zero() {
+    let rho = if s_ddot < T::zero() && s_dot > T::zero() {
         let ratio = sigma_dot / s_dot;
         ratio * ratio
     } else {
         gamma * gamma
     };
     velocity_feedback(gamma, s_dot, sigma_dot, xi_fb) + rho * s_ddot
+}
+
+/// The paper's u_r = ψ + γ² s̈(σ) of (49)–(50): what the trap guard lets σ̈ reach at most
+/// above the scaled nominal.
+pub fn paper_acceleration<T: Real>(gamma: T, s_dot: T, s_ddot: T, sigma_dot: T, xi_fb: T) -> T {
+    velocity_feedback(gamma, s_dot, sigma_dot, xi_fb) + gamma * gamma * s_ddot
 }
 
 /// Rate of the trajectory scaling γ (48): ξ_sc σ̇ (σ̇/ṡ(σ) − γ) while σ̈ is saturated and
@@ -680,17 +691,18 @@ pub struct PathAcceleration<T> {
     pub feedback_rule: bool,
 }
 
-/// Where σ̇ is against the speed the law aims at, for the trap guard of [`path_acceleration`].
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Pace {
+/// Where σ̇ is against the speed the law aims at, for the trap guard of [`path_acceleration`],
+/// with the most σ̈ the guard allows there (the paper's u_r, [`paper_acceleration`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Pace<T> {
     /// At or below it: a forced acceleration only catches up.
     Within,
     /// Above the look-ahead's cap on γ only ([`crate::tracker::Extensions::lookahead`]): a
     /// forecast that the scaled nominal will not fit ahead, not that the robot is failing it
     /// now.
-    AboveForecast,
+    AboveForecast(T),
     /// Above γ ṡ with the γ of (48): the robot is faster than the speed it has been keeping.
-    AboveScaled,
+    AboveScaled(T),
 }
 
 /// σ̈ for PVC and PTVC: u_r (49) saturated by (47) as in (50), with the rules of
@@ -700,7 +712,7 @@ pub fn path_acceleration<T: Real, const N: usize>(
     law: &mut Parametrisation<T, N>,
     bounds: &AccelerationBounds<T>,
     u_r: T,
-    pace: Pace,
+    pace: Pace<T>,
     lower: &JointVector<T, N>,
     upper: &JointVector<T, N>,
     policy: &SigmaPolicy,
@@ -714,8 +726,8 @@ pub fn path_acceleration<T: Real, const N: usize>(
     let cap = match pace {
         _ if !policy.trap_guard => unbounded::<T>(),
         Pace::Within => unbounded::<T>(),
-        Pace::AboveForecast => u_r.larger(bounds.lower),
-        Pace::AboveScaled => u_r,
+        Pace::AboveForecast(guard) => guard.larger(bounds.lower),
+        Pace::AboveScaled(guard) => guard,
     };
     let empty = bounds.is_empty();
     let trapped = !empty && bounds.lower > cap;
@@ -860,11 +872,11 @@ mod tests {
         };
         // Above the scaled nominal of (48): ψ's braking, the feedback shrunk to λ = 0.6 so
         // that it fits.
-        let (scaled, l) = choose(Pace::AboveScaled);
+        let (scaled, l) = choose(Pace::AboveScaled(-12.0));
         assert!((scaled.sigma_ddot + 12.0).abs() < 1e-12 && (scaled.feedback_scale - 0.6).abs() < 1e-12);
         assert!(l.torque(scaled.sigma_ddot).amax() <= 10.0 + 1e-12);
         // Above the look-ahead's cap only: as hard as (47) allows with the whole feedback.
-        let (forecast, _) = choose(Pace::AboveForecast);
+        let (forecast, _) = choose(Pace::AboveForecast(-12.0));
         assert_eq!((forecast.sigma_ddot, forecast.feedback_scale), (-10.0, 1.0));
         // Where (47) forces the path to speed up (σ̈ ∈ [10, 30] here), it speeds up as little
         // as (47) allows, with the whole feedback, and the torque stays within the limits:
@@ -874,7 +886,7 @@ mod tests {
         let mut l = forced;
         let b = acceleration_bounds(&l, &lo, &hi);
         assert!(b.lower > 0.0);
-        let r = path_acceleration(&mut l, &b, -12.0, Pace::AboveForecast, &lo, &hi, &policy);
+        let r = path_acceleration(&mut l, &b, -12.0, Pace::AboveForecast(-12.0), &lo, &hi, &policy);
         assert_eq!((r.sigma_ddot, r.feedback_scale), (b.lower, 1.0));
         assert!(l.torque(r.sigma_ddot).amax() <= 10.0 + 1e-12);
     }
@@ -946,11 +958,48 @@ mod tests {
         let (s_dot, s_ddot) = (0.1, -3.0);
         assert!(velocity_feedback(1.0, s_dot, 0.0, 10.0) + s_ddot < 0.0);
         assert!(desired_acceleration(1.0, s_dot, s_ddot, 0.0, 10.0) > 0.0);
-        // Faster than the nominal, the paper's law is unchanged.
+        // Faster than the nominal while it brakes: its braking scaled by (σ̇/ṡ)², so that σ̇
+        // comes to rest where ṡ does; the trap guard's bound stays the paper's u_r.
         assert_eq!(
             desired_acceleration(1.0, 2.0, -3.0, 2.5, 10.0),
+            velocity_feedback(1.0, 2.0, 2.5, 10.0) - 3.0 * (2.5f64 / 2.0).powi(2)
+        );
+        assert_eq!(
+            paper_acceleration(1.0, 2.0, -3.0, 2.5, 10.0),
             velocity_feedback(1.0, 2.0, 2.5, 10.0) - 3.0
         );
+        // Where the nominal speeds up, the paper's law.
+        assert_eq!(
+            desired_acceleration(0.9, 2.0, 3.0, 2.5, 10.0),
+            paper_acceleration(0.9, 2.0, 3.0, 2.5, 10.0)
+        );
+    }
+
+    #[test]
+    fn braking_ahead_of_the_nominal_comes_to_rest_at_its_end() {
+        // The nominal brakes at a constant a to rest at s_f: b(σ) = 2a(s_f − σ). A state 20%
+        // above it in speed, integrated along σ with u_r of (49) (no limits), comes to rest at
+        // s_f with the state-scaled braking; with the paper's ρ = γ² it reaches s_f still
+        // moving. (d(β)/dσ = 2σ̈, in steps of σ; the ratio β/b follows
+        // d(β/b)/dσ = ξ_fb (1 − β/b) and is bounded, so β → 0 with b.)
+        let (a, s_f, xi_fb) = (3.0f64, 0.5, 10.0);
+        let arrive = |u: &dyn Fn(f64, f64, f64, f64, f64) -> f64| {
+            let n = 100_000;
+            let ds = s_f / n as f64;
+            let mut beta = 1.2f64.powi(2) * 2.0 * a * s_f;
+            for k in 0..n {
+                let b = 2.0 * a * (s_f - k as f64 * ds);
+                beta = (beta + 2.0 * u(1.0, b.sqrt(), -a, beta.sqrt(), xi_fb) * ds).max(0.0);
+            }
+            beta.sqrt()
+        };
+        let scaled = arrive(&desired_acceleration);
+        let paper = arrive(&paper_acceleration);
+        assert!(scaled < 1e-3, "at rest at s_f: σ̇ = {scaled}");
+        // The paper's law: d(β − b)/dσ = ξ_fb (b − β), so β − b decays as e^(−ξ_fb σ) from
+        // 0.44·2a s_f and σ̇(s_f) = √(0.44·2a s_f e^(−ξ_fb s_f)) ≈ 0.094.
+        let expected = (0.44 * 2.0 * a * s_f * (-xi_fb * s_f).exp()).sqrt();
+        assert!((paper / expected - 1.0).abs() < 1e-3, "σ̇(s_f) = {paper}, expected {expected}");
     }
 
     #[test]

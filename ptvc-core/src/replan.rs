@@ -29,11 +29,13 @@
 //! conservatively: where √β enters a constraint with a positive coefficient it is replaced by
 //! its tangent at a reference β_r, which lies above √β everywhere; where the coefficient is
 //! negative the term is dropped (it only helps). The backward pass starts from β_r = the
-//! previous plan's β (at least the table's) and, where the row's bound comes out well below
-//! it, takes the tangent again at that bound (see `Replanner::backward`); the bound it stores
-//! is that tangent's point, and the forward pass linearises the row there too, so both passes
-//! see the same constraints. The plan is therefore exact for constant limits without friction,
-//! exact at the bound where the speed is limited, and on the safe side otherwise.
+//! previous plan's β (at least the table's) and, where the row's bound comes out well away
+//! from it, takes the tangent again at that bound (see `Replanner::backward`); the bound it
+//! stores is that tangent's point. The forward pass takes row k's tangent at β_k, and row
+//! k+1's at the stored bound and then again at the β_k+1 it reaches (`Replanner::forward`).
+//! Every tangent is on the safe side, so the plan is exact for constant limits without
+//! friction, exact where the passes' tangent points are the profile, and on the safe side
+//! otherwise.
 
 use crate::limits::TorqueLimits;
 use crate::robot::{JointVector, Robot};
@@ -274,8 +276,7 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
                     done += self.backward(robot, table, limits, config, first, k, lo, hi);
                 }
                 Phase::Forward { k } => {
-                    self.forward(robot, table, limits, config, k);
-                    done += 1;
+                    done += self.forward(robot, table, limits, config, k);
                 }
             }
         }
@@ -318,17 +319,21 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
             // leave no headroom to move off rest, and a plan that stops short of the end would
             // stay that way, every new plan linearised about the same β_r. So the tangent is
             // taken again at the bound found (or nearer rest if there is none): exact there,
-            // so every β_k feasible before stays feasible and the bound only rises. A few
-            // steps, none of them a new model evaluation. Below 0.9 β_r: above it the
-            // tangent's excess at the bound, loss (√β_r − √β)² / (2 √β_r), is under 0.14% of
-            // loss √β_r, nothing to gain. At most 16× nearer rest a step (√β_r 4× smaller), so
+            // so every β_k feasible before stays feasible and the bound only rises. Where it
+            // rose well above that point, the tangent there understated it the same way (a
+            // bound of 0.37 where 1.66 holds, on gen-2-0257-0), and is taken again at the new
+            // bound: the bound rises again, as Newton's steps on a concave function do. A few
+            // steps, none of them a new model evaluation. Within 0.9 β_r … β_r / 0.9: there
+            // the tangent's excess at the bound, loss (√β_r − √β)² / (2 √β_r), is under 0.15%
+            // of loss √β_r, nothing to gain. At most 16× nearer rest a step (√β_r 4× smaller), so
             // TANGENT_STEPS = 3 bring the excess near rest from loss √β_r / 2 to 1/64 of it.
             for _ in 0..TANGENT_STEPS {
                 let (beta_ref, hi) = (this.beta_ref, range.map_or(T::zero(), |(_, hi)| hi));
-                if hi >= T::of(0.9) * beta_ref || beta_ref <= T::of(1e-6) {
+                let near = hi >= T::of(0.9) * beta_ref && T::of(0.9) * hi <= beta_ref;
+                if near || beta_ref <= T::of(1e-6) {
                     break;
                 }
-                this = this.about(hi.larger(beta_ref * T::of(1.0 / 16.0)));
+                this = this.about(if hi > beta_ref { hi } else { hi.larger(beta_ref * T::of(1.0 / 16.0)) });
                 range = Interval { this: &this, next: &next, two_delta }.beta_range(reach, cap);
                 work += 1;
             }
@@ -374,7 +379,8 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
         work
     }
 
-    /// One row of the forward pass: β_k+1 from β_k.
+    /// One row of the forward pass: β_k+1 from β_k. Returns its work: one, and one more for
+    /// each tangent taken again.
     fn forward<R: Robot<T, N>>(
         &mut self,
         robot: &R,
@@ -382,20 +388,46 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
         limits: &TorqueLimits<T, N>,
         config: &ReplanConfig<T>,
         k: usize,
-    ) {
+    ) -> usize {
         let rows = table.rows();
         let (Some(s_k), Some(next_row), Some(&b), Some(&hi_next), Some(this)) =
             (table.s(k), table.row(k + 1), self.profile.get(k), self.profile.get(k + 1), self.carried)
         else {
             self.phase = Phase::Idle;
-            return;
+            return 1;
         };
         let two_delta = T::of(2.0) * (next_row.s - s_k);
-        // Linearised at the backward pass's bound, which β_k+1 does not exceed: of the tangents
-        // above it, the one nearest to where β_k+1 lies.
-        let next = RowConstraints::new(robot, limits, &next_row, hi_next, config.reserve);
-        let pair = Interval { this: &this, next: &next, two_delta };
-        let alpha = pair.alpha_max(b).smaller((hi_next - b) / two_delta);
+        // Row k's limits are met at β_k alone: linearised there, they are exact.
+        let this = this.about(b);
+        // Row k+1's at the backward pass's bound first, where both passes then see the same
+        // constraints; β_k+1 does not exceed it.
+        let mut next = RowConstraints::new(robot, limits, &next_row, hi_next, config.reserve);
+        let reach = (hi_next - b) / two_delta;
+        let mut alpha = Interval { this: &this, next: &next, two_delta }.alpha_max(b).smaller(reach);
+        let mut work = 1;
+        // Far below the bound that tangent overstates the √β terms by loss (√β_r − √β)² / (2 √β_r)
+        // at the β_k+1 reached, up to loss √β_r / 2 near rest: on a stretch where the limits
+        // leave little beyond holding the arm, enough to forbid any speed-up, and a pass that
+        // came down to rest there would stay at rest for good (a plan the tracker stops in).
+        // The tangent at the β_k+1 reached is exact there, so the α found stays feasible and
+        // the next α, the largest under that tangent, is no smaller; every tangent lies above
+        // √β, so each α is safe. Below 0.9 β_r, at most TANGENT_STEPS times, as the backward
+        // pass does.
+        if !next.is_linear() {
+            for _ in 0..TANGENT_STEPS {
+                let reached = (b + two_delta * alpha).larger(T::zero());
+                if reached >= T::of(0.9) * next.beta_ref {
+                    break;
+                }
+                let closer = next.about(reached);
+                let better = Interval { this: &this, next: &closer, two_delta }.alpha_max(b).smaller(reach);
+                work += 1;
+                if !(better > alpha) {
+                    break;
+                }
+                (alpha, next) = (better, closer);
+            }
+        }
         let last = k + 2 >= rows;
         let value = if last { T::zero() } else { (b + two_delta * alpha).larger(T::zero()) };
         if let Some(slot) = self.profile.get_mut(k + 1) {
@@ -410,6 +442,7 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
             self.valid_to = k + 2;
             self.phase = Phase::Forward { k: k + 1 };
         }
+        work
     }
 }
 

@@ -9,10 +9,10 @@
 
 use crate::adaptation::{Adaptation, AdaptationConfig, Estimator};
 use crate::control::{
-    acceleration_bounds, computed_torque, desired_acceleration, joint_transversal_velocity, parametrise,
-    path_acceleration, pose_transversal_velocity, scaling_rate, transversal_velocity, AccelerationBounds,
-    EmptyBoundsRule, Gains, HeldEnd, JointState, Pace, PathAcceleration, PathEnd, PathPoint, Reference,
-    SigmaPolicy, TransversalGains, TransversalTarget,
+    acceleration_bounds, computed_torque, desired_acceleration, joint_transversal_velocity,
+    paper_acceleration, parametrise, path_acceleration, pose_transversal_velocity, scaling_rate,
+    transversal_velocity, AccelerationBounds, EmptyBoundsRule, Gains, HeldEnd, JointState, Pace,
+    PathAcceleration, PathEnd, PathPoint, Reference, SigmaPolicy, TransversalGains, TransversalTarget,
 };
 use crate::limits::TorqueLimits;
 use crate::observer::MomentumObserver;
@@ -1049,10 +1049,13 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
                 // torque) stays out of it.
                 let pace = if self.overrun || self.sigma_dot <= gamma * path.s_dot {
                     Pace::Within
-                } else if self.sigma_dot <= self.gamma * path.s_dot {
-                    Pace::AboveForecast
                 } else {
-                    Pace::AboveScaled
+                    let guard = paper_acceleration(gamma, path.s_dot, path.s_ddot, self.sigma_dot, pv.xi_fb);
+                    if self.sigma_dot <= self.gamma * path.s_dot {
+                        Pace::AboveForecast(guard)
+                    } else {
+                        Pace::AboveScaled(guard)
+                    }
                 };
                 path_acceleration(&mut law, &bounds, u_r, pace, &lower, &upper, &sigma_policy)
             }

@@ -2,10 +2,9 @@
 //! (32)–(34) solved by reachability in the core and by the convex program on the host.
 
 use ptvc_core::limits::TorqueLimits;
-use ptvc_core::replan::{ReplanConfig, MARGIN, MAX_ROW_WORK};
+use ptvc_core::replan::{ReplanConfig, Replanner, MAX_ROW_WORK};
 use ptvc_core::robot::Robot;
 use ptvc_core::table::Table;
-use ptvc_core::tracker::{Mode, Tracker, TrackerConfig};
 use ptvc_host::experiment::{actuator_limits, prepare, REPLAN_ROWS};
 use ptvc_host::pipeline::plan_with_law;
 use ptvc_host::planner::travel_time;
@@ -17,23 +16,22 @@ fn scenario(name: &str) -> Scenario {
     Scenario::load(std::path::Path::new(&path)).unwrap()
 }
 
-/// The profile a tracker with model `robot` re-plans at σ = 0 for `table` under `limits`
-/// (the first `MARGIN` rows are the table's), as (s_k, β̂_k).
-fn replanned<R: Robot<f64, N> + Clone, const N: usize>(
+/// The profile re-planned from the start (`first` = 0, as while the start is held) with model
+/// `robot` for `table` under `limits`, as (s_k, β̂_k).
+fn replanned<R: Robot<f64, N>, const N: usize>(
     robot: R,
     table: Table<'_, f64, N>,
     limits: TorqueLimits<f64, N>,
     reserve: f64,
 ) -> (Vec<f64>, Vec<f64>) {
-    let mut cfg = TrackerConfig::paper(Mode::Pvc, 10.0, limits);
-    cfg.extensions.replan = Some(ReplanConfig { max_speedup: 1e3, reserve, rows_per_period: 1 });
-    let mut tracker = Tracker::<f64, R, N, REPLAN_ROWS>::with_replanning(robot, table, cfg).unwrap();
+    let config = ReplanConfig { max_speedup: 1e3, reserve, rows_per_period: 1 };
+    let mut replanner = Replanner::<f64, N, REPLAN_ROWS>::new(&table).unwrap();
     let rows = table.rows();
-    // Both passes, each row of the backward one counting up to MAX_ROW_WORK.
-    let done = tracker.background((MAX_ROW_WORK + 1) * rows);
-    assert!(done > 0 && !tracker.replanner().busy() && tracker.replanner().plans() == 1, "{done} rows");
+    // Both passes, each row counting up to MAX_ROW_WORK.
+    let done = replanner.run(&robot, &table, &limits, &config, 0, 2 * MAX_ROW_WORK * rows);
+    assert!(done > 0 && !replanner.busy() && replanner.plans() == 1, "{done} rows");
     let s = (0..rows).map(|k| table.s(k).unwrap()).collect();
-    let b = (0..rows).map(|k| tracker.replanner().beta(k).unwrap()).collect();
+    let b = (0..rows).map(|k| replanner.beta(k).unwrap()).collect();
     (s, b)
 }
 
@@ -48,13 +46,13 @@ fn within_limits<R: Robot<f64, N>, const N: usize>(
     b: &[f64],
     reserve: f64,
 ) -> Result<(), String> {
-    // Rows below MARGIN keep the table's profile (the tracker is on them).
-    for k in MARGIN..s.len() - 1 {
-        let row = table.row(k).unwrap();
+    // Each interval's α at both of its ends, as the discretisation of (34) has it.
+    for (k, end) in (0..s.len() - 1).flat_map(|k| [(k, k), (k, k + 1)]) {
+        let row = table.row(end).unwrap();
         let alpha = (b[k + 1] - b[k]) / (2.0 * (s[k + 1] - s[k]));
-        let s_dot = b[k].max(0.0).sqrt();
+        let s_dot = b[end].max(0.0).sqrt();
         let qd = row.df * s_dot;
-        let qdd = row.df * alpha + row.ddf * b[k];
+        let qdd = row.df * alpha + row.ddf * b[end];
         let tau = robot.inverse_dynamics(&row.f, &qd, &qdd);
         let (lo, hi) = limits.at(&qd);
         let g = robot.gravity(&row.f);
@@ -66,7 +64,7 @@ fn within_limits<R: Robot<f64, N>, const N: usize>(
             let slack = 1e-9 * (hi[i] - lo[i]);
             if tau[i] > hi[i] + slack || tau[i] < lo[i] - slack {
                 return Err(format!(
-                    "row {k} joint {i}: τ = {} outside [{}, {}]; β {:?}",
+                    "interval {k} at row {end}, joint {i}: τ = {} outside [{}, {}]; β {:?}",
                     tau[i],
                     lo[i],
                     hi[i],
@@ -108,16 +106,14 @@ fn with_the_planning_model_the_replan_is_the_plan() {
     }
 }
 
-/// With the true robot and its limit law, the re-plan finds what the planner finds for the
-/// true robot (t*_true), though the table was planned for the model: within 0.1% for
-/// constant limits, as above. Its first `MARGIN` rows keep the table's faster profile (the
-/// tracker is on them), so it may come out faster than t*_true by what those rows save; the
-/// allowance for that, 2/grid, is a stated bound, not derived (measured: 0.03% on s1). With
-/// back-EMF limits (s2) the re-plan linearises them conservatively, at the bound of the backward
-/// pass, which the profile touches where its speed is limited: there it is exact, and elsewhere
-/// conservative by the tangent's second-order term, loss (√β_r − √β)² / (2 √β_r), so the same
-/// 0.1% is asserted (measured 1.8787 s against t*_true 1.8822 s, the margin rows ahead; with
-/// the tangent at the table's β, as before 2026-12-22, 1.8798 s). Never outside the limits.
+/// With the true robot and its limit law, the re-plan from the start finds what the planner
+/// finds for the true robot (t*_true), though the table was planned for the model: within
+/// 0.1% either way, the solver's tolerance, as above. With back-EMF limits (s2) the passes
+/// take the tangent of √β again at the β they reach (the backward pass at its bound, the
+/// forward pass at β_k and at the β_k+1 it reaches), where it is exact; the planner's
+/// sequential convex scheme ends with its tangents at its own profile. Measured: s2 1.8822 s
+/// both (before 2026-12-22, with the forward pass's tangent at the backward bound alone,
+/// 1.8798 s from row MARGIN on). Never outside the limits.
 #[test]
 fn with_the_true_robot_the_replan_finds_t_star_true() {
     for name in ["s1-circle", "s2-arcs-line", "s3-3d-arcs"] {
@@ -136,15 +132,12 @@ fn with_the_true_robot_the_replan_finds_t_star_true() {
                 let mut physical = sc.clone();
                 physical.limits.plan_reserve = 1.0;
                 let t_true = plan_with_law(&physical, truth, None, &sc.limits.actuator)?.plan.time;
-                // The time from row MARGIN on, against the true optimum's (its first rows
-                // take the same time from rest either way, within the tolerance below).
                 Ok((travel_time(&s, &b), t_true))
             })
         })();
         let (replanned, t_true) = result.unwrap();
-        let grid = sc.planner.grid as f64;
         println!("{name}: re-planned {replanned:.4} s, t*_true {t_true:.4} s");
-        assert!(replanned >= t_true * (1.0 - 2.0 / grid), "{name}: {replanned} faster than {t_true}");
+        assert!(replanned >= t_true * (1.0 - 1e-3), "{name}: {replanned} faster than {t_true}");
         assert!(replanned <= t_true * (1.0 + 1e-3), "{name}: {replanned} vs {t_true}");
     }
 }
@@ -174,4 +167,41 @@ fn a_reserve_keeps_that_share_of_the_headroom_beyond_gravity() {
     let (t_all, t_kept, t_cut) = times.unwrap();
     println!("all the headroom {t_all:.4} s, 80% of it {t_kept:.4} s, 80% of the limits {t_cut:.4} s");
     assert!(t_kept > t_all && t_kept <= t_cut, "{t_all} {t_kept} {t_cut}");
+}
+
+/// gen-2-0257-0 (seed 2): anthropomorphic3 on back-EMF limits, a Cartesian path whose arc
+/// takes joint 2's holding torque to 39.16 of its 40 N m stall torque, so that speed there
+/// costs torque through the back-EMF loss and the path can only be crossed slowly. The
+/// forward pass linearised the √β terms at the backward pass's bound alone; far below it that
+/// tangent overstated the loss by more than the headroom, so the pass, once it had slowed
+/// down to rest there, could not speed up again: the plan stopped at σ = 1.79 m for good,
+/// and so did the tracker. Asserted: with the true robot and its law the re-plan never comes
+/// to rest before the end, stays within the limits, and is not faster than t*_true (0.1%).
+/// Not asserted: it is still 9.7% slower than t*_true (1.7839 s against 1.6268 s): the
+/// backward pass takes row k+1's tangent at k+1's bound, far above the speed the profile
+/// crosses it with after the line meets the arc (s ≈ 1.54 m), which leaves row k a bound of
+/// 0.37 where the planner's profile has 1.59.
+#[test]
+fn where_the_holding_torque_nearly_uses_a_back_emf_limit_the_replan_does_not_stop() {
+    let path = format!("{}/cases/back-emf-replan/gen-2-0257-0.toml", env!("CARGO_MANIFEST_DIR"));
+    let sc = Scenario::load(std::path::Path::new(&path)).unwrap();
+    let result = (|| -> ptvc_host::Result<(f64, f64, Vec<f64>)> {
+        with_paper_arm!(&sc, arm => {
+            let prep = prepare(&sc, arm)?;
+            let truth = prep.truth;
+            let bytes = prep.planned.table::<f64>(truth.fingerprint())?;
+            let table = Table::<f64, _>::from_bytes(&bytes).unwrap();
+            let limits = actuator_limits::<f64, _>(&sc);
+            let (s, b) = replanned(truth, table, limits, 1.0);
+            let mut physical = sc.clone();
+            physical.limits.plan_reserve = 1.0;
+            let t_true = plan_with_law(&physical, truth, None, &sc.limits.actuator)?.plan.time;
+            Ok((travel_time(&s, &b), t_true, b))
+        })
+    })();
+    let (replanned, t_true, b) = result.unwrap();
+    println!("re-planned {replanned:.4} s, t*_true {t_true:.4} s");
+    let stop = (1..b.len() - 1).find(|&k| b[k] <= 0.0);
+    assert_eq!(stop, None, "the re-plan comes to rest at row {stop:?}");
+    assert!(replanned >= t_true * (1.0 - 1e-3), "{replanned} faster than {t_true}");
 }
