@@ -31,7 +31,8 @@
 //! negative the term is dropped (it only helps). The backward pass starts from β_r = the
 //! previous plan's β (at least the table's) and, where the row's bound comes out well away
 //! from it, takes the tangent again at that bound (see `Replanner::backward`); the bound it
-//! stores is that tangent's point. The forward pass takes row k's tangent at β_k, and row
+//! stores is that tangent's point. The lower end of each row's set is found again with both
+//! rows' tangents at the lower ends. The forward pass takes row k's tangent at β_k, and row
 //! k+1's at the stored bound and then again at the β_k+1 it reaches (`Replanner::forward`).
 //! Every tangent is on the safe side, so the plan is exact for constant limits without
 //! friction, exact where the passes' tangent points are the profile, and on the safe side
@@ -49,11 +50,15 @@ pub const MARGIN: usize = 4;
 /// Most re-linearisations of a row's √β terms in the backward pass (see `Replanner::backward`).
 const TANGENT_STEPS: usize = 3;
 
+/// Most re-linearisations at the lower end of a row's set in the backward pass.
+const LOWER_STEPS: usize = 2;
+
 /// Most work one row of the backward pass counts against [`Replanner::run`]'s budget: its
-/// elimination, three more with the tangent taken again, one at the bound, one with the row's
-/// own limits where the end cannot be reached. A period's work, and so its time, stays bounded
-/// by the budget; such a plan only takes more periods.
-pub const MAX_ROW_WORK: usize = TANGENT_STEPS + 3;
+/// elimination, three more with the tangent taken again, one at the bound, and either one for
+/// each tangent taken again at the set's lower end or one with the row's own limits where the
+/// end cannot be reached. A period's work, and so its time, stays bounded by the budget; such
+/// a plan only takes more periods.
+pub const MAX_ROW_WORK: usize = TANGENT_STEPS + 2 + LOWER_STEPS;
 
 /// How the rest of the path is re-planned ([`crate::tracker::Extensions::replan`]).
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
@@ -346,6 +351,31 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
                     .beta_range(reach, cap)
                     .map(|(lo, top)| (lo.smaller(hi), top.smaller(hi)));
                 work += 1;
+            }
+        }
+        // The set's lower end, the least speed from which the end can still be reached: both
+        // rows' tangents, at their bounds, overstate the √β terms at lower speeds and so raise
+        // it. On gen-2-0257-0 the rows after the line meets the arc came to need β ≥ 4.4 where
+        // the planner's profile crosses at 1.5, the row before them found no β at all, and the
+        // plan kept to that row's own limits with its tangent near rest: a bound of 0.37 and
+        // a plan 9.7% slower than t*_true. So both tangents are taken again at the lower ends
+        // (this row's, and the next row's lo_k+1). Each set holds, being a tangent's, and
+        // where they overlap every β_k in their union is feasible, so the lower end is kept
+        // from the new set only then. The bound and its tangent are unchanged.
+        if !(this.is_linear() && next.is_linear()) {
+            for _ in 0..LOWER_STEPS {
+                let Some((lo, hi)) = range else { break };
+                if !(lo > T::zero()) {
+                    break;
+                }
+                let low = this.about(lo);
+                let low_next = next.about(lo_next.larger(T::zero()));
+                work += 1;
+                let pair = Interval { this: &low, next: &low_next, two_delta };
+                match pair.beta_range(reach, cap) {
+                    Some((lower, top)) if top >= lo && lower < lo => range = Some((lower, hi)),
+                    _ => break,
+                }
             }
         }
         let (lo, hi) = match range {

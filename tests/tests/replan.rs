@@ -176,11 +176,9 @@ fn a_reserve_keeps_that_share_of_the_headroom_beyond_gravity() {
 /// tangent overstated the loss by more than the headroom, so the pass, once it had slowed
 /// down to rest there, could not speed up again: the plan stopped at σ = 1.79 m for good,
 /// and so did the tracker. Asserted: with the true robot and its law the re-plan never comes
-/// to rest before the end, stays within the limits, and is not faster than t*_true (0.1%).
-/// Not asserted: it is still 9.7% slower than t*_true (1.7839 s against 1.6268 s): the
-/// backward pass takes row k+1's tangent at k+1's bound, far above the speed the profile
-/// crosses it with after the line meets the arc (s ≈ 1.54 m), which leaves row k a bound of
-/// 0.37 where the planner's profile has 1.59.
+/// to rest before the end, stays within the limits, and finds t*_true within 0.1% either way,
+/// as above (measured 1.6264 s against 1.6268 s; 1.7839 s, 9.7% slower, before the backward
+/// pass took its tangents again at the lower end of each row's set, `ptvc_core::replan`).
 #[test]
 fn where_the_holding_torque_nearly_uses_a_back_emf_limit_the_replan_does_not_stop() {
     let path = format!("{}/cases/back-emf-replan/gen-2-0257-0.toml", env!("CARGO_MANIFEST_DIR"));
@@ -204,4 +202,5 @@ fn where_the_holding_torque_nearly_uses_a_back_emf_limit_the_replan_does_not_sto
     let stop = (1..b.len() - 1).find(|&k| b[k] <= 0.0);
     assert_eq!(stop, None, "the re-plan comes to rest at row {stop:?}");
     assert!(replanned >= t_true * (1.0 - 1e-3), "{replanned} faster than {t_true}");
+    assert!(replanned <= t_true * (1.0 + 1e-3), "{replanned} vs {t_true}");
 }

@@ -46,9 +46,8 @@ fn tracking_benchmark_small() {
 /// The worst cases of full runs, kept as files: `cases/open/` holds those of the latest runs
 /// (seeds 1–4 of 2026-12-22; gen-1-0187-0 since earlier) that PTVC does not finish, or where
 /// PTVC's maximum deviation is above 1.25× PVC's: mostly joint-space paths whose robot is far
-/// heavier than its model, several on paths the true robot cannot hold at rest (gen-2-0158-1,
-/// gen-2-0190-0 and gen-4-0066-0 neither law finishes); `cases/solved/` those that a change
-/// since solved. All run without a torque outside the true limits.
+/// heavier than its model, some on paths the true robot cannot hold at rest (gen-2-0158-1 and
+/// gen-4-0066-0 neither law finishes); `cases/solved/` those that a change since solved. All run without a torque outside the true limits.
 fn cases(which: &str) -> Vec<ptvc_host::scenario::Scenario> {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("cases").join(which);
     let mut files: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().path()).collect();
@@ -91,7 +90,8 @@ fn the_open_cases_run_within_the_limits() {
 /// overshoot of the end point); with braking scaled by the state (σ̇/ṡ)² on every braking
 /// interval (`ptvc_core::control::desired_acceleration`) 0.20 against 0.26, and gen-1-0182-0,
 /// gen-2-0018-0, gen-2-0153-0, gen-2-0235-1 and gen-4-0098-0 within 1.25× PVC's (at most
-/// 1.08×), gen-2-0153-0 finished by both laws.
+/// 1.08×), gen-2-0153-0 finished by both laws; and with the re-plan's lower ends taken again
+/// (`ptvc_core::replan`) gen-2-0190-0, which neither law finished (PTVC 1.79 mm, PVC 2.30).
 #[test]
 fn ptvc_finishes_the_solved_cases_no_worse_than_pvc() {
     for sc in cases("solved") {
@@ -139,9 +139,9 @@ fn finished_maxima(sc: &ptvc_host::scenario::Scenario) -> (f64, f64) {
 /// (`ptvc_core::replan`). And gen-2-0257-0, whose arc needs nearly all of joint 2's stall
 /// torque to hold the arm: the re-plan came to rest there and could not leave it (the forward
 /// pass's tangent, see `tests/replan.rs`), PTVC stopped at σ = 1.79 m and PVC crawled; now both
-/// finish in 2.10 s (t*_true 1.63 s). Asserted: both finish within the true limits. PTVC's
+/// finish in 1.94 s (t*_true 1.63 s). Asserted: both finish within the true limits. PTVC's
 /// maxima are not all within 1.25× PVC's (gen-3-0271-0: 17.3 against 13.6 mm, gen-1-0287-1:
-/// 174.6 against 136.3).
+/// 166.9 against 131.0).
 #[test]
 fn a_heavier_arm_on_back_emf_limits_is_not_re_planned_to_a_stop() {
     for sc in cases("back-emf-replan") {
