@@ -104,11 +104,11 @@ fn with_the_defaults_ptvc_finishes_at_every_k() {
     }
 }
 
-/// Not met with the defaults: on s3 PTVC's maximum is below PVC's at every k but k = 1.0, where
-/// both overshoot the end point by about a millimetre (1.3 against 1.2 mm: the tool leads σ by
-/// the distance it covers in half a control period while both brake at 2 m/s). It passed before
-/// the re-plan kept 5% of the torque headroom (`controller.replan_reserve`). Run with
-/// `--ignored`.
+/// Passes again since braking scaled by the state (2026-12-22), but not for a reason of PTVC's:
+/// at k = 1.0 PTVC's maximum stayed 1.3 mm while PVC's rose from 1.17 to 1.87 mm (its error in
+/// the final braking at −23 m/s² grew, not traced further). Before, PTVC's maximum was below
+/// PVC's at every k but k = 1.0, where both overshot the end point by about a millimetre (1.3
+/// against 1.2 mm). Kept ignored until PTVC meets it on its own; run with `--ignored`.
 #[test]
 #[ignore]
 fn s3_mass_sweep() {
