@@ -354,6 +354,24 @@ pub fn desired_acceleration<T: Real>(gamma: T, s_dot: T, s_ddot: T, sigma_dot: T
     velocity_feedback(gamma, s_dot, sigma_dot, xi_fb) + rho * s_ddot
 }
 
+/// u_r of Section 5.6.2 with ρ = (σ̇/ṡ)² only while the plan brakes *and* the path is slower
+/// than the scaled nominal (σ̇ < γṡ), the paper's ρ = γ² elsewhere: [`desired_acceleration`]
+/// before it scaled the braking above the nominal too ([`SigmaPolicy::state_scaled_braking`]
+/// off). It keeps the removal of the stall at rest, not the arrival at rest.
+pub fn desired_acceleration_below_nominal<T: Real>(
+    gamma: T,
+    s_dot: T,
+    s_ddot: T,
+    sigma_dot: T,
+    xi_fb: T,
+) -> T {
+    if sigma_dot < gamma * s_dot {
+        desired_acceleration(gamma, s_dot, s_ddot, sigma_dot, xi_fb)
+    } else {
+        paper_acceleration(gamma, s_dot, s_ddot, sigma_dot, xi_fb)
+    }
+}
+
 /// The paper's u_r = ψ + γ² s̈(σ) of (49)–(50): what the trap guard lets σ̈ reach at most
 /// above the scaled nominal.
 pub fn paper_acceleration<T: Real>(gamma: T, s_dot: T, s_ddot: T, sigma_dot: T, xi_fb: T) -> T {
@@ -660,6 +678,11 @@ pub struct SigmaPolicy {
     /// acceleration backwards along the path that the reference never makes, and drives the
     /// robot away from the point it should hold.
     pub forward_only: bool,
+    /// Braking scaled by the state on every braking interval ([`desired_acceleration`]):
+    /// ρ = (σ̇/ṡ)² above the scaled nominal as well as below it, so that σ̇ comes to rest
+    /// where ṡ does. Off: below it only ([`desired_acceleration_below_nominal`]), as before
+    /// 2026-12-22, and a reference ahead of the nominal reaches its end still moving.
+    pub state_scaled_braking: bool,
 }
 
 /// The rule for ticks whose σ̈ bounds (47) are empty (σ̈_min > σ̈_max).
@@ -864,6 +887,7 @@ mod tests {
             empty_bounds: EmptyBoundsRule::ScaleFeedback,
             trap_guard: true,
             forward_only: true,
+            state_scaled_braking: true,
         };
         let choose = |pace| {
             let mut l = law;
@@ -973,6 +997,30 @@ mod tests {
             desired_acceleration(0.9, 2.0, 3.0, 2.5, 10.0),
             paper_acceleration(0.9, 2.0, 3.0, 2.5, 10.0)
         );
+    }
+
+    #[test]
+    fn braking_scaled_below_the_nominal_only_is_the_paper_s_law_above_it() {
+        // Below γṡ on a braking interval both rules scale the braking by (σ̇/ṡ)²; above it the
+        // switched-off rule is the paper's u_r, the default scales it there too.
+        let (gamma, s_dot, s_ddot, xi_fb) = (0.9f64, 2.0, -3.0, 10.0);
+        for sigma_dot in [0.0, 0.5, 1.7] {
+            assert_eq!(
+                desired_acceleration_below_nominal(gamma, s_dot, s_ddot, sigma_dot, xi_fb),
+                desired_acceleration(gamma, s_dot, s_ddot, sigma_dot, xi_fb)
+            );
+        }
+        for sigma_dot in [1.8, 2.0, 2.5] {
+            let paper = paper_acceleration(gamma, s_dot, s_ddot, sigma_dot, xi_fb);
+            assert_eq!(desired_acceleration_below_nominal(gamma, s_dot, s_ddot, sigma_dot, xi_fb), paper);
+            // Equal at σ̇ = γṡ (continuous there), braking harder above it.
+            let scaled = desired_acceleration(gamma, s_dot, s_ddot, sigma_dot, xi_fb);
+            if sigma_dot > gamma * s_dot {
+                assert!(scaled < paper, "{sigma_dot}: {scaled} vs {paper}");
+            } else {
+                assert!((scaled - paper).abs() <= 1e-12, "{sigma_dot}: {scaled} vs {paper}");
+            }
+        }
     }
 
     #[test]

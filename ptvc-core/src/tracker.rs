@@ -9,10 +9,11 @@
 
 use crate::adaptation::{Adaptation, AdaptationConfig, Estimator};
 use crate::control::{
-    acceleration_bounds, computed_torque, desired_acceleration, joint_transversal_velocity,
-    paper_acceleration, parametrise, path_acceleration, pose_transversal_velocity, scaling_rate,
-    transversal_velocity, AccelerationBounds, EmptyBoundsRule, Gains, HeldEnd, JointState, Pace,
-    PathAcceleration, PathEnd, PathPoint, Reference, SigmaPolicy, TransversalGains, TransversalTarget,
+    acceleration_bounds, computed_torque, desired_acceleration, desired_acceleration_below_nominal,
+    joint_transversal_velocity, paper_acceleration, parametrise, path_acceleration,
+    pose_transversal_velocity, scaling_rate, transversal_velocity, AccelerationBounds, EmptyBoundsRule,
+    Gains, HeldEnd, JointState, Pace, PathAcceleration, PathEnd, PathPoint, Reference, SigmaPolicy,
+    TransversalGains, TransversalTarget,
 };
 use crate::limits::TorqueLimits;
 use crate::observer::MomentumObserver;
@@ -216,6 +217,7 @@ impl<T: Real, const N: usize> TrackerConfig<T, N> {
                     empty_bounds: EmptyBoundsRule::ScaleFeedback,
                     trap_guard: true,
                     forward_only: true,
+                    state_scaled_braking: true,
                 },
                 end_tolerance: T::of(1e-6),
                 stop_deceleration: T::of(5.0),
@@ -1042,7 +1044,12 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
                     // Past the end: brake as hard as (47) allows, at most to rest in one tick.
                     -self.sigma_dot / dt
                 } else {
-                    desired_acceleration(gamma, path.s_dot, path.s_ddot, self.sigma_dot, pv.xi_fb)
+                    let (s_dot, s_ddot, sigma_dot) = (path.s_dot, path.s_ddot, self.sigma_dot);
+                    if sigma_policy.state_scaled_braking {
+                        desired_acceleration(gamma, s_dot, s_ddot, sigma_dot, pv.xi_fb)
+                    } else {
+                        desired_acceleration_below_nominal(gamma, s_dot, s_ddot, sigma_dot, pv.xi_fb)
+                    }
                 };
                 // Past the end u_r asks for more braking than (47) allows, on purpose: (50)
                 // saturates it there, and the trap guard (which would follow u_r and clip the

@@ -181,6 +181,8 @@ pub struct Settings {
     pub observer: Observer,
     /// `controller.forward_only`.
     pub forward_only: bool,
+    /// `controller.state_scaled_braking`.
+    pub state_scaled_braking: bool,
     /// `controller.joint_space_transversal`.
     pub joint_space_transversal: bool,
     /// `controller.adaptation`.
@@ -204,6 +206,7 @@ impl Default for Settings {
         Settings {
             observer: Observer::End,
             forward_only: true,
+            state_scaled_braking: true,
             joint_space_transversal: true,
             adaptation: ControllerSpec::default().adaptation,
             lookahead: ControllerSpec::default().lookahead,
@@ -222,6 +225,7 @@ fn run_case(seed: u64, index: usize, settings: Settings, out: Option<&Path>) -> 
         let Ok(mut sc) = generate::scenario(seed, index, attempt) else { continue };
         settings.observer.apply(&mut sc);
         sc.controller.forward_only = settings.forward_only;
+        sc.controller.state_scaled_braking = settings.state_scaled_braking;
         sc.controller.joint_space_transversal = settings.joint_space_transversal;
         sc.controller.adaptation = settings.adaptation;
         if settings.lookahead.is_some() {

@@ -232,6 +232,10 @@ enum Command {
         /// Turn the forward-only rule off in every scenario (`controller.forward_only = false`).
         #[arg(long)]
         no_forward_only: bool,
+        /// Brake above the scaled nominal at its own rate, as before 2026-12-22, in every
+        /// scenario (`controller.state_scaled_braking = false`).
+        #[arg(long)]
+        no_state_scaled_braking: bool,
         /// PTVC on joint-space paths through (41)/(42) on the FK curve
         /// (`controller.joint_space_transversal = false`).
         #[arg(long)]
@@ -454,6 +458,7 @@ fn run(cli: Cli) -> Result<()> {
             out,
             observer,
             no_forward_only,
+            no_state_scaled_braking,
             no_joint_space_transversal,
             adaptation,
             lookahead,
@@ -467,6 +472,7 @@ fn run(cli: Cli) -> Result<()> {
             let settings = crate::batch::Settings {
                 observer,
                 forward_only: !no_forward_only,
+                state_scaled_braking: !no_state_scaled_braking,
                 joint_space_transversal: !no_joint_space_transversal,
                 adaptation: adaptation.unwrap_or(crate::batch::Settings::default().adaptation),
                 lookahead,

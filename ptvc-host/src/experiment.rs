@@ -283,6 +283,7 @@ pub fn tracker_config<T: Real, const N: usize>(
         },
         trap_guard: c.trap_guard,
         forward_only: c.forward_only,
+        state_scaled_braking: c.state_scaled_braking,
     };
     let sup = &scenario.supervision;
     let off_if_zero = |x: f64| (x > 0.0).then(|| T::of(x));

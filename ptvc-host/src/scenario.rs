@@ -498,6 +498,10 @@ pub struct ControllerSpec {
     /// The torque uses the σ̈ the reference performs (σ never runs backwards).
     #[serde(default = "d_true")]
     pub forward_only: bool,
+    /// Braking scaled by the state (σ̇/ṡ)² above the scaled nominal too, so that the reference
+    /// comes to rest where the nominal does (`ptvc_core::control::SigmaPolicy`).
+    #[serde(default = "d_true")]
+    pub state_scaled_braking: bool,
     /// Bandwidth (1/s) of the momentum disturbance observer that corrects (36) and (47) by
     /// the torque the model misses (`ptvc_core::observer`); 0 = off (the paper's law). The
     /// default is the position loop's natural frequency ω0 = 8 rad/s: the estimate settles as
@@ -693,6 +697,7 @@ impl Default for ControllerSpec {
             empty_bounds: EmptyBounds::default(),
             trap_guard: true,
             forward_only: true,
+            state_scaled_braking: true,
             disturbance_observer: d_observer(),
             replan_reserve: d_replan_reserve(),
             observer_in_tracking: false,
