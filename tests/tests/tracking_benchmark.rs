@@ -47,7 +47,8 @@ fn tracking_benchmark_small() {
 /// (seeds 1–4 of 2026-12-22; gen-1-0187-0 since earlier) that PTVC does not finish, or where
 /// PTVC's maximum deviation is above 1.25× PVC's: mostly joint-space paths whose robot is far
 /// heavier than its model, some on paths the true robot cannot hold at rest (gen-2-0158-1 and
-/// gen-4-0066-0 neither law finishes); `cases/solved/` those that a change since solved. All run without a torque outside the true limits.
+/// gen-4-0066-0 neither law finishes); `cases/solved/` those that a change since solved. All
+/// run without a torque outside the true limits.
 fn cases(which: &str) -> Vec<ptvc_host::scenario::Scenario> {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("cases").join(which);
     let mut files: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().path()).collect();
@@ -135,13 +136,48 @@ fn finished_maxima(sc: &ptvc_host::scenario::Scenario) -> (f64, f64) {
 }
 
 /// Cartesian paths on which a heavier arm sags behind the start point while it is held to
+/// identify the load (gen-2-0036-0 and gen-4-0000-0, planar2). The laws (41)/(42) steer along n
+/// and b only, so a sag along the tangent behind f(0) was left to the PD of (36), as in PVC:
+/// both reached 7.56 and 2.76 mm, exactly PVC's, during the hold. Behind the start the nearest
+/// point of the path is the start point itself, and PTVC now steers that part back as well
+/// (`ptvc_core::control::HeldEnd`): 5.81 and 2.13 mm. Asserted: finished, and PTVC's maximum
+/// strictly below PVC's (the two laws are equal in the hold without it).
+#[test]
+fn at_a_held_start_ptvc_steers_back_a_sag_behind_it_on_cartesian_paths() {
+    for sc in cases("held-start-cartesian") {
+        let (ptvc, pvc) = finished_maxima(&sc);
+        assert!(ptvc < pvc, "{}: PTVC max {:.2} mm not below PVC's {:.2} mm", sc.name, ptvc * 1e3, pvc * 1e3);
+    }
+}
+
+/// A hold at the start that is not a duration ≥ 0 is refused with the key's name, not read as
+/// "off" (the host maps 0 to off).
+#[test]
+fn a_negative_hold_at_the_start_is_refused() {
+    let path = format!("{}/../scenarios/s1-circle.toml", env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(&path).unwrap();
+    let bad = text.replace("identify_at_start = 0.0", "identify_at_start = -0.5");
+    assert_ne!(bad, text);
+    let err = ptvc_host::scenario::Scenario::parse(&bad, "bad.toml").unwrap_err().to_string();
+    assert!(err.contains("controller.identify_at_start"), "{err}");
+}
+
+/// Back-EMF cases whose re-plan stalled short of the end (seeds 1–4 of 2026-12-22: gen-1-0239-0,
+/// gen-1-0287-1, gen-3-0271-0 on anthropomorphic3 joint paths, gen-3-0121-1 a Cartesian one,
+/// gen-2-0144-1, gen-4-0044-0, gen-4-0070-0 on planar2), so that neither PTVC nor PVC finished:
+/// the arm came to rest mid-path and fell away from it (1.8–4.5 m). The re-plan replaces √β in
+/// the speed-dependent limits by a tangent, which was always taken at the table's β. For an arm
+/// heavier than the model the plan there is far slower, and near rest the tangent overstated
+/// the back-EMF loss by loss·√β_table / 2 — more than a joint holding its weight near its limit
+/// has left — so the plan came to β = 0 and stayed there, as every new plan was linearised
 /// about the same point. The tangent is now taken again at the bound it gives
-/// (`ptvc_core::replan`). And gen-2-0257-0, whose arc needs nearly all of joint 2's stall
-/// torque to hold the arm: the re-plan came to rest there and could not leave it (the forward
-/// pass's tangent, see `tests/replan.rs`), PTVC stopped at σ = 1.79 m and PVC crawled; now both
-/// finish in 1.94 s (t*_true 1.63 s). Asserted: both finish within the true limits. PTVC's
-/// maxima are not all within 1.25× PVC's (gen-3-0271-0: 17.3 against 13.6 mm, gen-1-0287-1:
-/// 166.9 against 131.0).
+/// (`ptvc_core::replan`). And gen-2-0257-0 (seed 2), whose arc needs nearly all of joint 2's
+/// stall torque to hold the arm: a forward pass that slowed to rest there could not speed up
+/// again (its tangent at the backward bound, see `tests/replan.rs`). On de34ab7 PTVC crawled
+/// through in 19.5 s and PVC did not finish; with the state-scaled braking alone PTVC stopped
+/// at σ = 1.79 m; now both finish in 1.94 s (t*_true 1.63 s). Asserted: both finish within the
+/// true limits. PTVC's maxima are not all within 1.25× PVC's (gen-3-0271-0: 17.3 against
+/// 13.6 mm, gen-1-0287-1: 166.9 against 131.0).
 #[test]
 fn a_heavier_arm_on_back_emf_limits_is_not_re_planned_to_a_stop() {
     for sc in cases("back-emf-replan") {
