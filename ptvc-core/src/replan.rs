@@ -50,7 +50,10 @@ pub const MARGIN: usize = 4;
 /// Most re-linearisations of a row's √β terms in the backward pass (see `Replanner::backward`).
 const TANGENT_STEPS: usize = 3;
 
-/// Most re-linearisations at the lower end of a row's set in the backward pass.
+/// Most re-linearisations at the lower end of a row's set in the backward pass. Each step can
+/// only lower it (its set holds, being a tangent's), and the second takes the tangent at the
+/// lower end the first found. Not derived as TANGENT_STEPS is: on gen-2-0257-0 one step gives
+/// the same plan (1.6264 s, `tests/tests/replan.rs`).
 const LOWER_STEPS: usize = 2;
 
 /// Most work one row of the backward pass counts against [`Replanner::run`]'s budget: its
@@ -324,10 +327,11 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
             // leave no headroom to move off rest, and a plan that stops short of the end would
             // stay that way, every new plan linearised about the same β_r. So the tangent is
             // taken again at the bound found (or nearer rest if there is none): exact there,
-            // so every β_k feasible before stays feasible and the bound only rises. Where it
-            // rose well above that point, the tangent there understated it the same way (a
-            // bound of 0.37 where 1.66 holds, on gen-2-0257-0), and is taken again at the new
-            // bound: the bound rises again, as Newton's steps on a concave function do. A few
+            // so every β_k feasible before stays feasible and the bound only rises. Where the
+            // bound came out well above the tangent's point, the tangent overstates √β there
+            // too and the bound is low by that; it is taken again at the new bound, and the
+            // bound rises again, as Newton's steps on a concave function do (on gen-2-0257-0
+            // before the lower ends below, the plan went from 1.7806 to 1.7790 s). A few
             // steps, none of them a new model evaluation. Within 0.9 β_r … β_r / 0.9: there
             // the tangent's excess at the bound, loss (√β_r − √β)² / (2 √β_r), is under 0.15%
             // of loss √β_r, nothing to gain. At most 16× nearer rest a step (√β_r 4× smaller), so
@@ -363,13 +367,13 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
         // where they overlap every β_k in their union is feasible, so the lower end is kept
         // from the new set only then. The bound and its tangent are unchanged.
         if !(this.is_linear() && next.is_linear()) {
+            let low_next = next.about(lo_next.larger(T::zero()));
             for _ in 0..LOWER_STEPS {
                 let Some((lo, hi)) = range else { break };
                 if !(lo > T::zero()) {
                     break;
                 }
                 let low = this.about(lo);
-                let low_next = next.about(lo_next.larger(T::zero()));
                 work += 1;
                 let pair = Interval { this: &low, next: &low_next, two_delta };
                 match pair.beta_range(reach, cap) {

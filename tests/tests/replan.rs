@@ -106,6 +106,29 @@ fn with_the_planning_model_the_replan_is_the_plan() {
     }
 }
 
+/// The true robot's re-plan from the start for `sc` (its table planned for the model, re-planned
+/// with the true robot and its limit law, all of the headroom), checked within the limits at
+/// both ends of every interval, as (s_k, β̂_k), and t*_true, the planner's time for the true
+/// robot.
+fn replanned_with_the_truth(sc: &Scenario) -> (Vec<f64>, Vec<f64>, f64) {
+    let result = (|| -> ptvc_host::Result<(Vec<f64>, Vec<f64>, f64)> {
+        with_paper_arm!(sc, arm => {
+            let prep = prepare(sc, arm)?;
+            let truth = prep.truth;
+            let bytes = prep.planned.table::<f64>(truth.fingerprint())?;
+            let table = Table::<f64, _>::from_bytes(&bytes).unwrap();
+            let limits = actuator_limits::<f64, _>(sc);
+            let (s, b) = replanned(truth, table, limits, 1.0);
+            within_limits(&truth, &table, &limits, &s, &b, 1.0).map_err(ptvc_host::Error::Plan)?;
+            let mut physical = sc.clone();
+            physical.limits.plan_reserve = 1.0;
+            let t_true = plan_with_law(&physical, truth, None, &sc.limits.actuator)?.plan.time;
+            Ok((s, b, t_true))
+        })
+    })();
+    result.unwrap()
+}
+
 /// With the true robot and its limit law, the re-plan from the start finds what the planner
 /// finds for the true robot (t*_true), though the table was planned for the model: within
 /// 0.1% either way, the solver's tolerance, as above. With back-EMF limits (s2) the passes
@@ -120,22 +143,8 @@ fn with_the_true_robot_the_replan_finds_t_star_true() {
         let mut sc = scenario(name);
         // A heavier robot than the model: every link 1.4×.
         sc.true_robot.masses = Some(sc.robot.links.iter().map(|l| l.mass * 1.4).collect());
-        let result = (|| -> ptvc_host::Result<(f64, f64)> {
-            with_paper_arm!(&sc, arm => {
-                let prep = prepare(&sc, arm)?;
-                let truth = prep.truth;
-                let bytes = prep.planned.table::<f64>(truth.fingerprint())?;
-                let table = Table::<f64, _>::from_bytes(&bytes).unwrap();
-                let limits = actuator_limits::<f64, _>(&sc);
-                let (s, b) = replanned(truth, table, limits, 1.0);
-                within_limits(&truth, &table, &limits, &s, &b, 1.0).map_err(ptvc_host::Error::Plan)?;
-                let mut physical = sc.clone();
-                physical.limits.plan_reserve = 1.0;
-                let t_true = plan_with_law(&physical, truth, None, &sc.limits.actuator)?.plan.time;
-                Ok((travel_time(&s, &b), t_true))
-            })
-        })();
-        let (replanned, t_true) = result.unwrap();
+        let (s, b, t_true) = replanned_with_the_truth(&sc);
+        let replanned = travel_time(&s, &b);
         println!("{name}: re-planned {replanned:.4} s, t*_true {t_true:.4} s");
         assert!(replanned >= t_true * (1.0 - 1e-3), "{name}: {replanned} faster than {t_true}");
         assert!(replanned <= t_true * (1.0 + 1e-3), "{name}: {replanned} vs {t_true}");
@@ -183,21 +192,8 @@ fn a_reserve_keeps_that_share_of_the_headroom_beyond_gravity() {
 fn where_the_holding_torque_nearly_uses_a_back_emf_limit_the_replan_does_not_stop() {
     let path = format!("{}/cases/back-emf-replan/gen-2-0257-0.toml", env!("CARGO_MANIFEST_DIR"));
     let sc = Scenario::load(std::path::Path::new(&path)).unwrap();
-    let result = (|| -> ptvc_host::Result<(f64, f64, Vec<f64>)> {
-        with_paper_arm!(&sc, arm => {
-            let prep = prepare(&sc, arm)?;
-            let truth = prep.truth;
-            let bytes = prep.planned.table::<f64>(truth.fingerprint())?;
-            let table = Table::<f64, _>::from_bytes(&bytes).unwrap();
-            let limits = actuator_limits::<f64, _>(&sc);
-            let (s, b) = replanned(truth, table, limits, 1.0);
-            let mut physical = sc.clone();
-            physical.limits.plan_reserve = 1.0;
-            let t_true = plan_with_law(&physical, truth, None, &sc.limits.actuator)?.plan.time;
-            Ok((travel_time(&s, &b), t_true, b))
-        })
-    })();
-    let (replanned, t_true, b) = result.unwrap();
+    let (s, b, t_true) = replanned_with_the_truth(&sc);
+    let replanned = travel_time(&s, &b);
     println!("re-planned {replanned:.4} s, t*_true {t_true:.4} s");
     let stop = (1..b.len() - 1).find(|&k| b[k] <= 0.0);
     assert_eq!(stop, None, "the re-plan comes to rest at row {stop:?}");
