@@ -330,8 +330,9 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
             // so every β_k feasible before stays feasible and the bound only rises. Where the
             // bound came out well above the tangent's point, the tangent overstates √β there
             // too and the bound is low by that; it is taken again at the new bound, and the
-            // bound rises again, as Newton's steps on a concave function do (on gen-2-0257-0
-            // before the lower ends below, the plan went from 1.7806 to 1.7790 s). A few
+            // bound rises again, as Newton's steps on a concave function do (on gen-2-0257-0,
+            // before the lower ends below, a tracker's re-plan at σ = 0 went from 1.7806 to
+            // 1.7790 s). A few
             // steps, none of them a new model evaluation. Within 0.9 β_r … β_r / 0.9: there
             // the tangent's excess at the bound, loss (√β_r − √β)² / (2 √β_r), is under 0.15%
             // of loss √β_r, nothing to gain. At most 16× nearer rest a step (√β_r 4× smaller), so
