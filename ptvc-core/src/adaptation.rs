@@ -217,6 +217,33 @@ impl<T: Real, const N: usize> Estimator<T, N> {
         self.covariance[(j, j)].larger(T::zero()).square_root() * self.nominal.scales[j]
     }
 
+    /// Standard deviation of the torque y·θ that a regressor row `y` (column j for θ_j, as in
+    /// [`MomentumRegressor`]) predicts with the model in use, θ + w (θ̂ − θ) for the trust
+    /// `w` ([`Self::trust`]): √(yᵀ P y + ((1 − w) y·(θ̂ − θ))²), P the covariance of θ̂ and
+    /// the second term the part of the estimate the model has not taken (the model's error,
+    /// as far as the estimate tells). With no data yet it is the prior's deviation. O(P²).
+    // Index loops over the P parameters: the covariance and the scaled row go together.
+    #[allow(clippy::needless_range_loop)]
+    pub fn model_deviation(&self, y: &[T; MAX_PARAMETERS], trust: T) -> T {
+        let len = self.nominal.len.min(MAX_PARAMETERS);
+        let mut x = [T::zero(); MAX_PARAMETERS];
+        let mut untaken = T::zero();
+        for j in 0..len {
+            x[j] = y[j] * self.nominal.scales[j];
+            untaken += y[j] * (self.projected.values[j] - self.nominal.values[j]);
+        }
+        let mut variance = T::zero();
+        for r in 0..len {
+            let mut acc = T::zero();
+            for c in 0..len {
+                acc += self.covariance[(r, c)] * x[c];
+            }
+            variance += x[r] * acc;
+        }
+        let rest = (T::one() - trust.larger(T::zero()).smaller(T::one())) * untaken;
+        (variance.larger(T::zero()) + rest * rest).square_root()
+    }
+
     /// Rows of data the estimate has used.
     pub fn updates(&self) -> u32 {
         self.updates
@@ -589,5 +616,21 @@ mod tests {
             trace += (est.deviation(j) / p.scales[j]).powi(2);
         }
         assert!(trace <= 5.0 * cfg.prior * cfg.prior * (1.0 + 1e-9), "trace {trace}");
+    }
+    /// Before any data the model's torque deviation is the prior's, √Σ (prior y_j s_j)², and
+    /// an estimate the model has not taken adds its whole prediction difference.
+    #[test]
+    fn before_any_data_the_deviation_is_the_priors() {
+        let robot = Planar2::<f64>::paper();
+        let mut config = AdaptationConfig::off();
+        config.mode = Adaptation::Full;
+        let nominal = robot.parameters();
+        let e = Estimator::<f64, 2>::new(config, nominal).unwrap();
+        let y: [f64; MAX_PARAMETERS] =
+            core::array::from_fn(|j| if j < nominal.len { 0.3 + j as f64 } else { 0.0 });
+        let expected =
+            (0..nominal.len).map(|j| (config.prior * y[j] * nominal.scales[j]).powi(2)).sum::<f64>().sqrt();
+        assert!((e.model_deviation(&y, 1.0) - expected).abs() <= 1e-12 * expected);
+        assert!((e.model_deviation(&y, 0.0) - expected).abs() <= 1e-12 * expected, "θ̂ = θ: nothing untaken");
     }
 }

@@ -19,7 +19,9 @@
 //!   β_k, capped so that β_k+1 ≤ hi_k+1. It overwrites hi_k+1 with the new β_k+1.
 //!
 //! Each row costs one evaluation of the model's dynamics and gravity (each row's constraints
-//! serve two intervals) and O(N²) arithmetic.
+//! serve two intervals) and O(N²) arithmetic; with the model's error, three evaluations of
+//! the momentum regressor and 2N quadratic forms in the P parameters more, and twice the
+//! constraints to eliminate α from.
 //! The work is done a few rows at a time outside the control tick
 //! ([`crate::Tracker::background`]), in the time the firmware's idle loop has between ticks;
 //! the tick only reads the profile, two scalars per interval.
@@ -37,11 +39,23 @@
 //! Every tangent is on the safe side, so the plan is exact for constant limits without
 //! friction, exact where the passes' tangent points are the profile, and on the safe side
 //! otherwise.
+//!
+//! With adaptation the model is an estimate, and what the data have not shown yet (the
+//! inertias while the load is identified at rest, a parameter the poses so far hardly load)
+//! is still the prior's guess. The plan then keeps clear of that error
+//! ([`ReplanConfig::uncertainty`], [`ModelError`]): the motion's coefficients Γ1 and Γ2 of
+//! (30)–(31) are taken at their worst within k standard deviations of the estimate, each
+//! deviation √(yᵀ P y) from its regressor row y and the estimator's covariance P, so that
+//! Γ1 α becomes Γ1 α ± k σ(Γ1) |α| (two linear constraints, one per sign of α) and Γ2 β becomes
+//! (Γ2 ± k σ(Γ2)) β. Both vanish at rest: a row the model can hold stays one the plan can
+//! pass. As the estimate is learnt the deviations shrink and the plan speeds up again.
 
+use crate::adaptation::Estimator;
 use crate::limits::TorqueLimits;
-use crate::robot::{JointVector, Robot};
+use crate::robot::{JointVector, Robot, MAX_PARAMETERS};
 use crate::scalar::Real;
 use crate::table::{Row, Table};
+use nalgebra::SMatrix;
 
 /// Rows between σ's interval and the first row a new plan changes: the forward pass must
 /// be ahead of σ before the tracker reaches the rows it rewrites.
@@ -85,22 +99,76 @@ pub struct ReplanConfig<T> {
     /// limits are linearised again counts as several ([`MAX_ROW_WORK`] at most), so that a
     /// period's work stays within rows_per_period + [`MAX_ROW_WORK`] − 1 rows' worth.
     pub rows_per_period: u32,
+    /// Standard deviations of the model's error the re-plan keeps clear of the limits, with
+    /// adaptation ([`ModelError`]): each coefficient of a row's torque (29), Γ1, Γ2 and G, is
+    /// taken at its worst within this many of its deviations. The parameters the data have
+    /// not yet shown (the inertias at rest, a gravity term the poses so far hardly load) keep
+    /// their prior's deviation, and the plan keeps that torque free until they are learnt.
+    /// 0: plan with the estimate as if it were exact.
+    pub uncertainty: T,
 }
 
 impl<T: Real> ReplanConfig<T> {
     /// Never faster than the table, all of the torque, 16 rows per period.
     pub fn standard() -> Self {
-        ReplanConfig { max_speedup: T::one(), reserve: T::one(), rows_per_period: 16 }
+        ReplanConfig { max_speedup: T::one(), reserve: T::one(), rows_per_period: 16, uncertainty: T::zero() }
     }
 
-    /// True when both numbers are usable: max_speedup finite and positive, reserve in (0, 1].
+    /// True when the numbers are usable: max_speedup finite and positive, reserve in (0, 1],
+    /// uncertainty finite and not negative.
     pub fn is_valid(&self) -> bool {
         self.max_speedup.finite()
             && self.max_speedup > T::zero()
             && self.reserve.finite()
             && self.reserve > T::zero()
             && self.reserve <= T::one()
+            && self.uncertainty.finite()
+            && self.uncertainty >= T::zero()
     }
+}
+
+/// What the re-plan knows of the error of the model it plans with: the adaptation's estimator
+/// (its covariance and the part of its estimate the model has not taken) and its trust
+/// ([`Estimator::model_deviation`]).
+#[derive(Clone, Copy, Debug)]
+pub struct ModelError<'e, T: Real, const N: usize> {
+    /// The estimator whose estimate the model is.
+    pub estimator: &'e Estimator<T, N>,
+    /// How far the model has taken the estimate ([`Estimator::trust`]).
+    pub trust: T,
+}
+
+impl<T: Real, const N: usize> ModelError<'_, T, N> {
+    /// Deviations of (Γ1, Γ2) of (30)–(31) at a row of the path, per joint, from their
+    /// regressor rows ([`path_regressors`]).
+    fn deviations<R: Robot<T, N>>(&self, robot: &R, row: &Row<T, N>) -> [JointVector<T, N>; 2] {
+        let [ya, yb] = path_regressors(robot, row);
+        let mut out = [JointVector::zeros(); 2];
+        for i in 0..N {
+            let (a, b) = (ya.row(i), yb.row(i));
+            out[0][i] = self.estimator.model_deviation(&core::array::from_fn(|j| a[j]), self.trust);
+            out[1][i] = self.estimator.model_deviation(&core::array::from_fn(|j| b[j]), self.trust);
+        }
+        out
+    }
+}
+
+/// The regressors of Γ1 = M f′ and Γ2 = M f″ + C(f, f′) f′ of (30)–(31) at a row, column j
+/// for θ_j ([`Robot::parameters`]), from the momentum regressor
+/// ([`crate::robot::MomentumRegressor`]):
+/// M f′ is the momentum at q̇ = f′, and Γ2 = d(M f′)/ds − ½ f′ᵀ (∂M/∂q_i) f′, the derivative
+/// along the path a difference over h (a hundredth of a radian of the fastest joint) and the
+/// second term the drift at f′ less the drift at rest. Three evaluations of the regressor.
+fn path_regressors<R: Robot<T, N>, T: Real, const N: usize>(
+    robot: &R,
+    row: &Row<T, N>,
+) -> [SMatrix<T, N, MAX_PARAMETERS>; 2] {
+    let h = T::of(1e-2) / row.df.amax().larger(T::of(1e-6));
+    let at = robot.momentum_regressor(&row.f, &row.df);
+    let ahead = robot.momentum_regressor(&(row.f + row.df * h), &(row.df + row.ddf * h));
+    let rest = robot.momentum_regressor(&row.f, &JointVector::zeros());
+    let gamma2 = (ahead.momentum - at.momentum) / h - (at.drift - rest.drift);
+    [at.momentum, gamma2]
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -127,6 +195,9 @@ pub struct Replanner<T: Real, const N: usize, const P: usize> {
     /// The model or the limits changed since the last plan started.
     dirty: bool,
     plans: u32,
+    /// Backward passes completed: from then on a plan's forward pass is under way, and the
+    /// rows below `valid_to` hold its profile.
+    backward_passes: u32,
     infeasible_rows: u32,
 }
 
@@ -140,6 +211,7 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
             carried: None,
             dirty: false,
             plans: 0,
+            backward_passes: 0,
             infeasible_rows: 0,
         }
     }
@@ -160,6 +232,7 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
         self.carried = None;
         self.dirty = false;
         self.plans = 0;
+        self.backward_passes = 0;
         self.infeasible_rows = 0;
         let rows = table.rows();
         if rows > P {
@@ -189,6 +262,12 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
     /// Completed plans.
     pub fn plans(&self) -> u32 {
         self.plans
+    }
+    /// Backward passes completed: a plan begun after the count was n covers the rows its
+    /// forward pass has reached once it is n + 1, the forward pass then running ahead from
+    /// the first row it changes.
+    pub fn backward_passes(&self) -> u32 {
+        self.backward_passes
     }
     /// Rows where the model could not reach the end from any speed within its limits; the
     /// plan keeps to the row's own limits there.
@@ -255,9 +334,11 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
         table: &Table<'_, T, N>,
         limits: &TorqueLimits<T, N>,
         config: &ReplanConfig<T>,
+        error: Option<ModelError<'_, T, N>>,
         first: usize,
         budget: usize,
     ) -> usize {
+        let uncertain = error.map(|e| (e, config.uncertainty));
         let rows = table.rows();
         if !self.in_use() {
             return 0;
@@ -275,16 +356,16 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
                     if let Some(b) = self.profile.get_mut(last) {
                         *b = T::zero();
                     }
-                    self.carried = table
-                        .row(last)
-                        .map(|row| RowConstraints::new(robot, limits, &row, T::zero(), config.reserve));
+                    self.carried = table.row(last).map(|row| {
+                        RowConstraints::new(robot, limits, &row, T::zero(), config.reserve, uncertain)
+                    });
                     self.phase = Phase::Backward { k: last - 1, lo: T::zero(), hi: T::zero() };
                 }
                 Phase::Backward { k, lo, hi } => {
-                    done += self.backward(robot, table, limits, config, first, k, lo, hi);
+                    done += self.backward(robot, table, limits, config, uncertain, first, k, lo, hi);
                 }
                 Phase::Forward { k } => {
-                    done += self.forward(robot, table, limits, config, k);
+                    done += self.forward(robot, table, limits, config, uncertain, k);
                 }
             }
         }
@@ -300,6 +381,7 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
         table: &Table<'_, T, N>,
         limits: &TorqueLimits<T, N>,
         config: &ReplanConfig<T>,
+        uncertain: Option<(ModelError<'_, T, N>, T)>,
         first: usize,
         k: usize,
         lo_next: T,
@@ -315,7 +397,8 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
         let delta = s_next - row.s;
         let b_table = row.b.larger(T::zero());
         let cap = config.max_speedup * config.max_speedup * b_table;
-        let mut this = RowConstraints::new(robot, limits, &row, old.larger(b_table), config.reserve);
+        let mut this =
+            RowConstraints::new(robot, limits, &row, old.larger(b_table), config.reserve, uncertain);
         let two_delta = T::of(2.0) * delta;
         let reach = Some((lo_next, hi_next));
         let mut range = Interval { this: &this, next: &next, two_delta }.beta_range(reach, cap);
@@ -406,6 +489,7 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
             // Linearised at the speed the forward pass leaves from, where it is then exact.
             self.carried = Some(this.about(value));
             self.phase = Phase::Forward { k };
+            self.backward_passes = self.backward_passes.saturating_add(1);
         } else {
             self.valid_to = k;
             self.carried = Some(this);
@@ -422,6 +506,7 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
         table: &Table<'_, T, N>,
         limits: &TorqueLimits<T, N>,
         config: &ReplanConfig<T>,
+        uncertain: Option<(ModelError<'_, T, N>, T)>,
         k: usize,
     ) -> usize {
         let rows = table.rows();
@@ -436,7 +521,7 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
         let this = this.about(b);
         // Row k+1's at the backward pass's bound first, where both passes then see the same
         // constraints; β_k+1 does not exceed it.
-        let mut next = RowConstraints::new(robot, limits, &next_row, hi_next, config.reserve);
+        let mut next = RowConstraints::new(robot, limits, &next_row, hi_next, config.reserve, uncertain);
         let reach = (hi_next - b) / two_delta;
         let mut alpha = Interval { this: &this, next: &next, two_delta }.alpha_max(b).smaller(reach);
         let mut work = 1;
@@ -500,18 +585,34 @@ struct RowConstraints<T: Real, const N: usize> {
     /// The coefficients of √β on each side (friction and the limits' speed loss), ≥ 0.
     up: JointVector<T, N>,
     down: JointVector<T, N>,
+    /// k σ(Γ1) and k σ(Γ2) on the upper and the lower side: the α and β coefficients' worst
+    /// errors within the [`ReplanConfig::uncertainty`], ≥ 0 (0 on a side without headroom).
+    /// With a spread in α each side's constraint is two, one for either sign of α
+    /// ([`Self::count`]).
+    alpha_spread: [JointVector<T, N>; 2],
+    spread: [JointVector<T, N>; 2],
     beta_ref: T,
 }
 
 impl<T: Real, const N: usize> RowConstraints<T, N> {
     /// (29)–(31) at the row, with the limits' speed dependence and the model's friction
     /// linearised in β about `beta_ref` (see the module documentation).
+    ///
+    /// With a model's error and k = `uncertain.1` standard deviations, the motion's
+    /// coefficients are taken at their worst within k of their deviations: Γ2 β + k σ(Γ2) β and
+    /// Γ1 α + k σ(Γ1) |α| on either side — two linear constraints, one per sign of α. The
+    /// holding torque G is the estimate's: its error does not vanish at rest, and a margin
+    /// for it would stop the plan wherever the arm holds little less than a limit (on
+    /// gen-1-0239-0 joint 2 holds 39.81 of 40 N m, 0.19 N m below its limit where G's
+    /// deviation was 0.3 N m, and the arm stopped there sagged 2 m off the path). So a row
+    /// the model can pass at some speed stays one the plan passes.
     fn new<R: Robot<T, N>>(
         robot: &R,
         limits: &TorqueLimits<T, N>,
         row: &Row<T, N>,
         beta_ref: T,
         headroom: T,
+        uncertain: Option<(ModelError<'_, T, N>, T)>,
     ) -> Self {
         let d = robot.dynamics(&row.f, &row.df);
         let g = robot.gravity(&row.f);
@@ -522,21 +623,35 @@ impl<T: Real, const N: usize> RowConstraints<T, N> {
         let (lower, upper, loss) = limits.along_path(&row.df);
         // The share `headroom` of what the limit leaves beyond G; none to keep where G is beyond it.
         let keep = |h: T| if h > T::zero() { h * headroom } else { h };
+        let (upper_room, lower_room) = ((upper - g).map(keep), (g - lower).map(keep));
+        // Nor any uncertainty: there the arm passes only by its motion's torque, as the model
+        // has it, and a plan kept off it would stop where the arm cannot be held.
+        let (mut alpha_spread, mut spread) = ([JointVector::zeros(); 2], [JointVector::zeros(); 2]);
+        if let Some((error, k)) = uncertain.filter(|&(_, k)| k > T::zero()) {
+            let [da, db] = error.deviations(robot, row);
+            for (side, room) in [upper_room, lower_room].iter().enumerate() {
+                let held = room.map(|h| if h > T::zero() { k } else { T::zero() });
+                alpha_spread[side] = da.component_mul(&held);
+                spread[side] = db.component_mul(&held);
+            }
+        }
         // τ_i ≤ upper_i − loss_i √β:  Γ1 α + Γ2 β + (F_i + loss_i) √β ≤ upper_i − G_i, and
         // τ_i ≥ lower_i + loss_i √β:  −Γ1 α − Γ2 β + (loss_i − F_i) √β ≤ G_i − lower_i; a
         // negative coefficient of √β only helps and is dropped.
         let positive = |x: T| x.larger(T::zero());
         let linear = RowConstraints {
             alpha: gamma1,
-            upper_beta: gamma2,
-            upper_rhs: (upper - g).map(keep),
-            lower_beta: -gamma2,
-            lower_rhs: (g - lower).map(keep),
+            upper_beta: gamma2 + spread[0],
+            upper_rhs: upper_room,
+            lower_beta: spread[1] - gamma2,
+            lower_rhs: lower_room,
             gamma2,
-            upper_room: (upper - g).map(keep),
-            lower_room: (g - lower).map(keep),
+            upper_room,
+            lower_room,
             up: (friction + loss).map(positive),
             down: (loss - friction).map(positive),
+            alpha_spread,
+            spread,
             beta_ref: T::zero(),
         };
         linear.about(beta_ref)
@@ -549,9 +664,9 @@ impl<T: Real, const N: usize> RowConstraints<T, N> {
         let root = beta_ref.square_root();
         let (t0, t1) = (root * T::of(0.5), T::of(0.5) / root);
         RowConstraints {
-            upper_beta: self.gamma2 + self.up * t1,
+            upper_beta: self.gamma2 + self.spread[0] + self.up * t1,
             upper_rhs: self.upper_room - self.up * t0,
-            lower_beta: -self.gamma2 + self.down * t1,
+            lower_beta: self.spread[1] - self.gamma2 + self.down * t1,
             lower_rhs: self.lower_room - self.down * t0,
             beta_ref,
             ..*self
@@ -563,14 +678,28 @@ impl<T: Real, const N: usize> RowConstraints<T, N> {
         self.up.iter().chain(self.down.iter()).all(|&x| x == T::zero())
     }
 
-    /// Constraint `j` of the row's 2N as (c_α, c_β, rhs) of c_α α + c_β β' ≤ rhs at the row's β'.
+    /// The row's constraints: 2N, or 4N with a spread in α (each side once per sign of α).
+    #[inline]
+    fn count(&self) -> usize {
+        if self.alpha_spread.iter().flat_map(|side| side.iter()).any(|&x| x > T::zero()) {
+            4 * N
+        } else {
+            2 * N
+        }
+    }
+
+    /// Constraint `j` of [`Self::count`] as (c_α, c_β, rhs) of c_α α + c_β β' ≤ rhs at the
+    /// row's β': the upper limits, the lower ones, then both again with the spread in α of
+    /// the other sign.
     #[inline]
     fn get(&self, j: usize) -> (T, T, T) {
-        if j < N {
-            (self.alpha[j], self.upper_beta[j], self.upper_rhs[j])
+        let (i, side) = (j % N, (j / N) % 2);
+        let spread = self.alpha_spread[side][i];
+        let spread = if j < 2 * N { spread } else { -spread };
+        if side == 0 {
+            (self.alpha[i] + spread, self.upper_beta[i], self.upper_rhs[i])
         } else {
-            let i = j - N;
-            (-self.alpha[i], self.lower_beta[i], self.lower_rhs[i])
+            (spread - self.alpha[i], self.lower_beta[i], self.lower_rhs[i])
         }
     }
 }
@@ -588,15 +717,16 @@ impl<T: Real, const N: usize> Interval<'_, T, N> {
     /// (c_α, c_β, rhs) of c_α α + c_β β ≤ rhs.
     #[inline]
     fn get(&self, j: usize, reach: Option<(T, T)>) -> (T, T, T) {
-        if j < 2 * N {
+        let (this, next) = (self.this.count(), self.next.count());
+        if j < this {
             self.this.get(j)
-        } else if j < 4 * N {
+        } else if j < this + next {
             // c_α α + c_β (β + 2Δα) ≤ rhs.
-            let (a, b, d) = self.next.get(j - 2 * N);
+            let (a, b, d) = self.next.get(j - this);
             (a + b * self.two_delta, b, d)
         } else {
             let (lo, hi) = reach.unwrap_or((T::zero(), T::zero()));
-            if j == 4 * N {
+            if j == this + next {
                 (self.two_delta, T::one(), hi)
             } else {
                 (-self.two_delta, -T::one(), -lo)
@@ -608,7 +738,8 @@ impl<T: Real, const N: usize> Interval<'_, T, N> {
     /// `reach = (lo, hi)` also lo ≤ β_k + 2Δα ≤ hi: α eliminated pairwise (Fourier–Motzkin).
     /// `None` if empty.
     fn beta_range(&self, reach: Option<(T, T)>, cap: T) -> Option<(T, T)> {
-        let m = if reach.is_some() { 4 * N + 2 } else { 4 * N };
+        let both = self.this.count() + self.next.count();
+        let m = if reach.is_some() { both + 2 } else { both };
         let (mut lo, mut hi) = (T::zero(), cap);
         let tol = T::of(1e-5);
         let mut bound = |coef: T, rhs: T, scale: T| {
@@ -647,7 +778,7 @@ impl<T: Real, const N: usize> Interval<'_, T, N> {
     /// The largest α both rows' torque limits allow at β_k (−∞-like if none bounds it above).
     fn alpha_max(&self, beta: T) -> T {
         let mut hi = T::of(1e30);
-        for j in 0..4 * N {
+        for j in 0..self.this.count() + self.next.count() {
             let (a, b, d) = self.get(j, None);
             if a > T::zero() {
                 hi = hi.smaller((d - b * beta) / a);
@@ -691,11 +822,11 @@ mod tests {
         let robot = Planar2::<f64>::paper();
         let limits = TorqueLimits::BackEmf { stall: Vector2::new(45.0, 45.0), slope: Vector2::new(5.0, 5.0) };
         let r = row();
-        let at_table = RowConstraints::new(&robot, &limits, &r, r.b, 0.95);
+        let at_table = RowConstraints::new(&robot, &limits, &r, r.b, 0.95, None);
         assert!(!at_table.is_linear());
         for beta_ref in [1e-3, 0.1, 0.7, 2.0, 5.0] {
             let again = at_table.about(beta_ref);
-            let fresh = RowConstraints::new(&robot, &limits, &r, beta_ref, 0.95);
+            let fresh = RowConstraints::new(&robot, &limits, &r, beta_ref, 0.95, None);
             for j in 0..4 {
                 assert_eq!(again.get(j), fresh.get(j), "β_r {beta_ref}, constraint {j}");
             }
@@ -720,5 +851,103 @@ mod tests {
                 }
             }
         }
+    }
+    /// The regressors reproduce the row's coefficients with the model's own parameters: M f′
+    /// exactly, and M f″ + C(f, f′) f′ within the difference quotient's first-order error over
+    /// h, a hundredth of a radian of the fastest joint: about 1% of the terms for revolute
+    /// arms, whose dynamics vary as sines and cosines of q (the tolerance, 2%).
+    #[test]
+    fn the_path_regressors_give_the_rows_coefficients() {
+        let check = |robot: &dyn Fn(&Row<f64, 3>) -> ([f64; 3], [f64; 3], [f64; 3], [f64; 3]),
+                     row: &Row<f64, 3>| {
+            let (g1, g2, y1, y2) = robot(row);
+            let scale = g2.iter().chain(g1.iter()).fold(1.0f64, |m, x| m.max(x.abs()));
+            for i in 0..3 {
+                assert!((g1[i] - y1[i]).abs() <= 1e-12 * scale, "Γ1_{i}: {} vs {}", g1[i], y1[i]);
+                assert!((g2[i] - y2[i]).abs() <= 0.02 * scale, "Γ2_{i}: {} vs {}", g2[i], y2[i]);
+            }
+        };
+        let arm = crate::robot::Anthropomorphic3::<f64>::paper();
+        let eval = |row: &Row<f64, 3>| {
+            let d = arm.dynamics(&row.f, &row.df);
+            let g = arm.gravity(&row.f);
+            let friction = arm.friction_matrix(&row.f) * row.df;
+            let gamma1 = d.mass * row.df;
+            let gamma2 = d.mass * row.ddf + (d.bias - g - friction);
+            let theta = arm.parameters();
+            let [ya, yb] = path_regressors(&arm, row);
+            let dot = |y: &SMatrix<f64, 3, MAX_PARAMETERS>, i: usize| {
+                (0..theta.len).map(|j| y[(i, j)] * theta.values[j]).sum::<f64>()
+            };
+            (
+                [gamma1[0], gamma1[1], gamma1[2]],
+                [gamma2[0], gamma2[1], gamma2[2]],
+                [dot(&ya, 0), dot(&ya, 1), dot(&ya, 2)],
+                [dot(&yb, 0), dot(&yb, 1), dot(&yb, 2)],
+            )
+        };
+        for (f, df, ddf) in [
+            ([0.3, 0.8, -1.2], [0.9, -0.4, 0.6], [0.2, 0.5, -0.3]),
+            ([-1.1, 1.9, 0.4], [0.1, 0.7, -1.3], [-0.8, 0.0, 0.4]),
+            ([2.4, -0.6, 2.0], [-0.5, -0.5, 0.2], [0.0, 1.1, 0.9]),
+        ] {
+            let row = Row {
+                s: 0.0,
+                b: 1.0,
+                a: 0.0,
+                f: f.into(),
+                df: df.into(),
+                ddf: ddf.into(),
+                p: Vector3::zeros(),
+                frame: row().frame,
+            };
+            check(&eval, &row);
+        }
+    }
+
+    /// With an estimator, each side's constraints are the model's with Γ1 α and Γ2 β taken at
+    /// their worst within k deviations: every (α, β) they allow the model's allow too, and
+    /// the model's own headroom at rest (α = β = 0) is unchanged, so no row the model can
+    /// hold is made one the plan stops on. On a side with no headroom (G beyond the limit)
+    /// nothing is kept.
+    #[test]
+    fn the_uncertain_rows_constraints_lie_inside_the_models() {
+        let robot = Planar2::<f64>::paper();
+        let limits = TorqueLimits::BackEmf { stall: Vector2::new(45.0, 45.0), slope: Vector2::new(5.0, 5.0) };
+        let mut config = crate::adaptation::AdaptationConfig::off();
+        config.mode = crate::adaptation::Adaptation::Full;
+        let estimator = Estimator::<f64, 2>::new(config, robot.parameters()).unwrap();
+        let error = ModelError { estimator: &estimator, trust: 1.0 };
+        let r = row();
+        let model = RowConstraints::new(&robot, &limits, &r, r.b, 0.95, None);
+        let uncertain = RowConstraints::new(&robot, &limits, &r, r.b, 0.95, Some((error, 1.0)));
+        assert_eq!(model.count(), 4);
+        assert_eq!(uncertain.count(), 8);
+        for j in 0..4 {
+            assert_eq!(model.get(j).2, uncertain.get(j).2, "headroom of constraint {j}");
+        }
+        for alpha in [-8.0, -1.0, -0.1, 0.0, 0.1, 1.0, 8.0] {
+            for beta in [0.0, 0.1, 1.0, 4.0] {
+                let holds = |c: &RowConstraints<f64, 2>| {
+                    (0..c.count()).all(|j| {
+                        let (a, b, d) = c.get(j);
+                        a * alpha + b * beta <= d
+                    })
+                };
+                if holds(&uncertain) {
+                    assert!(holds(&model), "α {alpha}, β {beta}");
+                }
+            }
+        }
+        // Some speed the model allows is beyond what the uncertain row allows.
+        let slack = |c: &RowConstraints<f64, 2>| {
+            (0..c.count())
+                .map(|j| {
+                    let (_, b, d) = c.get(j);
+                    d - b * 2.0
+                })
+                .fold(f64::MAX, f64::min)
+        };
+        assert!(slack(&uncertain) < slack(&model));
     }
 }

@@ -17,7 +17,7 @@ use crate::control::{
 };
 use crate::limits::TorqueLimits;
 use crate::observer::MomentumObserver;
-use crate::replan::{ReplanConfig, Replanner};
+use crate::replan::{ModelError, ReplanConfig, Replanner};
 use crate::robot::{JointVector, Robot};
 use crate::sample::{Cursor, PathSample};
 use crate::scalar::Real;
@@ -166,8 +166,9 @@ pub struct Extensions<T> {
     /// recovers. At rest the momentum relation of [`crate::adaptation`] is the holding
     /// torque τ = G(q; θ): every gravity parameter is observed at once. The tracker holds
     /// f(0) with (36) ([`Status::Starting`]) until the estimator has settled and, with
-    /// [`Extensions::replan`], a plan with the settled estimate covers the whole path; then
-    /// the reference starts. Without an estimator it starts at once.
+    /// [`Extensions::replan`], a plan with the settled estimate has its forward pass under
+    /// way from the start (its backward pass has covered the whole path); then the reference
+    /// starts. Without an estimator it starts at once.
     pub identify_at_start: Option<T>,
 }
 
@@ -471,8 +472,8 @@ struct Start<T> {
     holding: bool,
     /// Time held (s).
     held: T,
-    /// Plans the replanner had completed when the estimator settled.
-    plans_when_settled: Option<u32>,
+    /// Backward passes the replanner had completed when the estimator settled.
+    passes_when_settled: Option<u32>,
 }
 
 /// The tracker: a validated table, the model, the gains and the state (σ, σ̇, γ).
@@ -654,7 +655,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
                 holding: config.extensions.identify_at_start.is_some()
                     && config.mode != Mode::TrajectoryTracking,
                 held: T::zero(),
-                plans_when_settled: None,
+                passes_when_settled: None,
             },
         });
         if replanning && !tracker.replan.start_from(&table) {
@@ -778,7 +779,11 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
         } else {
             self.cursor.locate(&self.table, self.sigma) + crate::replan::MARGIN
         };
-        self.replan.run(&self.robot, &self.table, &self.config.limits, &config, first, rows)
+        // With adaptation the plan keeps clear of the model's error as far as the estimator
+        // has not yet pinned it down.
+        let error =
+            self.estimator.as_ref().map(|e| ModelError { estimator: e, trust: e.trust(self.last_dt) });
+        self.replan.run(&self.robot, &self.table, &self.config.limits, &config, error, first, rows)
     }
 
     /// The re-planned profile ([`Extensions::replan`]).
@@ -1210,8 +1215,11 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
 
     /// Whether the hold at the start ([`Extensions::identify_at_start`]) is over, or else one
     /// more period `dt` of it: the estimator has settled and, with re-planning, a plan begun
-    /// then has completed (the one under way when it settled, with an older estimate, is
-    /// abandoned); or the longest hold has passed.
+    /// then has its forward pass under way (the one under way when it settled, with an older
+    /// estimate, is abandoned); or the longest hold has passed. The forward pass covers the
+    /// rows from the start on, `rows_per_period` rows' work a period and at most four a row,
+    /// ahead of a reference leaving rest; were σ to reach a row it has not, the tracker would
+    /// follow the table's nominal there, as it does wherever a plan is under way.
     fn ready_to_start(&mut self, dt: T) -> bool {
         let longest = self.config.extensions.identify_at_start.unwrap_or(T::zero());
         let ready = match self.estimator.as_ref() {
@@ -1220,16 +1228,16 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
             Some(e) if !e.settled(dt) => false,
             Some(_) if !self.replan.in_use() => true,
             Some(_) => {
-                let plans = self.replan.plans();
-                let settled_at = match self.start.plans_when_settled {
+                let passes = self.replan.backward_passes();
+                let settled_at = match self.start.passes_when_settled {
                     Some(n) => n,
                     None => {
                         // The plan under way uses an older estimate: start one with this.
                         self.replan.restart();
-                        *self.start.plans_when_settled.insert(plans)
+                        *self.start.passes_when_settled.insert(passes)
                     }
                 };
-                plans > settled_at
+                passes > settled_at
             }
         };
         self.start.holding = !ready;

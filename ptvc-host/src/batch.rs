@@ -199,6 +199,8 @@ pub struct Settings {
     pub identify_at_start: f64,
     /// `controller.replan_reserve`.
     pub replan_reserve: f64,
+    /// `controller.replan_uncertainty`.
+    pub replan_uncertainty: f64,
 }
 
 impl Default for Settings {
@@ -215,6 +217,7 @@ impl Default for Settings {
             brake_past_end: ControllerSpec::default().brake_past_end,
             identify_at_start: ControllerSpec::default().identify_at_start,
             replan_reserve: ControllerSpec::default().replan_reserve,
+            replan_uncertainty: ControllerSpec::default().replan_uncertainty,
         }
     }
 }
@@ -235,6 +238,7 @@ fn run_case(seed: u64, index: usize, settings: Settings, out: Option<&Path>) -> 
         sc.controller.brake_past_end = settings.brake_past_end;
         sc.controller.identify_at_start = settings.identify_at_start;
         sc.controller.replan_reserve = settings.replan_reserve;
+        sc.controller.replan_uncertainty = settings.replan_uncertainty;
         if let Some(x) = settings.replan_speedup {
             sc.controller.replan_speedup = x;
         }

@@ -268,6 +268,11 @@ enum Command {
         /// (`controller.replan_reserve`; default: the controller's default).
         #[arg(long)]
         replan_reserve: Option<f64>,
+        /// Standard deviations of the estimated model error the re-plan keeps clear of the
+        /// limits, in every scenario (`controller.replan_uncertainty`; 0 = off; default: the
+        /// controller's default).
+        #[arg(long)]
+        replan_uncertainty: Option<f64>,
         /// Print the figures as JSON.
         #[arg(long)]
         json: bool,
@@ -467,6 +472,7 @@ fn run(cli: Cli) -> Result<()> {
             brake_past_end,
             identify_at_start,
             replan_reserve,
+            replan_uncertainty,
             json,
         } => {
             let settings = crate::batch::Settings {
@@ -482,6 +488,8 @@ fn run(cli: Cli) -> Result<()> {
                 identify_at_start: identify_at_start
                     .unwrap_or(crate::batch::Settings::default().identify_at_start),
                 replan_reserve: replan_reserve.unwrap_or(crate::batch::Settings::default().replan_reserve),
+                replan_uncertainty: replan_uncertainty
+                    .unwrap_or(crate::batch::Settings::default().replan_uncertainty),
             };
             let (_, figures) = crate::batch::tracking(seed, count, settings, &out, !json)?;
             if json {

@@ -297,6 +297,7 @@ pub fn tracker_config<T: Real, const N: usize>(
         max_speedup: T::of(c.replan_speedup),
         reserve: T::of(c.replan_reserve),
         rows_per_period: c.replan_rows,
+        uncertainty: T::of(c.replan_uncertainty),
     });
     cfg.extensions.adaptation.mode = match c.adaptation {
         AdaptationSpec::Off => Adaptation::Off,

@@ -546,6 +546,13 @@ pub struct ControllerSpec {
     /// (`ptvc_core::replan::ReplanConfig::rows_per_period`).
     #[serde(default = "d_replan_rows")]
     pub replan_rows: u32,
+    /// With adaptation: standard deviations of the model's error, as the estimator knows it,
+    /// that the re-plan keeps clear of the limits (`ptvc_core::replan::ReplanConfig::
+    /// uncertainty`; 0 = plan with the estimate as if exact). Default 1: one deviation of
+    /// each coefficient of the torque (29), so that what the data have not shown yet (the
+    /// inertias, after identifying the load at rest) is not spent as if known.
+    #[serde(default = "d_one")]
+    pub replan_uncertainty: f64,
     /// PVC and PTVC: when σ reaches the end still moving, brake past it along the path's
     /// end tangent as hard as (47) allows, instead of stopping the reference dead
     /// (`ptvc_core::tracker::Extensions::brake_past_end`).
@@ -707,6 +714,7 @@ impl Default for ControllerSpec {
             replan: true,
             replan_speedup: 1.0,
             replan_rows: d_replan_rows(),
+            replan_uncertainty: d_one(),
             brake_past_end: true,
             identify_at_start: d_identify_at_start(),
         }

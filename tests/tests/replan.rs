@@ -24,11 +24,11 @@ fn replanned<R: Robot<f64, N>, const N: usize>(
     limits: TorqueLimits<f64, N>,
     reserve: f64,
 ) -> (Vec<f64>, Vec<f64>) {
-    let config = ReplanConfig { max_speedup: 1e3, reserve, rows_per_period: 1 };
+    let config = ReplanConfig { max_speedup: 1e3, reserve, rows_per_period: 1, uncertainty: 0.0 };
     let mut replanner = Replanner::<f64, N, REPLAN_ROWS>::new(&table).unwrap();
     let rows = table.rows();
     // Both passes, each row counting up to MAX_ROW_WORK.
-    let done = replanner.run(&robot, &table, &limits, &config, 0, 2 * MAX_ROW_WORK * rows);
+    let done = replanner.run(&robot, &table, &limits, &config, None, 0, 2 * MAX_ROW_WORK * rows);
     assert!(done > 0 && !replanner.busy() && replanner.plans() == 1, "{done} rows");
     let s = (0..rows).map(|k| table.s(k).unwrap()).collect();
     let b = (0..rows).map(|k| replanner.beta(k).unwrap()).collect();

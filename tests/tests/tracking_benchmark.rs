@@ -44,11 +44,10 @@ fn tracking_benchmark_small() {
 }
 
 /// The worst cases of full runs, kept as files: `cases/open/` holds those of the latest runs
-/// (seeds 1–4 of 2026-12-22; gen-1-0187-0 since earlier) that PTVC does not finish, or where
-/// PTVC's maximum deviation is above 1.25× PVC's: mostly joint-space paths whose robot is far
-/// heavier than its model, some on paths the true robot cannot hold at rest (gen-2-0158-1 and
-/// gen-4-0066-0 neither law finishes); `cases/solved/` those that a change since solved. All
-/// run without a torque outside the true limits.
+/// (seeds 1–4) that PTVC does not finish, or where PTVC's maximum deviation is above 1.25×
+/// PVC's: now only gen-2-0158-1, a path the true robot cannot hold at rest, which neither law
+/// finishes; `cases/solved/` those that a change since solved. All run without a torque
+/// outside the true limits.
 fn cases(which: &str) -> Vec<ptvc_host::scenario::Scenario> {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("cases").join(which);
     let mut files: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().path()).collect();
@@ -93,6 +92,16 @@ fn the_open_cases_run_within_the_limits() {
 /// gen-2-0018-0, gen-2-0153-0, gen-2-0235-1 and gen-4-0098-0 within 1.25× PVC's (at most
 /// 1.08×), gen-2-0153-0 finished by both laws; and with the re-plan's lower ends taken again
 /// (`ptvc_core::replan`) gen-2-0190-0, which neither law finished (PTVC 1.79 mm, PVC 2.30).
+/// With the re-plan keeping clear of the model's error as far as the estimator has not pinned
+/// it down (`ptvc_core::replan::ReplanConfig::uncertainty`) and the start hold ending when
+/// that plan's forward pass is under way: gen-1-0187-0 (PTVC 24.0 mm against PVC's 15.5 before,
+/// now 1.61 against 2.42), gen-2-0057-0 (16.7/12.7, now 4.16/5.10), gen-2-0251-0 (6.50/3.54,
+/// now 1.39/1.85), gen-2-0284-0 (1.20/0.86, now 0.57/0.64), gen-3-0247-1 (6.21/4.94, now
+/// 1.68/2.24), gen-4-0022-0 (7.93/4.11, now 4.94/4.11, 1.20×) and gen-4-0066-0, which neither
+/// law finished (now PTVC does, 90.6 mm; PVC does not). In those joint-space cases the plan,
+/// made with an estimate whose inertias (and the gravity terms the poses so far hardly load)
+/// were still the prior's, asked for a braking the true arm could not do with what its
+/// feedback took: σ̈ fell below (47)'s lower bound while a joint stayed at its limit.
 #[test]
 fn ptvc_finishes_the_solved_cases_no_worse_than_pvc() {
     for sc in cases("solved") {
@@ -175,9 +184,13 @@ fn a_negative_hold_at_the_start_is_refused() {
 /// stall torque to hold the arm: a forward pass that slowed to rest there could not speed up
 /// again (its tangent at the backward bound, see `tests/replan.rs`). On de34ab7 PTVC crawled
 /// through in 19.5 s and PVC did not finish; with the state-scaled braking alone PTVC stopped
-/// at σ = 1.79 m; now both finish in 1.94 s (t*_true 1.63 s). Asserted: both finish within the
-/// true limits. PTVC's maxima are not all within 1.25× PVC's (gen-3-0271-0: 17.3 against
-/// 13.6 mm, gen-1-0287-1: 166.9 against 131.0).
+/// at σ = 1.79 m; then both finished in 1.94 s (t*_true 1.63 s). Asserted: both finish within
+/// the true limits. With the re-plan's uncertainty margin (see the solved cases) PTVC's maxima
+/// are within PVC's on all eight (gen-1-0287-1: 166.9 against 131.0 mm before, now 1.2
+/// against 1.4; gen-3-0271-0: 17.3/13.6, now 1.0/1.1), but gen-1-0239-0 got worse for both
+/// laws: 17.8/16.1 mm before, 201.7/288.7 now. Its joint 2 holds 38–39.5 of its 40 N m stall
+/// torque over a long stretch; the plan crawls through it (0.2 m/s where it went faster) and
+/// then asks for more than the heavier arm can brake.
 #[test]
 fn a_heavier_arm_on_back_emf_limits_is_not_re_planned_to_a_stop() {
     for sc in cases("back-emf-replan") {
