@@ -38,7 +38,7 @@
 
 use crate::robot::{JointVector, MomentumRegressor, Parameters, Robot, MAX_PARAMETERS};
 use crate::scalar::Real;
-use nalgebra::SMatrix;
+use nalgebra::{SMatrix, SVector};
 
 /// Ticks per sample of the estimator: at a 1 kHz tick it samples at 250 Hz, forty times the
 /// filter's 6.4 Hz (λ = 40 rad/s), and its cost is spread over the stride.
@@ -218,29 +218,31 @@ impl<T: Real, const N: usize> Estimator<T, N> {
     }
 
     /// Standard deviation of the torque y·θ that a regressor row `y` (column j for θ_j, as in
-    /// [`MomentumRegressor`]) predicts with the model in use, θ + w (θ̂ − θ) for the trust
-    /// `w` ([`Self::trust`]): √(yᵀ P y + ((1 − w) y·(θ̂ − θ))²), P the covariance of θ̂ and
-    /// the second term the part of the estimate the model has not taken (the model's error,
-    /// as far as the estimate tells). With no data yet it is the prior's deviation. O(P²).
-    // Index loops over the P parameters: the covariance and the scaled row go together.
-    #[allow(clippy::needless_range_loop)]
-    pub fn model_deviation(&self, y: &[T; MAX_PARAMETERS], trust: T) -> T {
+    /// [`MomentumRegressor`]; entries from the parameters' `len` on are ignored) predicts with
+    /// the model in use, θ + w (θ̂ − θ) for the trust `w` ([`Self::trust`]):
+    /// √(yᵀ P y + ((1 − w) y·(θ̂ − θ))²), P the covariance of θ̂ and the second term the part of
+    /// the estimate the model has not taken (the model's error, as far as the estimate tells).
+    /// With no data yet it is the prior's deviation. O(P²).
+    pub fn model_deviation(&self, y: &SVector<T, MAX_PARAMETERS>, trust: T) -> T {
         let len = self.nominal.len.min(MAX_PARAMETERS);
-        let mut x = [T::zero(); MAX_PARAMETERS];
-        let mut untaken = T::zero();
-        for j in 0..len {
-            x[j] = y[j] * self.nominal.scales[j];
-            untaken += y[j] * (self.projected.values[j] - self.nominal.values[j]);
-        }
-        let mut variance = T::zero();
-        for r in 0..len {
-            let mut acc = T::zero();
-            for c in 0..len {
-                acc += self.covariance[(r, c)] * x[c];
+        let used = |j: usize| j < len;
+        // P is zero outside the parameters used; x = y scaled, zero there too.
+        let x = SVector::<T, MAX_PARAMETERS>::from_fn(|j, _| {
+            if used(j) {
+                y[j] * self.nominal.scales[j]
+            } else {
+                T::zero()
             }
-            variance += x[r] * acc;
-        }
-        let rest = (T::one() - trust.larger(T::zero()).smaller(T::one())) * untaken;
+        });
+        let delta = SVector::<T, MAX_PARAMETERS>::from_fn(|j, _| {
+            if used(j) {
+                self.projected.values[j] - self.nominal.values[j]
+            } else {
+                T::zero()
+            }
+        });
+        let variance = x.dot(&(self.covariance * x));
+        let rest = (T::one() - trust.larger(T::zero()).smaller(T::one())) * y.dot(&delta);
         (variance.larger(T::zero()) + rest * rest).square_root()
     }
 
@@ -626,8 +628,9 @@ mod tests {
         config.mode = Adaptation::Full;
         let nominal = robot.parameters();
         let e = Estimator::<f64, 2>::new(config, nominal).unwrap();
-        let y: [f64; MAX_PARAMETERS] =
-            core::array::from_fn(|j| if j < nominal.len { 0.3 + j as f64 } else { 0.0 });
+        let y = SVector::<f64, MAX_PARAMETERS>::from_fn(
+            |j, _| if j < nominal.len { 0.3 + j as f64 } else { 0.0 },
+        );
         let expected =
             (0..nominal.len).map(|j| (config.prior * y[j] * nominal.scales[j]).powi(2)).sum::<f64>().sqrt();
         assert!((e.model_deviation(&y, 1.0) - expected).abs() <= 1e-12 * expected);

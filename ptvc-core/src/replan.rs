@@ -109,7 +109,8 @@ pub struct ReplanConfig<T> {
 }
 
 impl<T: Real> ReplanConfig<T> {
-    /// Never faster than the table, all of the torque, 16 rows per period.
+    /// Never faster than the table, all of the torque, 16 rows per period, the model taken as
+    /// exact (no uncertainty margin).
     pub fn standard() -> Self {
         ReplanConfig { max_speedup: T::one(), reserve: T::one(), rows_per_period: 16, uncertainty: T::zero() }
     }
@@ -142,14 +143,11 @@ impl<T: Real, const N: usize> ModelError<'_, T, N> {
     /// Deviations of (Γ1, Γ2) of (30)–(31) at a row of the path, per joint, from their
     /// regressor rows ([`path_regressors`]).
     fn deviations<R: Robot<T, N>>(&self, robot: &R, row: &Row<T, N>) -> [JointVector<T, N>; 2] {
+        let deviation = |y: &SMatrix<T, N, MAX_PARAMETERS>| {
+            JointVector::from_fn(|i, _| self.estimator.model_deviation(&y.row(i).transpose(), self.trust))
+        };
         let [ya, yb] = path_regressors(robot, row);
-        let mut out = [JointVector::zeros(); 2];
-        for i in 0..N {
-            let (a, b) = (ya.row(i), yb.row(i));
-            out[0][i] = self.estimator.model_deviation(&core::array::from_fn(|j| a[j]), self.trust);
-            out[1][i] = self.estimator.model_deviation(&core::array::from_fn(|j| b[j]), self.trust);
-        }
-        out
+        [deviation(&ya), deviation(&yb)]
     }
 }
 
@@ -328,6 +326,7 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
     /// linearised again counts once per elimination (at most [`MAX_ROW_WORK`]), so the budget
     /// bounds the work, not only the rows. Returns the work done. A new plan starts when the
     /// last one is complete and the model or the limits changed since it started.
+    #[allow(clippy::too_many_arguments)]
     pub fn run<R: Robot<T, N>>(
         &mut self,
         robot: &R,
@@ -591,6 +590,8 @@ struct RowConstraints<T: Real, const N: usize> {
     /// ([`Self::count`]).
     alpha_spread: [JointVector<T, N>; 2],
     spread: [JointVector<T, N>; 2],
+    /// 2N, or 4N with a spread in α ([`Self::count`]).
+    count: usize,
     beta_ref: T,
 }
 
@@ -652,6 +653,11 @@ impl<T: Real, const N: usize> RowConstraints<T, N> {
             down: (loss - friction).map(positive),
             alpha_spread,
             spread,
+            count: if alpha_spread.iter().flat_map(|side| side.iter()).any(|&x| x > T::zero()) {
+                4 * N
+            } else {
+                2 * N
+            },
             beta_ref: T::zero(),
         };
         linear.about(beta_ref)
@@ -681,17 +687,26 @@ impl<T: Real, const N: usize> RowConstraints<T, N> {
     /// The row's constraints: 2N, or 4N with a spread in α (each side once per sign of α).
     #[inline]
     fn count(&self) -> usize {
-        if self.alpha_spread.iter().flat_map(|side| side.iter()).any(|&x| x > T::zero()) {
-            4 * N
+        self.count
+    }
+
+    /// The constraints of [`Self::get`] N at a time: group g holds constraints gN … gN + N − 1
+    /// as vectors (c_α, c_β, rhs).
+    #[inline]
+    fn group(&self, g: usize) -> (JointVector<T, N>, JointVector<T, N>, JointVector<T, N>) {
+        let side = g % 2;
+        let spread = if g < 2 { self.alpha_spread[side] } else { -self.alpha_spread[side] };
+        if side == 0 {
+            (self.alpha + spread, self.upper_beta, self.upper_rhs)
         } else {
-            2 * N
+            (spread - self.alpha, self.lower_beta, self.lower_rhs)
         }
     }
 
     /// Constraint `j` of [`Self::count`] as (c_α, c_β, rhs) of c_α α + c_β β' ≤ rhs at the
     /// row's β': the upper limits, the lower ones, then both again with the spread in α of
-    /// the other sign.
-    #[inline]
+    /// the other sign (one of [`Self::group`]'s, for the tests).
+    #[cfg(test)]
     fn get(&self, j: usize) -> (T, T, T) {
         let (i, side) = (j % N, (j / N) % 2);
         let spread = self.alpha_spread[side][i];
@@ -712,34 +727,63 @@ struct Interval<'c, T: Real, const N: usize> {
     two_delta: T,
 }
 
-impl<T: Real, const N: usize> Interval<'_, T, N> {
-    /// Constraint `j` of 4N (and, with `reach = (lo, hi)`, two more: lo ≤ β + 2Δα ≤ hi) as
-    /// (c_α, c_β, rhs) of c_α α + c_β β ≤ rhs.
-    #[inline]
-    fn get(&self, j: usize, reach: Option<(T, T)>) -> (T, T, T) {
-        let (this, next) = (self.this.count(), self.next.count());
-        if j < this {
-            self.this.get(j)
-        } else if j < this + next {
-            // c_α α + c_β (β + 2Δα) ≤ rhs.
-            let (a, b, d) = self.next.get(j - this);
-            (a + b * self.two_delta, b, d)
-        } else {
-            let (lo, hi) = reach.unwrap_or((T::zero(), T::zero()));
-            if j == this + next {
-                (self.two_delta, T::one(), hi)
-            } else {
-                (-self.two_delta, -T::one(), -lo)
+/// An interval's constraints laid out once for the eliminations: both rows' groups of N
+/// ([`RowConstraints::group`], row k+1's in terms of β_k) and the two reach bounds.
+struct Laid<T: Real, const N: usize> {
+    groups: [(JointVector<T, N>, JointVector<T, N>, JointVector<T, N>); 8],
+    len: usize,
+    reach: [(T, T, T); 2],
+    reach_len: usize,
+}
+
+impl<T: Real, const N: usize> Laid<T, N> {
+    /// `f(c_α, c_β, rhs)` for every constraint c_α α + c_β β ≤ rhs.
+    #[inline(always)]
+    fn each(&self, mut f: impl FnMut(T, T, T)) {
+        for (a, b, d) in self.groups.iter().take(self.len) {
+            for i in 0..N {
+                f(a[i], b[i], d[i]);
             }
         }
+        for &(a, b, d) in self.reach.iter().take(self.reach_len) {
+            f(a, b, d);
+        }
+    }
+}
+
+impl<T: Real, const N: usize> Interval<'_, T, N> {
+    /// The constraints of [`Self::get`], laid out once ([`Laid`]).
+    fn laid(&self, reach: Option<(T, T)>) -> Laid<T, N> {
+        let zero = JointVector::zeros();
+        let mut laid = Laid {
+            groups: [(zero, zero, zero); 8],
+            len: 0,
+            reach: [(T::zero(), T::zero(), T::zero()); 2],
+            reach_len: 0,
+        };
+        for (row, shifted) in [(self.this, false), (self.next, true)] {
+            for g in 0..row.count() / N {
+                let (a, b, d) = row.group(g);
+                // c_α α + c_β (β + 2Δα) ≤ rhs for row k+1.
+                let a = if shifted { a + b * self.two_delta } else { a };
+                if let Some(slot) = laid.groups.get_mut(laid.len) {
+                    *slot = (a, b, d);
+                    laid.len += 1;
+                }
+            }
+        }
+        if let Some((lo, hi)) = reach {
+            laid.reach = [(self.two_delta, T::one(), hi), (-self.two_delta, -T::one(), -lo)];
+            laid.reach_len = 2;
+        }
+        laid
     }
 
     /// The β_k for which some α satisfies the constraints, 0 ≤ β_k ≤ `cap`, and with
     /// `reach = (lo, hi)` also lo ≤ β_k + 2Δα ≤ hi: α eliminated pairwise (Fourier–Motzkin).
     /// `None` if empty.
     fn beta_range(&self, reach: Option<(T, T)>, cap: T) -> Option<(T, T)> {
-        let both = self.this.count() + self.next.count();
-        let m = if reach.is_some() { both + 2 } else { both };
+        let laid = self.laid(reach);
         let (mut lo, mut hi) = (T::zero(), cap);
         let tol = T::of(1e-5);
         let mut bound = |coef: T, rhs: T, scale: T| {
@@ -752,38 +796,36 @@ impl<T: Real, const N: usize> Interval<'_, T, N> {
                 hi = -T::one();
             }
         };
-        for p in 0..m {
-            let (ap, bp, dp) = self.get(p, reach);
+        laid.each(|ap, bp, dp| {
             if ap == T::zero() {
                 bound(bp, dp, bp.abs() + dp.abs());
-                continue;
+            } else if ap > T::zero() {
+                laid.each(|aq, bq, dq| {
+                    if aq < T::zero() {
+                        // ap α ≤ dp − bp β and aq α ≤ dq − bq β with aq < 0 meet iff
+                        // (ap bq − aq bp) β ≤ ap dq − aq dp.
+                        let coef = ap * bq - aq * bp;
+                        let rhs = ap * dq - aq * dp;
+                        bound(
+                            coef,
+                            rhs,
+                            (ap * bq).abs() + (aq * bp).abs() + (ap * dq).abs() + (aq * dp).abs(),
+                        );
+                    }
+                });
             }
-            if ap < T::zero() {
-                continue;
-            }
-            for q in 0..m {
-                let (aq, bq, dq) = self.get(q, reach);
-                if aq < T::zero() {
-                    // ap α ≤ dp − bp β and aq α ≤ dq − bq β with aq < 0 meet iff
-                    // (ap bq − aq bp) β ≤ ap dq − aq dp.
-                    let coef = ap * bq - aq * bp;
-                    let rhs = ap * dq - aq * dp;
-                    bound(coef, rhs, (ap * bq).abs() + (aq * bp).abs() + (ap * dq).abs() + (aq * dp).abs());
-                }
-            }
-        }
+        });
         (lo <= hi + tol * hi.abs().larger(T::one())).then(|| (lo, hi.larger(lo)))
     }
 
     /// The largest α both rows' torque limits allow at β_k (−∞-like if none bounds it above).
     fn alpha_max(&self, beta: T) -> T {
         let mut hi = T::of(1e30);
-        for j in 0..self.this.count() + self.next.count() {
-            let (a, b, d) = self.get(j, None);
+        self.laid(None).each(|a, b, d| {
             if a > T::zero() {
                 hi = hi.smaller((d - b * beta) / a);
             }
-        }
+        });
         hi
     }
 }
@@ -858,33 +900,10 @@ mod tests {
     /// arms, whose dynamics vary as sines and cosines of q (the tolerance, 2%).
     #[test]
     fn the_path_regressors_give_the_rows_coefficients() {
-        let check = |robot: &dyn Fn(&Row<f64, 3>) -> ([f64; 3], [f64; 3], [f64; 3], [f64; 3]),
-                     row: &Row<f64, 3>| {
-            let (g1, g2, y1, y2) = robot(row);
-            let scale = g2.iter().chain(g1.iter()).fold(1.0f64, |m, x| m.max(x.abs()));
-            for i in 0..3 {
-                assert!((g1[i] - y1[i]).abs() <= 1e-12 * scale, "Γ1_{i}: {} vs {}", g1[i], y1[i]);
-                assert!((g2[i] - y2[i]).abs() <= 0.02 * scale, "Γ2_{i}: {} vs {}", g2[i], y2[i]);
-            }
-        };
         let arm = crate::robot::Anthropomorphic3::<f64>::paper();
-        let eval = |row: &Row<f64, 3>| {
-            let d = arm.dynamics(&row.f, &row.df);
-            let g = arm.gravity(&row.f);
-            let friction = arm.friction_matrix(&row.f) * row.df;
-            let gamma1 = d.mass * row.df;
-            let gamma2 = d.mass * row.ddf + (d.bias - g - friction);
-            let theta = arm.parameters();
-            let [ya, yb] = path_regressors(&arm, row);
-            let dot = |y: &SMatrix<f64, 3, MAX_PARAMETERS>, i: usize| {
-                (0..theta.len).map(|j| y[(i, j)] * theta.values[j]).sum::<f64>()
-            };
-            (
-                [gamma1[0], gamma1[1], gamma1[2]],
-                [gamma2[0], gamma2[1], gamma2[2]],
-                [dot(&ya, 0), dot(&ya, 1), dot(&ya, 2)],
-                [dot(&yb, 0), dot(&yb, 1), dot(&yb, 2)],
-            )
+        let theta = arm.parameters();
+        let predicted = |y: &SMatrix<f64, 3, MAX_PARAMETERS>| {
+            JointVector::<f64, 3>::from_fn(|i, _| (0..theta.len).map(|j| y[(i, j)] * theta.values[j]).sum())
         };
         for (f, df, ddf) in [
             ([0.3, 0.8, -1.2], [0.9, -0.4, 0.6], [0.2, 0.5, -0.3]),
@@ -901,7 +920,18 @@ mod tests {
                 p: Vector3::zeros(),
                 frame: row().frame,
             };
-            check(&eval, &row);
+            let d = arm.dynamics(&row.f, &row.df);
+            let g = arm.gravity(&row.f);
+            let friction = arm.friction_matrix(&row.f) * row.df;
+            let gamma1 = d.mass * row.df;
+            let gamma2 = d.mass * row.ddf + (d.bias - g - friction);
+            let [ya, yb] = path_regressors(&arm, &row);
+            let (y1, y2) = (predicted(&ya), predicted(&yb));
+            let scale = gamma1.amax().max(gamma2.amax()).max(1.0);
+            for i in 0..3 {
+                assert!((gamma1[i] - y1[i]).abs() <= 1e-12 * scale, "Γ1_{i}: {} vs {}", gamma1[i], y1[i]);
+                assert!((gamma2[i] - y2[i]).abs() <= 0.02 * scale, "Γ2_{i}: {} vs {}", gamma2[i], y2[i]);
+            }
         }
     }
 

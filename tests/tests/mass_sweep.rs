@@ -94,8 +94,7 @@ fn s3_mass_sweep_with_the_papers_law() {
     sweep_meets_the_requirement("s3-3d-arcs", Law::Paper);
 }
 
-/// With the defaults PTVC finishes at every k on both (the part of the requirement they meet;
-/// the rest is in the two ignored tests below).
+/// With the defaults PTVC finishes at every k on both.
 #[test]
 fn with_the_defaults_ptvc_finishes_at_every_k() {
     for name in ["s1-circle", "s3-3d-arcs"] {
@@ -104,25 +103,22 @@ fn with_the_defaults_ptvc_finishes_at_every_k() {
     }
 }
 
-/// Passes again since braking scaled by the state (2026-12-22), but not for a reason of PTVC's:
-/// at k = 1.0 PTVC's maximum stayed 1.3 mm while PVC's rose from 1.17 to 1.87 mm (its error in
-/// the final braking at −23 m/s² grew, not traced further). Before, PTVC's maximum was below
-/// PVC's at every k but k = 1.0, where both overshot the end point by about a millimetre (1.3
-/// against 1.2 mm). Kept ignored until PTVC meets it on its own; run with `--ignored`.
+/// Met since the re-plan keeps clear of the model's error the estimator has not pinned down
+/// (`ptvc_core::replan::ReplanConfig::uncertainty`, 2026-12-22): PTVC's maximum is below PVC's
+/// at every k (k = 1.0: 0.8 against 0.9 mm; k = 1.5: 3.1 against 5.7). Before, it met it only
+/// because PVC's maximum at k = 1.0 had risen (1.17 → 1.87 mm) with PTVC's at 1.3.
 #[test]
-#[ignore]
 fn s3_mass_sweep() {
     sweep_meets_the_requirement("s3-3d-arcs", Law::Defaults);
 }
 
-/// Not met with the defaults: on s1 PTVC's maximum is below PVC's from k = 0.7 to 1.0 and
-/// above it from k = 1.1 on, at a few millimetres (k = 1.2: 4.3 against 1.6 mm). At rest the
-/// identification sees gravity, not inertia; the re-planned nominal then asks joint 1 for its
-/// limit in the first acceleration, (47)'s σ̈_min rises above the σ̈ ψ asks as PTVC's larger
-/// correction grows, and the trap guard shrinks the correction (PVC, 1% slower there, keeps
-/// inside). Run with `--ignored`.
+/// Met since the same change: PTVC's maximum is below PVC's at every k (k = 1.2: 0.8 against
+/// 1.3 mm; k = 1.5: 2.1 against 3.3). Before, it was above from k = 1.1 on (k = 1.2: 4.3
+/// against 1.6 mm): at rest the identification sees gravity, not inertia, and the re-planned
+/// nominal, made with the prior's inertias, asked joint 1 for its limit in the first
+/// acceleration; (47)'s σ̈_min rose above the σ̈ ψ asks as PTVC's larger correction grew. The
+/// plan now keeps the inertias' deviation clear of the limits until the motion shows them.
 #[test]
-#[ignore]
 fn s1_mass_sweep() {
     sweep_meets_the_requirement("s1-circle", Law::Defaults);
 }

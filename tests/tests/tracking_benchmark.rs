@@ -110,7 +110,7 @@ fn ptvc_finishes_the_solved_cases_no_worse_than_pvc() {
 }
 
 #[test]
-#[ignore = "open (robustness issue): PTVC does not finish these generated cases that PVC finishes or does better on"]
+#[ignore = "open (robustness issue): gen-2-0158-1, which neither law finishes (the true arm cannot hold the path)"]
 fn ptvc_finishes_the_open_cases_no_worse_than_pvc() {
     for sc in cases("open") {
         finishes_no_worse_than_pvc(&sc);
