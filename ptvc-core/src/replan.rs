@@ -100,10 +100,13 @@ pub struct ReplanConfig<T> {
     /// period's work stays within rows_per_period + [`MAX_ROW_WORK`] − 1 rows' worth.
     pub rows_per_period: u32,
     /// Standard deviations of the model's error the re-plan keeps clear of the limits, with
-    /// adaptation ([`ModelError`]): each coefficient of a row's torque (29), Γ1, Γ2 and G, is
-    /// taken at its worst within this many of its deviations. The parameters the data have
-    /// not yet shown (the inertias at rest, a gravity term the poses so far hardly load) keep
-    /// their prior's deviation, and the plan keeps that torque free until they are learnt.
+    /// adaptation ([`ModelError`]): the motion's coefficients of a row's torque (29), Γ1 and
+    /// Γ2, are taken at their worst within this many of their deviations (G is not: a margin
+    /// that stays at rest would stop the plan wherever the arm holds little less than a
+    /// limit). The parameters the data have not yet shown (the inertias at rest) keep their
+    /// prior's deviation, and the plan keeps that torque free until they are learnt. With a
+    /// margin each elimination pairs about four times the constraints: the work of a row
+    /// (what `rows_per_period` counts) costs about three times the instructions.
     /// 0: plan with the estimate as if it were exact.
     pub uncertainty: T,
 }
