@@ -693,8 +693,9 @@ impl<T: Real, const N: usize> RowConstraints<T, N> {
         self.count
     }
 
-    /// The constraints of [`Self::get`] N at a time: group g holds constraints gN … gN + N − 1
-    /// as vectors (c_α, c_β, rhs).
+    /// The row's constraints N at a time, as vectors (c_α, c_β, rhs) of c_α α + c_β β' ≤ rhs at
+    /// the row's β': group 0 the upper limits, 1 the lower ones, 2 and 3 both again with the
+    /// spread in α of the other sign ([`Self::count`] / N groups).
     #[inline]
     fn group(&self, g: usize) -> (JointVector<T, N>, JointVector<T, N>, JointVector<T, N>) {
         let side = g % 2;
@@ -706,19 +707,12 @@ impl<T: Real, const N: usize> RowConstraints<T, N> {
         }
     }
 
-    /// Constraint `j` of [`Self::count`] as (c_α, c_β, rhs) of c_α α + c_β β' ≤ rhs at the
-    /// row's β': the upper limits, the lower ones, then both again with the spread in α of
-    /// the other sign (one of [`Self::group`]'s, for the tests).
+    /// Constraint `j` of [`Self::count`], entry j mod N of [`Self::group`] j / N (for the tests).
     #[cfg(test)]
     fn get(&self, j: usize) -> (T, T, T) {
-        let (i, side) = (j % N, (j / N) % 2);
-        let spread = self.alpha_spread[side][i];
-        let spread = if j < 2 * N { spread } else { -spread };
-        if side == 0 {
-            (self.alpha[i] + spread, self.upper_beta[i], self.upper_rhs[i])
-        } else {
-            (spread - self.alpha[i], self.lower_beta[i], self.lower_rhs[i])
-        }
+        let (a, b, d) = self.group(j / N);
+        let i = j % N;
+        (a[i], b[i], d[i])
     }
 }
 
@@ -731,7 +725,8 @@ struct Interval<'c, T: Real, const N: usize> {
 }
 
 /// An interval's constraints laid out once for the eliminations: both rows' groups of N
-/// ([`RowConstraints::group`], row k+1's in terms of β_k) and the two reach bounds.
+/// ([`RowConstraints::group`], row k+1's in terms of β_k; at most four a row) and the two
+/// reach bounds.
 struct Laid<T: Real, const N: usize> {
     groups: [(JointVector<T, N>, JointVector<T, N>, JointVector<T, N>); 8],
     len: usize,
@@ -755,7 +750,8 @@ impl<T: Real, const N: usize> Laid<T, N> {
 }
 
 impl<T: Real, const N: usize> Interval<'_, T, N> {
-    /// The constraints of [`Self::get`], laid out once ([`Laid`]).
+    /// Both rows' torque limits at (α, β_k), row k+1's at β_k+1 = β_k + 2Δα, and with
+    /// `reach = (lo, hi)` two more, lo ≤ β_k + 2Δα ≤ hi, laid out once ([`Laid`]).
     fn laid(&self, reach: Option<(T, T)>) -> Laid<T, N> {
         let zero = JointVector::zeros();
         let mut laid = Laid {

@@ -1111,6 +1111,11 @@ impl Scenario {
         if !(c.replan_reserve > 0.0 && c.replan_reserve <= 1.0) {
             return Err("controller.replan_reserve must be in (0, 1] (the share of the torque headroom the re-plan uses)".into());
         }
+        if !(c.replan_uncertainty >= 0.0 && c.replan_uncertainty.is_finite()) {
+            return Err(
+                "controller.replan_uncertainty must be a number of standard deviations ≥ 0 (0 = off)".into(),
+            );
+        }
         if !(c.identify_at_start >= 0.0 && c.identify_at_start.is_finite()) {
             return Err("controller.identify_at_start must be a hold ≥ 0 (s; 0 = start at once)".into());
         }

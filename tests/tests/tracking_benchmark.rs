@@ -171,6 +171,17 @@ fn a_negative_hold_at_the_start_is_refused() {
     assert!(err.contains("controller.identify_at_start"), "{err}");
 }
 
+/// A negative or non-finite uncertainty margin of the re-plan is refused with the key's name.
+#[test]
+fn a_negative_replan_uncertainty_is_refused() {
+    let path = format!("{}/../scenarios/s1-circle.toml", env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(&path).unwrap();
+    let bad = text.replace("replan = false", "replan = false\nreplan_uncertainty = -1.0");
+    assert_ne!(bad, text);
+    let err = ptvc_host::scenario::Scenario::parse(&bad, "bad.toml").unwrap_err().to_string();
+    assert!(err.contains("controller.replan_uncertainty"), "{err}");
+}
+
 /// Back-EMF cases whose re-plan stalled short of the end (seeds 1–4 of 2026-12-22: gen-1-0239-0,
 /// gen-1-0287-1, gen-3-0271-0 on anthropomorphic3 joint paths, gen-3-0121-1 a Cartesian one,
 /// gen-2-0144-1, gen-4-0044-0, gen-4-0070-0 on planar2), so that neither PTVC nor PVC finished:
@@ -188,7 +199,7 @@ fn a_negative_hold_at_the_start_is_refused() {
 /// the true limits. With the re-plan's uncertainty margin (see the solved cases) PTVC's maxima
 /// are within PVC's on all eight (gen-1-0287-1: 166.9 against 131.0 mm before, now 1.2
 /// against 1.4; gen-3-0271-0: 17.3/13.6, now 1.0/1.1), but gen-1-0239-0 got worse for both
-/// laws: 17.8/16.1 mm before, 201.7/288.7 now. Its joint 2 holds 38–39.5 of its 40 N m stall
+/// laws: 17.8/16.1 mm before, 200.7/288.7 now. Its joint 2 holds 38–39.5 of its 40 N m stall
 /// torque over a long stretch; the plan crawls through it (0.2 m/s where it went faster) and
 /// then asks for more than the heavier arm can brake.
 #[test]
