@@ -23,7 +23,9 @@
 //!   without excitation the estimator does not wind up);
 //! - **excitation**: a row that tells less than a thousandth of its noise about θ
 //!   (φᵀPφ < 10⁻³) is skipped, and the model takes the estimate only after the filter's
-//!   settling time 5/λ;
+//!   settling time 5/λ, or once the caller has found that the data pin down what it needs
+//!   ([`Estimator::accept`]: the tracker's hold at the start, where the gravity torque at the
+//!   start pose is all the data can show);
 //! - **validation**: the estimate replaces the model only as far as it explains the measured
 //!   torque better than the model does on the same rows ([`Estimator::trust`]), so an
 //!   estimate led astray by noise, delay or an effect outside the model is not used;
@@ -142,8 +144,11 @@ pub struct Estimator<T: Real, const N: usize> {
     stage_torque: JointVector<T, N>,
     filtered: SMatrix<T, N, MAX_PARAMETERS>,
     filtered_torque: JointVector<T, N>,
-    /// Filtered samples since the start, saturating.
+    /// Filtered samples since the estimator was made, saturating (a restart of the filter
+    /// does not reset it: the filtered relation is exact from a zero state).
     samples: u32,
+    /// The caller has found the data sufficient before the settling time ([`Self::accept`]).
+    accepted: bool,
     /// The joint whose row updates next.
     joint: usize,
     /// Rows used so far.
@@ -194,6 +199,7 @@ impl<T: Real, const N: usize> Estimator<T, N> {
             filtered: SMatrix::zeros(),
             filtered_torque: JointVector::zeros(),
             samples: 0,
+            accepted: false,
             joint: 0,
             updates: 0,
             residual_estimate: T::zero(),
@@ -251,10 +257,45 @@ impl<T: Real, const N: usize> Estimator<T, N> {
         self.updates
     }
 
-    /// True once the filter has settled (5/λ of consecutive samples, the two stages'
-    /// settling): the estimate may replace the model.
+    /// True once the estimate may replace the model: 5/λ of samples (the two stages'
+    /// settling) have passed, or the caller found the data sufficient ([`Self::accept`]).
+    /// It stays true: a restart of the filter keeps the estimate, and the filtered relation
+    /// is exact again from the restart's zero state.
     pub fn settled(&self, dt: T) -> bool {
-        T::of((self.samples as usize * STRIDE) as f64) * dt * self.config.filter_bandwidth >= T::of(5.0)
+        self.accepted
+            || T::of((self.samples as usize * STRIDE) as f64) * dt * self.config.filter_bandwidth
+                >= T::of(5.0)
+    }
+
+    /// Marks the estimate settled before the settling time: the caller has found that the data
+    /// pin down what it needs (the tracker's hold at the start: [`Self::predicts`] on the
+    /// gravity rows of the start pose).
+    pub fn accept(&mut self) {
+        self.accepted = true;
+    }
+
+    /// True when the estimate predicts every row of `rows` (one per joint, columns as in
+    /// [`MomentumRegressor`]) to within the residual noise the fit assumes for that joint,
+    /// [`AdaptationConfig::torque_noise`] × the joint's torque range at the last sample:
+    /// √(yᵀ P y) ≤ noise, i.e. one more row like it would not tell the estimate more than its
+    /// own noise. False before the first sample. O(N P²).
+    pub fn predicts(&self, rows: &SMatrix<T, N, MAX_PARAMETERS>) -> bool {
+        if self.samples == 0 {
+            return false;
+        }
+        let len = self.nominal.len.min(MAX_PARAMETERS);
+        (0..N).all(|i| {
+            let x = SVector::<T, MAX_PARAMETERS>::from_fn(|j, _| {
+                if j < len {
+                    rows[(i, j)] * self.nominal.scales[j]
+                } else {
+                    T::zero()
+                }
+            });
+            let noise = self.config.torque_noise * self.pending_range[i];
+            let variance = x.dot(&(self.covariance * x));
+            variance <= noise * noise
+        })
     }
 
     /// How far the estimate is trusted, w ∈ [0, 1]: the model to use is θ + w (θ̂ − θ).
@@ -304,7 +345,6 @@ impl<T: Real, const N: usize> Estimator<T, N> {
         self.stage_torque = JointVector::zeros();
         self.filtered = SMatrix::zeros();
         self.filtered_torque = JointVector::zeros();
-        self.samples = 0;
     }
 
     /// One tick's sample (q, q̇), `dt` after the previous tick; `range` is each joint's
@@ -621,6 +661,24 @@ mod tests {
     }
     /// Before any data the model's torque deviation is the prior's, √Σ (prior y_j s_j)², and
     /// an estimate the model has not taken adds its whole prediction difference.
+    #[test]
+    fn a_restart_of_the_filter_keeps_the_estimate_in_use() {
+        // A refused or missing sample restarts the filter (the torque applied no longer
+        // matches the motion), but what the estimate has learnt stays valid: it stays settled
+        // and as trusted as before, so the adapted model is kept (it once fell back to the
+        // nominal model for 5/λ after every lost frame).
+        let model = Planar2::<f64>::paper();
+        let truth = Planar2 { m2: 1.4 * model.m2, ..model };
+        let mut est = identify(model, truth, Adaptation::Full, 2.0, 0.0);
+        let dt = 1e-3;
+        let (trust, estimate) = (est.trust(dt), *est.estimate());
+        assert!(est.settled(dt) && trust > 0.5, "trust {trust}");
+        est.restart();
+        assert!(est.settled(dt));
+        assert_eq!(est.trust(dt), trust);
+        assert_eq!(est.estimate().values, estimate.values);
+    }
+
     #[test]
     fn before_any_data_the_deviation_is_the_priors() {
         let robot = Planar2::<f64>::paper();
