@@ -23,9 +23,7 @@
 //!   without excitation the estimator does not wind up);
 //! - **excitation**: a row that tells less than a thousandth of its noise about θ
 //!   (φᵀPφ < 10⁻³) is skipped, and the model takes the estimate only after the filter's
-//!   settling time 5/λ, or once the caller has found that the data pin down what it needs
-//!   ([`Estimator::accept`]: the tracker's hold at the start, where the gravity torque at the
-//!   start pose is all the data can show);
+//!   settling time 5/λ;
 //! - **validation**: the estimate replaces the model only as far as it explains the measured
 //!   torque better than the model does on the same rows ([`Estimator::trust`]), so an
 //!   estimate led astray by noise, delay or an effect outside the model is not used;
@@ -144,11 +142,10 @@ pub struct Estimator<T: Real, const N: usize> {
     stage_torque: JointVector<T, N>,
     filtered: SMatrix<T, N, MAX_PARAMETERS>,
     filtered_torque: JointVector<T, N>,
-    /// Filtered samples since the estimator was made, saturating (a restart of the filter
-    /// does not reset it: the filtered relation is exact from a zero state).
+    /// Filtered samples since the estimator was made, saturating. A restart of the filter
+    /// does not reset it: the filtered relation holds again from the restart's zero state,
+    /// and what the estimate has learnt stays valid.
     samples: u32,
-    /// The caller has found the data sufficient before the settling time ([`Self::accept`]).
-    accepted: bool,
     /// The joint whose row updates next.
     joint: usize,
     /// Rows used so far.
@@ -199,7 +196,6 @@ impl<T: Real, const N: usize> Estimator<T, N> {
             filtered: SMatrix::zeros(),
             filtered_torque: JointVector::zeros(),
             samples: 0,
-            accepted: false,
             joint: 0,
             updates: 0,
             residual_estimate: T::zero(),
@@ -257,45 +253,10 @@ impl<T: Real, const N: usize> Estimator<T, N> {
         self.updates
     }
 
-    /// True once the estimate may replace the model: 5/λ of samples (the two stages'
-    /// settling) have passed, or the caller found the data sufficient ([`Self::accept`]).
-    /// It stays true: a restart of the filter keeps the estimate, and the filtered relation
-    /// is exact again from the restart's zero state.
+    /// True once the filter has settled (5/λ of samples, the two stages' settling): the
+    /// estimate may replace the model. It stays true through a restart of the filter.
     pub fn settled(&self, dt: T) -> bool {
-        self.accepted
-            || T::of((self.samples as usize * STRIDE) as f64) * dt * self.config.filter_bandwidth
-                >= T::of(5.0)
-    }
-
-    /// Marks the estimate settled before the settling time: the caller has found that the data
-    /// pin down what it needs (the tracker's hold at the start: [`Self::predicts`] on the
-    /// gravity rows of the start pose).
-    pub fn accept(&mut self) {
-        self.accepted = true;
-    }
-
-    /// True when the estimate predicts every row of `rows` (one per joint, columns as in
-    /// [`MomentumRegressor`]) to within the residual noise the fit assumes for that joint,
-    /// [`AdaptationConfig::torque_noise`] × the joint's torque range at the last sample:
-    /// √(yᵀ P y) ≤ noise, i.e. one more row like it would not tell the estimate more than its
-    /// own noise. False before the first sample. O(N P²).
-    pub fn predicts(&self, rows: &SMatrix<T, N, MAX_PARAMETERS>) -> bool {
-        if self.samples == 0 {
-            return false;
-        }
-        let len = self.nominal.len.min(MAX_PARAMETERS);
-        (0..N).all(|i| {
-            let x = SVector::<T, MAX_PARAMETERS>::from_fn(|j, _| {
-                if j < len {
-                    rows[(i, j)] * self.nominal.scales[j]
-                } else {
-                    T::zero()
-                }
-            });
-            let noise = self.config.torque_noise * self.pending_range[i];
-            let variance = x.dot(&(self.covariance * x));
-            variance <= noise * noise
-        })
+        T::of((self.samples as usize * STRIDE) as f64) * dt * self.config.filter_bandwidth >= T::of(5.0)
     }
 
     /// How far the estimate is trusted, w ∈ [0, 1]: the model to use is θ + w (θ̂ − θ).
@@ -659,14 +620,13 @@ mod tests {
         }
         assert!(trace <= 5.0 * cfg.prior * cfg.prior * (1.0 + 1e-9), "trace {trace}");
     }
-    /// Before any data the model's torque deviation is the prior's, √Σ (prior y_j s_j)², and
-    /// an estimate the model has not taken adds its whole prediction difference.
     #[test]
     fn a_restart_of_the_filter_keeps_the_estimate_in_use() {
         // A refused or missing sample restarts the filter (the torque applied no longer
         // matches the motion), but what the estimate has learnt stays valid: it stays settled
-        // and as trusted as before, so the adapted model is kept (it once fell back to the
-        // nominal model for 5/λ after every lost frame).
+        // and as trusted as before, so the adapted model is kept. (It used to count the
+        // settling time 5/λ again, and the tracker's model fell back to the nominal one for
+        // that long after every lost frame.)
         let model = Planar2::<f64>::paper();
         let truth = Planar2 { m2: 1.4 * model.m2, ..model };
         let mut est = identify(model, truth, Adaptation::Full, 2.0, 0.0);
@@ -679,6 +639,8 @@ mod tests {
         assert_eq!(est.estimate().values, estimate.values);
     }
 
+    /// Before any data the model's torque deviation is the prior's, √Σ (prior y_j s_j)², and
+    /// an estimate the model has not taken adds its whole prediction difference.
     #[test]
     fn before_any_data_the_deviation_is_the_priors() {
         let robot = Planar2::<f64>::paper();

@@ -164,11 +164,8 @@ pub struct Extensions<T> {
     /// torque is near its limit has almost nothing left to stop a motion that gravity helps):
     /// by the time the estimate has settled in motion (5/λ) the state may be one no control
     /// recovers. At rest the momentum relation of [`crate::adaptation`] is the holding
-    /// torque τ = G(q; θ): the gravity torque at the start pose is observed at once, and it
-    /// is all that rest can show. The tracker holds f(0) with (36) ([`Status::Starting`])
-    /// until the estimate predicts G(f(0)) within the fit's own noise on every joint
-    /// ([`crate::adaptation::Estimator::predicts`]; at the latest when the filter has settled,
-    /// 5/λ) and, with
+    /// torque τ = G(q; θ): every gravity parameter is observed at once. The tracker holds
+    /// f(0) with (36) ([`Status::Starting`]) until the estimator has settled and, with
     /// [`Extensions::replan`], a plan with the settled estimate has its forward pass under
     /// way from the start (its backward pass has covered the whole path); then the reference
     /// starts. Without an estimator it starts at once.
@@ -769,15 +766,6 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
             // The row the last sample left; once per round of the N joints' rows the
             // estimate moves into the model, as far as it is trusted.
             if e.fit_pending(&self.robot) && e.round_complete() {
-                if self.start.holding && !e.settled(self.last_dt) {
-                    // Held at rest, the data are the holding torque τ = G(f(0); θ): the hold
-                    // has learnt what it can once G there is predicted within the fit's noise.
-                    let start = self.table.row(0).map_or(JointVector::zeros(), |r| r.f);
-                    let rest = self.robot.momentum_regressor(&start, &JointVector::zeros());
-                    if e.predicts(&rest.drift) {
-                        e.accept();
-                    }
-                }
                 self.robot.set_parameters(&e.blended(self.last_dt));
                 self.replan.invalidate();
             }
@@ -1753,58 +1741,17 @@ mod tests {
         assert!(braked < 0.5 * dead, "braked: {braked} vs {dead}");
     }
 
-    /// Holds the start of the paper's planar arm, a model whose second link is 30% lighter
-    /// than the true one, at rest against `limit` N m, with the plant integrated; returns the
-    /// ticks held and, at the end of the hold, the model's gravity error |Ĝ − G| at f(0) per
-    /// joint against the fit's noise there (torque_noise × the torque range).
-    fn gravity_known_after_the_hold(limit: f64) -> (usize, Vector2<f64>, Vector2<f64>) {
-        let model = Planar2::<f64>::paper();
-        let truth = Planar2 { m2: 1.3 * model.m2, ..model };
-        let bytes = table_bytes_in(&model);
-        let table = Table::<f64, 2>::from_bytes(&bytes).unwrap();
-        let mut cfg = TrackerConfig::paper(Mode::Ptvc, 10.0, TorqueLimits::symmetric(limit));
-        cfg.extensions.adaptation.mode = Adaptation::Full;
-        cfg.extensions.identify_at_start = Some(0.5);
-        cfg.extensions.disturbance_observer = Some(8.0);
-        let noise = Vector2::repeat(cfg.extensions.adaptation.torque_noise * 2.0 * limit);
-        let mut tracker = Tracker::new(model, table, cfg).unwrap();
-        let q0 = Vector2::new(0.3, 1.2);
-        let (mut q, mut qd) = (q0, Vector2::zeros());
-        for k in 0..2000 {
-            let cmd = tracker.tick(&Measurement { q, qd }, 1e-3).unwrap();
-            tracker.background(16);
-            if cmd.status != Status::Starting {
-                let error = (tracker.robot().gravity(&q0) - truth.gravity(&q0)).abs();
-                return (k, error, noise);
-            }
-            for _ in 0..10 {
-                let d = truth.dynamics(&q, &qd);
-                let qdd = d.mass.try_inverse().unwrap() * (cmd.torque - d.bias);
-                qd += qdd * 1e-4;
-                q += qd * 1e-4;
-            }
-        }
-        (2000, Vector2::repeat(f64::INFINITY), noise)
-    }
-
     #[test]
-    fn the_start_is_held_until_gravity_there_is_known() {
-        // Held at rest, the estimator sees the holding torque G(f(0); θ): the hold ends once
-        // its estimate predicts G there within the fit's own noise (3% of the torque range),
-        // before the filter's settling time 5/λ = 125 ms, and the model then holds the true
-        // arm's gravity within that noise. (The observer takes up the rest while moving.)
-        let (held, error, noise) = gravity_known_after_the_hold(40.0);
-        let model = Planar2::<f64>::paper();
-        let q0 = Vector2::new(0.3, 1.2);
-        let before = (model.gravity(&q0) - Planar2 { m2: 1.3 * model.m2, ..model }.gravity(&q0)).abs();
-        assert!(before.amax() > 2.0 * noise.amax(), "the model's own error {before:?} is no test");
-        assert!(held < 125, "held {held} ticks");
-        assert!(error.iter().zip(noise.iter()).all(|(e, n)| e <= n), "|Ĝ − G| {error:?} against {noise:?}");
-        let (_, sigma) = ticks_before_the_start(Adaptation::Full, Some(0.5));
+    fn the_start_is_held_until_the_estimate_has_settled() {
+        // The estimator settles after 5/λ = 125 ms of samples (λ = 40 rad/s); it takes one
+        // sample per STRIDE = 4 ticks, the first once a stride has a predecessor, so up to
+        // two strides more.
+        let (held, sigma) = ticks_before_the_start(Adaptation::Full, Some(0.5));
+        assert!((125..=130).contains(&held), "held {held} ticks");
         assert_eq!(sigma, 0.0, "σ stays at 0 while held");
         // Never longer than the bound, and not at all without an estimator or without the rule.
-        // (20 periods of 1 ms, summed in floating point: 20 or 21 ticks.)
-        assert!((20..=21).contains(&ticks_before_the_start(Adaptation::Full, Some(0.02)).0));
+        // (50 periods of 1 ms, summed in floating point: 50 or 51 ticks.)
+        assert!((50..=51).contains(&ticks_before_the_start(Adaptation::Full, Some(0.05)).0));
         assert_eq!(ticks_before_the_start(Adaptation::Off, Some(0.5)).0, 0);
         assert_eq!(ticks_before_the_start(Adaptation::Full, None).0, 0);
     }

@@ -558,14 +558,12 @@ pub struct ControllerSpec {
     /// (`ptvc_core::tracker::Extensions::brake_past_end`).
     #[serde(default = "d_true")]
     pub brake_past_end: bool,
-    /// PVC and PTVC with adaptation: hold the start point until the estimate predicts the
-    /// gravity torque there within the fit's noise (and, with `replan`, a plan of the rest
-    /// with it is under way), at most this long (s); 0 = start at once
-    /// (`ptvc_core::tracker::Extensions::identify_at_start`). Default 0.5 s: the gravity is
-    /// known after a few tens of ms (at the latest the estimator settles in 5/λ = 0.125 s)
-    /// and the backward pass of a plan of a 400-row grid takes 25 periods or more (more where
-    /// rows are linearised again), so a hold ends after ≈ 0.1 s; the bound only stops a hold
-    /// that would not end.
+    /// PVC and PTVC with adaptation: hold the start point until the estimate of the load
+    /// has settled (and, with `replan`, the rest is re-planned with it), at most this long
+    /// (s); 0 = start at once (`ptvc_core::tracker::Extensions::identify_at_start`).
+    /// Default 0.5 s: the estimator settles in 5/λ = 0.125 s and the backward pass of a plan
+    /// of a 400-row grid takes 25 periods or more (more where rows are linearised again), so
+    /// a hold ends after ≈ 0.15–0.2 s; the bound only stops a hold that would not end.
     #[serde(default = "d_identify_at_start")]
     pub identify_at_start: f64,
 }

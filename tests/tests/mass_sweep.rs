@@ -2,8 +2,8 @@
 //! s1 and s3, with this project's defaults (adaptation, look-ahead, re-planning, braking past the end,
 //! identification at the start) and with the paper's
 //! law (the scenario files' settings). PTVC must finish the path at rest at every k, with a maximum deviation not
-//! above PVC's; with the defaults it finishes everywhere but its maximum is above PVC's at some k
-//! (see `s1_mass_sweep`, `s3_mass_sweep`). Before the forward-only rule (`controller.forward_only`), PTVC on s1 tripped the
+//! above PVC's; it does with both (with the defaults since 2026-12-22, see `s1_mass_sweep`,
+//! `s3_mass_sweep`). Before the forward-only rule (`controller.forward_only`), PTVC on s1 tripped the
 //! following-error limit from k = 1.3 on: its σ̈ far below −σ̇/Δt drove the arm backwards along
 //! the path while the reference stood still.
 
