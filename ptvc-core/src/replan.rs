@@ -340,13 +340,31 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
         first: usize,
         budget: usize,
     ) -> usize {
+        self.run_while(robot, table, limits, config, error, first, budget, || true)
+    }
+
+    /// [`Self::run`], asking `more` before each row whether there is time for it: a caller
+    /// with a deadline (the firmware, within its period) stops the work there; the next call
+    /// goes on where this one stopped.
+    #[allow(clippy::too_many_arguments)]
+    pub fn run_while<R: Robot<T, N>>(
+        &mut self,
+        robot: &R,
+        table: &Table<'_, T, N>,
+        limits: &TorqueLimits<T, N>,
+        config: &ReplanConfig<T>,
+        error: Option<ModelError<'_, T, N>>,
+        first: usize,
+        budget: usize,
+        mut more: impl FnMut() -> bool,
+    ) -> usize {
         let uncertain = error.map(|e| (e, config.uncertainty));
         let rows = table.rows();
         if !self.in_use() {
             return 0;
         }
         let mut done = 0;
-        while done < budget {
+        while done < budget && more() {
             match self.phase {
                 Phase::Idle => {
                     // Nothing left to plan if σ is within the margin of the end.

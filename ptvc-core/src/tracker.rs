@@ -752,12 +752,27 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
     /// model's dynamics and one elimination; a row whose speed-dependent limits are linearised
     /// again counts once per elimination ([`crate::replan::MAX_ROW_WORK`] at most). Call it once per control period after the command is out (the
     /// firmware's idle share of the period), with as many rows as the time to the next tick
-    /// allows. The law never depends on it for safety: without it the model is not adapted,
-    /// γ is not capped ahead, and the nominal stays the last plan's (at first, the table's).
+    /// allows ([`Self::background_while`] stops at a deadline instead). The law never depends
+    /// on it for safety: without it the model is not adapted, γ is not capped ahead, and the
+    /// nominal stays the last plan's (at first, the table's).
     // Never inlined, as `tick`: its cost is measured on its own (`scripts/tick-instructions`).
     #[inline(never)]
     #[cfg_attr(feature = "no-panic", no_panic::no_panic)]
     pub fn background(&mut self, rows: usize) -> usize {
+        self.background_while(rows, || true)
+    }
+
+    /// [`Self::background`] with a deadline: before each re-planning row it asks `more`
+    /// whether there is time for one more (a firmware passes a check of its cycle counter
+    /// against the time left in the period and the largest row it has seen). The fit and the
+    /// look-ahead, one row each, run first in any case. A row's work is bounded (one model
+    /// evaluation and at most [`crate::replan::MAX_ROW_WORK`] eliminations), so the deadline
+    /// is kept to within one row. Returns the rows of re-planning done.
+    // Never inlined either: the firmware's control interrupt would otherwise carry the
+    // re-plan's frame in every period (2.6 KB more stack on the planar arm in f32).
+    #[inline(never)]
+    #[cfg_attr(feature = "no-panic", no_panic::no_panic)]
+    pub fn background_while(&mut self, rows: usize, more: impl FnMut() -> bool) -> usize {
         let idle = self.finished || self.supervisor.latched().is_some();
         if idle || self.config.mode == Mode::TrajectoryTracking {
             return 0;
@@ -783,7 +798,16 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
         // has not yet pinned it down.
         let error =
             self.estimator.as_ref().map(|e| ModelError { estimator: e, trust: e.trust(self.last_dt) });
-        self.replan.run(&self.robot, &self.table, &self.config.limits, &config, error, first, rows)
+        self.replan.run_while(
+            &self.robot,
+            &self.table,
+            &self.config.limits,
+            &config,
+            error,
+            first,
+            rows,
+            more,
+        )
     }
 
     /// The re-planned profile ([`Extensions::replan`]).
@@ -1754,6 +1778,40 @@ mod tests {
         assert!((50..=51).contains(&ticks_before_the_start(Adaptation::Full, Some(0.05)).0));
         assert_eq!(ticks_before_the_start(Adaptation::Off, Some(0.5)).0, 0);
         assert_eq!(ticks_before_the_start(Adaptation::Full, None).0, 0);
+    }
+
+    #[test]
+    fn a_plan_cut_by_deadlines_is_the_plan_made_at_once() {
+        // What a firmware does with `background_while`: at most three rows a period, by its
+        // deadline. The plan goes on where each call stopped and comes out the same, bit for
+        // bit, with the same work, and no call runs past its deadline.
+        use crate::replan::{ReplanConfig, Replanner, MAX_ROW_WORK};
+        let robot = Planar2::<f64>::paper();
+        let bytes = table_bytes_in(&robot);
+        let table = Table::<f64, 2>::from_bytes(&bytes).unwrap();
+        let limits = TorqueLimits::symmetric(30.0);
+        let config = ReplanConfig::standard();
+        let mut whole = Replanner::<f64, 2, 64>::new(&table).unwrap();
+        let mut cut = whole;
+        let all = whole.run(&robot, &table, &limits, &config, None, 0, usize::MAX);
+        assert!(whole.plans() == 1 && all > table.rows(), "{all}");
+        let (mut done, mut calls) = (0, 0);
+        while cut.plans() == 0 && calls < 1000 {
+            let mut rows_left = 3;
+            let work = cut.run_while(&robot, &table, &limits, &config, None, 0, usize::MAX, || {
+                let more = rows_left > 0;
+                rows_left -= usize::from(more);
+                more
+            });
+            assert!(work <= 3 * MAX_ROW_WORK, "{work} in one call");
+            done += work;
+            calls += 1;
+        }
+        assert_eq!((cut.plans(), done), (1, all));
+        assert!(calls >= all / (3 * MAX_ROW_WORK));
+        for k in 0..table.rows() {
+            assert_eq!(cut.beta(k), whole.beta(k), "row {k}");
+        }
     }
 
     #[test]

@@ -76,6 +76,11 @@ const REPLAN_ROWS: usize = 1024;
 const LINK_TIMEOUT_COUNTS: u32 = PCLK_HZ;
 /// The stack paint.
 const PAINT: u32 = 0xC0FF_EE11;
+/// The most board time the work between ticks takes in a period (counts of [`Counter`]):
+/// half the period. The other half is the tick, the sample's frame in and the command's
+/// out, and the telemetry loop in thread mode. The re-plan stops at this deadline within
+/// one row (`Tracker::background_while`); it goes on in the next period.
+const BACKGROUND_COUNTS: u32 = PCLK_HZ / RATE_HZ / 2;
 
 /// What the control interrupt tells the telemetry loop about a period.
 #[derive(Clone, Copy)]
@@ -103,6 +108,8 @@ struct Control {
     /// The period of the last good sample, for dead reckoning over a missing one.
     dt: T,
     report: Report,
+    /// The most board time one row of the work between ticks has taken (counts).
+    largest_row: u32,
     telemetry: Producer<'static, Telemetry>,
 }
 
@@ -218,6 +225,7 @@ fn main() -> ! {
             expected: 0,
             dt: 1.0 / RATE_HZ as T,
             report: Report::default(),
+            largest_row: 0,
             telemetry: producer,
         }));
     });
@@ -311,11 +319,22 @@ fn period(c: &mut Control) {
     send(&mut c.uart, &reply);
     if is_sample {
         // The rest of the period, once the command is out: the estimator's fit, the
-        // look-ahead and re-planning (as configured), outside the tick's measured cost.
+        // look-ahead and re-planning (as configured), outside the tick's measured cost, up
+        // to the configured rows and as long as one more row of the largest seen so far
+        // ends within BACKGROUND_COUNTS.
         if let Some(t) = c.tracker.as_mut() {
             let rows = t.config().extensions.replan.map_or(0, |r| r.rows_per_period as usize);
-            let before = c.counter.now();
-            let done = t.background(rows);
+            let (counter, largest) = (&c.counter, &mut c.largest_row);
+            let before = counter.now();
+            let mut last = None;
+            let done = t.background_while(rows, || {
+                // Called before each row: the time since the call before is one row's.
+                let now = counter.now();
+                if let Some(l) = last.replace(now) {
+                    *largest = (*largest).max(l.wrapping_sub(now));
+                }
+                before.wrapping_sub(now).saturating_add(*largest) <= BACKGROUND_COUNTS
+            });
             let cost = before.wrapping_sub(c.counter.now());
             let r = &mut c.report;
             r.background_rows = r.background_rows.saturating_add(done as u32);
@@ -333,6 +352,7 @@ fn command(c: &mut Control, msg: Inbound) -> Outbound {
         ToBoard::Configure(cfg) => {
             c.expected = 0;
             c.report = Report::default();
+            c.largest_row = 0;
             c.saved = None;
             c.tracker = None;
             // Built where it stays (the tracker with its profile is kilobytes), and the

@@ -6,7 +6,7 @@
 //! Run: `ptvc-nopanic-check TABLE...` loads each table with every instantiation (the one that
 //! matches the table's robot, N and scalar accepts it), then ticks it in all three modes, with
 //! the paper's law and with adaptation, the look-ahead and re-planning (`Tracker::background`
-//! between ticks, also `#[no_panic]`), the robot held at the path's start, and prints how many
+//! and `background_while` between ticks, also `#[no_panic]`), the robot held at the path's start, and prints how many
 //! tables and ticks were run.
 use core::hint::black_box;
 use nalgebra::SVector;
@@ -49,6 +49,12 @@ fn exercise<T: Real, R: Robot<T, N> + Copy, const N: usize>(robot: R, bytes: &[u
         for _ in 0..black_box(100) {
             tracker.tick(black_box(&m), black_box(T::of(1e-3))).ok()?;
             black_box(tracker.background(black_box(64)));
+            // With a deadline, as the firmware calls it: here a budget of rows counted down.
+            let mut left = black_box(5u32);
+            black_box(tracker.background_while(black_box(64), || {
+                left = left.saturating_sub(1);
+                left > 0
+            }));
             ticks += 1;
         }
         // Lost samples: bridged, then the safe command.
@@ -115,5 +121,5 @@ fn main() {
             }
         }
     }
-    println!("no-panic check linked (Tracker::tick, Tracker::sample_missing, Tracker::background and Table::from_bytes cannot panic); ran {tables} tables, {ticks} ticks");
+    println!("no-panic check linked (Tracker::tick, Tracker::sample_missing, Tracker::background, Tracker::background_while and Table::from_bytes cannot panic); ran {tables} tables, {ticks} ticks");
 }
