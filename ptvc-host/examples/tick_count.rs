@@ -260,6 +260,7 @@ where
             let per_count = Remote::<T, N>::instructions_per_count();
             let total = f64::from(report.background_cost) * per_count;
             println!("background_rows: {}", report.background_rows);
+            println!("background_deferred_periods: {}", report.background_deferred);
             println!("background_instructions_per_period_mean: {:.0}", total / counts.len().max(1) as f64);
             println!(
                 "background_instructions_max_period: {:.0}",

@@ -326,17 +326,20 @@ fn period(c: &mut Control) {
             let rows = t.config().extensions.replan.map_or(0, |r| r.rows_per_period as usize);
             let (counter, largest) = (&c.counter, &mut c.largest_row);
             let before = counter.now();
-            let mut last = None;
+            let (mut last, mut deferred) = (None, false);
             let done = t.background_while(rows, || {
                 // Called before each row: the time since the call before is one row's.
                 let now = counter.now();
                 if let Some(l) = last.replace(now) {
                     *largest = (*largest).max(l.wrapping_sub(now));
                 }
-                before.wrapping_sub(now).saturating_add(*largest) <= BACKGROUND_COUNTS
+                let in_time = before.wrapping_sub(now).saturating_add(*largest) <= BACKGROUND_COUNTS;
+                deferred |= !in_time;
+                in_time
             });
             let cost = before.wrapping_sub(c.counter.now());
             let r = &mut c.report;
+            r.background_deferred = r.background_deferred.saturating_add(u32::from(deferred));
             r.background_rows = r.background_rows.saturating_add(done as u32);
             r.background_cost = r.background_cost.saturating_add(cost);
             r.background_max = r.background_max.max(cost);

@@ -134,6 +134,9 @@ pub struct Report {
     pub background_cost: u32,
     /// The largest cost of one period's background work.
     pub background_max: u32,
+    /// Periods whose re-planning stopped at the board's deadline for the work between ticks
+    /// (the rest waited for the next period).
+    pub background_deferred: u32,
 }
 
 /// Why a frame was refused.
