@@ -327,27 +327,13 @@ impl<T: Real, const N: usize, const P: usize> Replanner<T, N, P> {
     /// the last plan (the tracker, in interval `here`, passes `here + MARGIN`; holding at
     /// rest at the start, 0). A row of the backward pass whose speed-dependent limits are
     /// linearised again counts once per elimination (at most [`MAX_ROW_WORK`]), so the budget
-    /// bounds the work, not only the rows. Returns the work done. A new plan starts when the
-    /// last one is complete and the model or the limits changed since it started.
+    /// bounds the work, not only the rows. Before each row it asks `more` whether there is
+    /// time for it (`|| true` for none): a caller with a deadline (the firmware, within its
+    /// period) stops the work there, and the next call goes on where this one stopped.
+    /// Returns the work done. A new plan starts when the last one is complete and the model
+    /// or the limits changed since it started.
     #[allow(clippy::too_many_arguments)]
     pub fn run<R: Robot<T, N>>(
-        &mut self,
-        robot: &R,
-        table: &Table<'_, T, N>,
-        limits: &TorqueLimits<T, N>,
-        config: &ReplanConfig<T>,
-        error: Option<ModelError<'_, T, N>>,
-        first: usize,
-        budget: usize,
-    ) -> usize {
-        self.run_while(robot, table, limits, config, error, first, budget, || true)
-    }
-
-    /// [`Self::run`], asking `more` before each row whether there is time for it: a caller
-    /// with a deadline (the firmware, within its period) stops the work there; the next call
-    /// goes on where this one stopped.
-    #[allow(clippy::too_many_arguments)]
-    pub fn run_while<R: Robot<T, N>>(
         &mut self,
         robot: &R,
         table: &Table<'_, T, N>,

@@ -798,16 +798,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
         // has not yet pinned it down.
         let error =
             self.estimator.as_ref().map(|e| ModelError { estimator: e, trust: e.trust(self.last_dt) });
-        self.replan.run_while(
-            &self.robot,
-            &self.table,
-            &self.config.limits,
-            &config,
-            error,
-            first,
-            rows,
-            more,
-        )
+        self.replan.run(&self.robot, &self.table, &self.config.limits, &config, error, first, rows, more)
     }
 
     /// The re-planned profile ([`Extensions::replan`]).
@@ -1793,12 +1784,12 @@ mod tests {
         let config = ReplanConfig::standard();
         let mut whole = Replanner::<f64, 2, 64>::new(&table).unwrap();
         let mut cut = whole;
-        let all = whole.run(&robot, &table, &limits, &config, None, 0, usize::MAX);
+        let all = whole.run(&robot, &table, &limits, &config, None, 0, usize::MAX, || true);
         assert!(whole.plans() == 1 && all > table.rows(), "{all}");
         let (mut done, mut calls) = (0, 0);
         while cut.plans() == 0 && calls < 1000 {
             let mut rows_left = 3;
-            let work = cut.run_while(&robot, &table, &limits, &config, None, 0, usize::MAX, || {
+            let work = cut.run(&robot, &table, &limits, &config, None, 0, usize::MAX, || {
                 let more = rows_left > 0;
                 rows_left -= usize::from(more);
                 more

@@ -931,12 +931,19 @@ fn simulate_cmd(
         }
         if let Some(b) = &s.board {
             outln!(
-                "on the Cortex-M4F (QEMU): tick instructions median {:.0}, max {:.0}; samples lost on the link {}; stack {} B",
+                "on the Cortex-M4F (QEMU): tick instructions median {:.0}, max {:.0}; samples lost on the link {}; stack {} B; re-planned rows {}, periods cut short by the deadline {}",
                 b.tick_instructions_median,
                 b.tick_instructions_max,
                 b.missing_samples,
-                b.stack_bytes
+                b.stack_bytes,
+                b.replan_rows,
+                b.replan_deferred
             );
+            if b.replan_rows == 0 && b.replan_deferred > 0 {
+                outln!(
+                    "warning: no re-planning row fit the board's deadline between ticks; it followed the table's nominal"
+                );
+            }
         }
     }
     Ok(())

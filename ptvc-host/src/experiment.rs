@@ -180,6 +180,10 @@ pub struct BoardFigures {
     pub missing_samples: u32,
     /// Deepest stack since reset (bytes).
     pub stack_bytes: u32,
+    /// Work of re-planning done between ticks (rows, as `Tracker::background` counts them).
+    pub replan_rows: u32,
+    /// Periods whose re-planning the board's deadline cut short.
+    pub replan_deferred: u32,
 }
 
 /// A run: its measures and its log.
@@ -497,6 +501,8 @@ where
                 tick_instructions_max: counts.last().copied().unwrap_or(0.0),
                 missing_samples: report.missing,
                 stack_bytes: report.stack_bytes,
+                replan_rows: report.background_rows,
+                replan_deferred: report.background_deferred,
             };
             (outcome, Some(figures))
         }

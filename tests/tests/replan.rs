@@ -28,7 +28,7 @@ fn replanned<R: Robot<f64, N>, const N: usize>(
     let mut replanner = Replanner::<f64, N, REPLAN_ROWS>::new(&table).unwrap();
     let rows = table.rows();
     // Both passes, each row counting up to MAX_ROW_WORK.
-    let done = replanner.run(&robot, &table, &limits, &config, None, 0, 2 * MAX_ROW_WORK * rows);
+    let done = replanner.run(&robot, &table, &limits, &config, None, 0, 2 * MAX_ROW_WORK * rows, || true);
     assert!(done > 0 && !replanner.busy() && replanner.plans() == 1, "{done} rows");
     let s = (0..rows).map(|k| table.s(k).unwrap()).collect();
     let b = (0..rows).map(|k| replanner.beta(k).unwrap()).collect();

@@ -159,27 +159,31 @@ fn at_a_held_start_ptvc_steers_back_a_sag_behind_it_on_cartesian_paths() {
     }
 }
 
+/// s1-circle's file with `from` replaced by `to` is refused, the error naming `key`.
+fn refused_naming(from: &str, to: &str, key: &str) {
+    let path = format!("{}/../scenarios/s1-circle.toml", env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(&path).unwrap();
+    let bad = text.replace(from, to);
+    assert_ne!(bad, text);
+    let err = ptvc_host::scenario::Scenario::parse(&bad, "bad.toml").unwrap_err().to_string();
+    assert!(err.contains(key), "{err}");
+}
+
 /// A hold at the start that is not a duration ≥ 0 is refused with the key's name, not read as
 /// "off" (the host maps 0 to off).
 #[test]
 fn a_negative_hold_at_the_start_is_refused() {
-    let path = format!("{}/../scenarios/s1-circle.toml", env!("CARGO_MANIFEST_DIR"));
-    let text = std::fs::read_to_string(&path).unwrap();
-    let bad = text.replace("identify_at_start = 0.0", "identify_at_start = -0.5");
-    assert_ne!(bad, text);
-    let err = ptvc_host::scenario::Scenario::parse(&bad, "bad.toml").unwrap_err().to_string();
-    assert!(err.contains("controller.identify_at_start"), "{err}");
+    refused_naming("identify_at_start = 0.0", "identify_at_start = -0.5", "controller.identify_at_start");
 }
 
 /// A negative or non-finite uncertainty margin of the re-plan is refused with the key's name.
 #[test]
 fn a_negative_replan_uncertainty_is_refused() {
-    let path = format!("{}/../scenarios/s1-circle.toml", env!("CARGO_MANIFEST_DIR"));
-    let text = std::fs::read_to_string(&path).unwrap();
-    let bad = text.replace("replan = false", "replan = false\nreplan_uncertainty = -1.0");
-    assert_ne!(bad, text);
-    let err = ptvc_host::scenario::Scenario::parse(&bad, "bad.toml").unwrap_err().to_string();
-    assert!(err.contains("controller.replan_uncertainty"), "{err}");
+    refused_naming(
+        "replan = false",
+        "replan = false\nreplan_uncertainty = -1.0",
+        "controller.replan_uncertainty",
+    );
 }
 
 /// Back-EMF cases whose re-plan stalled short of the end (seeds 1–4 of 2026-12-22: gen-1-0239-0,
