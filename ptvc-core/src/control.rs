@@ -322,6 +322,36 @@ pub fn feasible_feedback_scale<T: Real, const N: usize>(
     (lam_lo <= lam_hi).then_some(lam_hi)
 }
 
+/// A holding torque `held` plus `feedback` shrunk by the largest λ ∈ [0, 1] that keeps it
+/// inside [lower, upper] on every joint whose held torque is inside on its own:
+/// `(held + λ·feedback, λ)`. The rule of [`feasible_feedback_scale`] for a command with no σ̈
+/// to choose (a hold at the start or the end, where (36) has q̇_r,∥ = q̈_r = 0): clipping each
+/// joint on its own turns the correction into another direction, and through the inertia
+/// coupling the joints that are not saturated then act for an acceleration the saturated one
+/// does not make. A joint whose held torque alone is outside its limits cannot be helped by
+/// any λ and does not shrink the others' correction (the caller clips it). O(N).
+pub fn scale_feedback_into<T: Real, const N: usize>(
+    held: &JointVector<T, N>,
+    feedback: &JointVector<T, N>,
+    lower: &JointVector<T, N>,
+    upper: &JointVector<T, N>,
+) -> (JointVector<T, N>, T) {
+    let mut lambda = T::one();
+    for i in 0..N {
+        let (h, f) = (held[i], feedback[i]);
+        if !(h >= lower[i] && h <= upper[i]) {
+            continue;
+        }
+        if h + f > upper[i] {
+            lambda = lambda.smaller((upper[i] - h) / f);
+        } else if h + f < lower[i] {
+            lambda = lambda.smaller((lower[i] - h) / f);
+        }
+    }
+    let lambda = lambda.larger(T::zero());
+    (held + feedback * lambda, lambda)
+}
+
 /// Saturation Ξ(u, lo, hi) of (50). Uses `max`/`min`, never panics (a NaN bound is ignored).
 pub fn saturate<T: Real>(u: T, lo: T, hi: T) -> T {
     u.larger(lo).smaller(hi)
@@ -1089,6 +1119,41 @@ mod tests {
         assert_eq!(scaling_rate(1.0, 2.0, 1.0, false, 2.0), 0.0);
         assert_eq!(scaling_rate(0.4, 2.0, 1.0, true, 2.0), 0.0, "γṡ < σ̇: no update");
         assert_eq!(scaling_rate(1.0, 0.0, 0.0, true, 2.0), 0.0, "ṡ = 0: held");
+    }
+
+    proptest! {
+        #[test]
+        fn a_held_torque_s_feedback_shrinks_as_a_whole_into_the_limits(
+            held in prop::array::uniform3(-50.0f64..50.0),
+            fb in prop::array::uniform3(-80.0f64..80.0),
+        ) {
+            let (held, fb) = (V3::from(held), V3::from(fb));
+            let (lo, hi) = (V3::repeat(-40.0), V3::repeat(40.0));
+            let (tau, lambda) = scale_feedback_into(&held, &fb, &lo, &hi);
+            prop_assert!((0.0..=1.0).contains(&lambda));
+            prop_assert!((tau - (held + fb * lambda)).norm() < 1e-12, "the direction is kept");
+            let inside = |i: usize| held[i] >= lo[i] && held[i] <= hi[i];
+            for i in (0..3).filter(|&i| inside(i)) {
+                prop_assert!(tau[i] >= lo[i] - 1e-9 && tau[i] <= hi[i] + 1e-9, "joint {i}: {tau}");
+            }
+            // The largest such λ: it is 1, or some joint that can be held sits at a limit.
+            let at_limit = (0..3).any(|i| inside(i) && fb[i] != 0.0
+                && ((tau[i] - hi[i]).abs() < 1e-9 || (tau[i] - lo[i]).abs() < 1e-9));
+            prop_assert!(lambda == 1.0 || at_limit, "λ {lambda}");
+        }
+    }
+
+    #[test]
+    fn a_joint_that_cannot_hold_leaves_the_others_their_feedback() {
+        let (lo, hi) = (V3::repeat(-40.0), V3::repeat(40.0));
+        // Joint 0 needs 45 N m to hold on its own: no λ helps it, the others keep all of it.
+        let (tau, lambda) =
+            scale_feedback_into(&V3::new(45.0, 10.0, 0.0), &V3::new(5.0, 20.0, -30.0), &lo, &hi);
+        assert_eq!((lambda, tau), (1.0, V3::new(50.0, 30.0, -30.0)));
+        // Joint 1 would leave its limit at 40: everything shrinks to 3/4.
+        let (tau, lambda) =
+            scale_feedback_into(&V3::new(0.0, 10.0, 0.0), &V3::new(8.0, 40.0, -4.0), &lo, &hi);
+        assert_eq!((lambda, tau), (0.75, V3::new(6.0, 40.0, -3.0)));
     }
 
     fn circle_frame() -> (NaturalFrame<f64>, V3<f64>) {

@@ -11,9 +11,9 @@ use crate::adaptation::{Adaptation, AdaptationConfig, Estimator};
 use crate::control::{
     acceleration_bounds, computed_torque, desired_acceleration, desired_acceleration_below_nominal,
     joint_transversal_velocity, paper_acceleration, parametrise, path_acceleration,
-    pose_transversal_velocity, scaling_rate, transversal_velocity, AccelerationBounds, EmptyBoundsRule,
-    Gains, HeldEnd, JointState, Pace, PathAcceleration, PathEnd, PathPoint, Reference, SigmaPolicy,
-    TransversalGains, TransversalTarget,
+    pose_transversal_velocity, scale_feedback_into, scaling_rate, transversal_velocity, AccelerationBounds,
+    EmptyBoundsRule, Gains, HeldEnd, JointState, Pace, PathAcceleration, PathEnd, PathPoint, Reference,
+    SigmaPolicy, TransversalGains, TransversalTarget,
 };
 use crate::limits::TorqueLimits;
 use crate::observer::MomentumObserver;
@@ -120,6 +120,14 @@ pub struct Extensions<T> {
     /// [`Extensions::stop_deceleration`]: at 4.97 m/s² against 5 it left 9 mm of overshoot
     /// on a generated joint path, `tests/cases`.)
     pub brake_past_end: bool,
+    /// In the holds (the start while the load is identified, the end, a stop point), a
+    /// torque outside the limits is brought inside by shrinking the whole feedback part of
+    /// (36) ([`crate::control::scale_feedback_into`]), as [`EmptyBoundsRule::ScaleFeedback`]
+    /// does along the path, instead of clipping each joint on its own. A heavier arm than the
+    /// model saturates a joint there while it sags; clipped, the other joints' torques are
+    /// still those of an acceleration the saturated joint does not make (the inertia
+    /// coupling), and with PTVC's stiffer transversal term the hold rang against its limits.
+    pub hold_scaled_feedback: bool,
     /// Bandwidth K_o (1/s) of the momentum disturbance observer ([`crate::observer`]), or
     /// `None` for the paper's law. With it, PVC and PTVC command (36) minus the torque the
     /// model misses, and (47) bounds σ̈ with that torque included, so that the admissible set
@@ -223,6 +231,7 @@ impl<T: Real, const N: usize> TrackerConfig<T, N> {
                 end_tolerance: T::of(1e-6),
                 stop_deceleration: T::of(5.0),
                 brake_past_end: false,
+                hold_scaled_feedback: false,
                 disturbance_observer: None,
                 observer_in_tracking: false,
                 joint_space_transversal: true,
@@ -1287,8 +1296,16 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
         };
         let (model, qd_r) = self.model_and_transversal(m, end.as_ref(), at);
         let reference = Reference { q: q_end, qd: qd_r, qdd: JointVector::zeros() };
-        let tau =
-            computed_torque(&model, m, &reference, &self.config.gains) - self.model_error(m, &model.mass, dt);
+        let correction = self.model_error(m, &model.mass, dt);
+        let tau = computed_torque(&model, m, &reference, &self.config.gains) - correction;
+        let tau = if self.config.extensions.hold_scaled_feedback {
+            // (36) with q̈_r = 0 is the holding torque Ĉq̇ + Ĝ (less the observer's estimate)
+            // plus M̂ times the PD part, which carries the transversal term.
+            let held = model.bias - correction;
+            scale_feedback_into(&held, &(tau - held), lower, upper).0
+        } else {
+            tau
+        };
         let (torque, torque_clipped) = clip(&tau, lower, upper);
         let status = match (self.finished, self.stop_at) {
             (false, _) => Status::Starting,

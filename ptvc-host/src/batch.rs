@@ -195,6 +195,11 @@ pub struct Settings {
     pub replan_speedup: Option<f64>,
     /// `controller.brake_past_end`.
     pub brake_past_end: bool,
+    /// `controller.hold_scaled_feedback`.
+    pub hold_scaled_feedback: bool,
+    /// `controller.k_perp` for every robot (`None`: the paper's gain for each of its robots,
+    /// as the generator writes it).
+    pub k_perp: Option<f64>,
     /// `controller.identify_at_start` (s; 0 = off).
     pub identify_at_start: f64,
     /// `controller.replan_reserve`.
@@ -215,6 +220,8 @@ impl Default for Settings {
             replan: ControllerSpec::default().replan,
             replan_speedup: None,
             brake_past_end: ControllerSpec::default().brake_past_end,
+            hold_scaled_feedback: ControllerSpec::default().hold_scaled_feedback,
+            k_perp: None,
             identify_at_start: ControllerSpec::default().identify_at_start,
             replan_reserve: ControllerSpec::default().replan_reserve,
             replan_uncertainty: ControllerSpec::default().replan_uncertainty,
@@ -236,6 +243,10 @@ fn run_case(seed: u64, index: usize, settings: Settings, out: Option<&Path>) -> 
         }
         sc.controller.replan = settings.replan;
         sc.controller.brake_past_end = settings.brake_past_end;
+        sc.controller.hold_scaled_feedback = settings.hold_scaled_feedback;
+        if let Some(k) = settings.k_perp {
+            sc.controller.k_perp = k;
+        }
         sc.controller.identify_at_start = settings.identify_at_start;
         sc.controller.replan_reserve = settings.replan_reserve;
         sc.controller.replan_uncertainty = settings.replan_uncertainty;

@@ -260,6 +260,15 @@ enum Command {
         /// default: the controller's default).
         #[arg(long, action = clap::ArgAction::Set)]
         brake_past_end: Option<bool>,
+        /// Clip each joint's torque on its own in the holds at the start and the end, in every
+        /// scenario, instead of shrinking the whole feedback (`controller.hold_scaled_feedback
+        /// = false`).
+        #[arg(long)]
+        no_hold_scaled_feedback: bool,
+        /// K_⊥ = k I of (41)–(42) for both robots (`controller.k_perp`; default: the paper's
+        /// gain for each, 10 for the planar arm and 50 for the three-joint one).
+        #[arg(long)]
+        k_perp: Option<f64>,
         /// Longest hold at the start to identify the load, in every scenario (s, 0 = off;
         /// `controller.identify_at_start`; default: the controller's default).
         #[arg(long)]
@@ -470,6 +479,8 @@ fn run(cli: Cli) -> Result<()> {
             replan,
             replan_speedup,
             brake_past_end,
+            no_hold_scaled_feedback,
+            k_perp,
             identify_at_start,
             replan_reserve,
             replan_uncertainty,
@@ -485,6 +496,8 @@ fn run(cli: Cli) -> Result<()> {
                 replan: replan.unwrap_or(crate::batch::Settings::default().replan),
                 replan_speedup,
                 brake_past_end: brake_past_end.unwrap_or(crate::batch::Settings::default().brake_past_end),
+                hold_scaled_feedback: !no_hold_scaled_feedback,
+                k_perp,
                 identify_at_start: identify_at_start
                     .unwrap_or(crate::batch::Settings::default().identify_at_start),
                 replan_reserve: replan_reserve.unwrap_or(crate::batch::Settings::default().replan_reserve),

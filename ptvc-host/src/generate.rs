@@ -16,7 +16,8 @@
 //! scenario is a [`Scenario`] and can be written as a TOML file and run on its own.
 
 use crate::scenario::{
-    LimitLaw, LinkSpec, PathSpec, PlannerSpec, RobotKind, RobotSpec, Scenario, SegmentSpec, TrueRobot,
+    ControllerSpec, LimitLaw, LinkSpec, PathSpec, PlannerSpec, RobotKind, RobotSpec, Scenario, SegmentSpec,
+    TrueRobot,
 };
 use crate::{with_arm, Result};
 use nalgebra::Vector3;
@@ -85,6 +86,16 @@ fn paper_robot(kind: RobotKind) -> RobotSpec {
         RobotKind::Urdf | RobotKind::Dh => unreachable!("the generator draws the paper's two robots"),
     };
     RobotSpec::with_links(kind, 9.81, links)
+}
+
+/// The paper's transversal gain K_⊥ = k I of (41)–(42) for a robot kind: 10 for the planar
+/// arm (Sections 7.1–7.2) and 50 for the three-joint arm (Section 7.3), as s1–s3 have it.
+fn paper_k_perp(kind: RobotKind) -> f64 {
+    match kind {
+        RobotKind::Planar2 => 10.0,
+        RobotKind::Anthropomorphic3 => 50.0,
+        RobotKind::Urdf | RobotKind::Dh => unreachable!("the generator draws the paper's two robots"),
+    }
 }
 
 /// The true links: masses, CoMs and inertias perturbed, and perhaps a payload at the tool
@@ -295,7 +306,7 @@ pub fn scenario(seed: u64, index: usize, attempt: u64) -> Result<Scenario> {
         ik: Default::default(),
         path,
         planner: PlannerSpec { grid: 400, ..PlannerSpec::default() },
-        controller: Default::default(),
+        controller: ControllerSpec { k_perp: paper_k_perp(kind), ..Default::default() },
         supervision: Default::default(),
         simulation: Default::default(),
         base_dir: None,

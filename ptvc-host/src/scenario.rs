@@ -558,6 +558,12 @@ pub struct ControllerSpec {
     /// (`ptvc_core::tracker::Extensions::brake_past_end`).
     #[serde(default = "d_true")]
     pub brake_past_end: bool,
+    /// In the holds at the start and the end, bring a torque outside the limits inside by
+    /// shrinking the whole feedback, as `empty_bounds = "scale_feedback"` does along the path,
+    /// instead of clipping each joint on its own
+    /// (`ptvc_core::tracker::Extensions::hold_scaled_feedback`).
+    #[serde(default = "d_true")]
+    pub hold_scaled_feedback: bool,
     /// PVC and PTVC with adaptation: hold the start point until the estimate of the load
     /// has settled (and, with `replan`, the rest is re-planned with it), at most this long
     /// (s); 0 = start at once (`ptvc_core::tracker::Extensions::identify_at_start`).
@@ -716,6 +722,7 @@ impl Default for ControllerSpec {
             replan_rows: d_replan_rows(),
             replan_uncertainty: d_one(),
             brake_past_end: true,
+            hold_scaled_feedback: true,
             identify_at_start: d_identify_at_start(),
         }
     }

@@ -129,6 +129,12 @@ fn ptvc_finishes_the_open_cases_no_worse_than_pvc() {
 ///   where (47) forced the path to speed up; τ1 was clipped at its limit and the arm left the
 ///   path by 11.9 mm against PVC's 1.9. Speeding up as little as (47) allows
 ///   (`ptvc_core::control::Pace::AboveForecast`) gives 1.46 mm.
+/// - gen-2-0083-0 (anthropomorphic3, joint path, the paper's K_⊥ = 50 of Section 7.3): the
+///   heavier arm needs joint 2 at its limit to hold the start point while the load is
+///   identified. Clipped on its own, joint 2 left joint 3 the torque of an acceleration joint 2
+///   did not make, and PTVC's stiff transversal term rang the hold against the limits: 5.10 mm
+///   against PVC's 3.91. Shrinking the whole feedback into the limits in the holds
+///   (`ptvc_core::control::scale_feedback_into`) gives 3.37 against 3.96.
 #[test]
 fn ptvc_deviates_no_more_than_pvc_on_the_regression_cases() {
     for sc in cases("at-most-pvc") {
