@@ -1106,6 +1106,9 @@ impl Scenario {
             "controller",
             &[c.omega0, c.xi_sc, c.xi_fb, c.k_perp, c.kappa_low, c.dls_threshold, c.dls_damping],
         )?;
+        if c.k_perp < 0.0 {
+            return Err("controller.k_perp must be a gain ≥ 0 (K_⊥ = k_perp I of (41)–(42))".into());
+        }
         if !(c.replan_speedup.is_finite() && c.replan_speedup > 0.0) {
             return Err("controller.replan_speedup must be > 0".into());
         }

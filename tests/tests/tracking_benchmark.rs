@@ -182,6 +182,13 @@ fn a_negative_hold_at_the_start_is_refused() {
     refused_naming("identify_at_start = 0.0", "identify_at_start = -0.5", "controller.identify_at_start");
 }
 
+/// A negative transversal gain (a scenario's key, or `ptvc bench tracking --k-perp`) is refused
+/// with the key's name.
+#[test]
+fn a_negative_transversal_gain_is_refused() {
+    refused_naming("k_perp = 10.0", "k_perp = -5.0", "controller.k_perp");
+}
+
 /// A negative or non-finite uncertainty margin of the re-plan is refused with the key's name.
 #[test]
 fn a_negative_replan_uncertainty_is_refused() {
