@@ -352,6 +352,44 @@ pub fn scale_feedback_into<T: Real, const N: usize>(
     (held + feedback * lambda, lambda)
 }
 
+/// The joints (a bit each, joint i as 1 << i) that cannot carry the part `push` of a torque:
+/// the rest of it, `base`, is already at or beyond a limit (within 10⁻⁴ of the joint's range,
+/// rounding's margin) and `push` pushes further out. A joint that `push` pulls back inside is
+/// not counted. O(N).
+pub fn joints_short_of_feedback<T: Real, const N: usize>(
+    base: &JointVector<T, N>,
+    push: &JointVector<T, N>,
+    lower: &JointVector<T, N>,
+    upper: &JointVector<T, N>,
+) -> u8 {
+    let mut bits = 0u8;
+    for i in 0..N.min(8) {
+        let margin = (upper[i] - lower[i]) * T::of(1e-4);
+        let pushing_up = base[i] >= upper[i] - margin && push[i] > T::zero();
+        let pushing_down = base[i] <= lower[i] + margin && push[i] < T::zero();
+        if pushing_up || pushing_down {
+            bits |= 1 << i;
+        }
+    }
+    bits
+}
+
+/// J with the columns of the joints in `out` (a bit each, as [`joints_short_of_feedback`])
+/// set to zero: the transversal correction mapped through it ([`damped_inverse_apply`]) is
+/// made by the other joints alone.
+pub fn without_joints<T: Real, const M: usize, const N: usize>(
+    jac: &SMatrix<T, M, N>,
+    out: u8,
+) -> SMatrix<T, M, N> {
+    let mut j = *jac;
+    for i in 0..N.min(8) {
+        if out & (1 << i) != 0 {
+            j.column_mut(i).fill(T::zero());
+        }
+    }
+    j
+}
+
 /// Saturation Ξ(u, lo, hi) of (50). Uses `max`/`min`, never panics (a NaN bound is ignored).
 pub fn saturate<T: Real>(u: T, lo: T, hi: T) -> T {
     u.larger(lo).smaller(hi)
@@ -470,6 +508,11 @@ fn damped_solve<T: Real, const M: usize>(
 /// minimum-norm solution. λ² = λ_max²(1 − (w/w₀)²) when the manipulability w = √det of the
 /// Gram matrix is below w₀, else 0 (Nakamura–Hanafusa); w has the unit m³ for both M = 3 and
 /// M = 6 (three rows in m, the angular rows dimensionless). Fixed work.
+///
+/// A joint whose column of J is zero (one left out by [`without_joints`]) gets no share of
+/// v: for N ≤ M its row of the Gram matrix is set to the unit one, so that the other joints
+/// take the least-squares solution among themselves, undamped unless they are near a
+/// singularity of their own.
 pub fn damped_inverse_apply<T: Real, const M: usize, const N: usize>(
     jac: &SMatrix<T, M, N>,
     v: &SVector<T, M>,
@@ -477,7 +520,13 @@ pub fn damped_inverse_apply<T: Real, const M: usize, const N: usize>(
     damping: T,
 ) -> JointVector<T, N> {
     if N <= M {
-        damped_solve(&(jac.transpose() * jac), &(jac.transpose() * v), threshold, damping)
+        let mut gram = jac.transpose() * jac;
+        for i in 0..N {
+            if gram[(i, i)] == T::zero() {
+                gram[(i, i)] = T::one();
+            }
+        }
+        damped_solve(&gram, &(jac.transpose() * v), threshold, damping)
     } else {
         jac.transpose() * damped_solve(&(jac * jac.transpose()), v, threshold, damping)
     }
@@ -1364,5 +1413,35 @@ mod tests {
         let jac = robot3.position_jacobian(&q);
         let v = jac * V3::new(0.1, 0.2, 0.3);
         assert!((damped_inverse_apply(&jac, &v, 0.05, 0.05) - V3::new(0.1, 0.2, 0.3)).amax() < 1e-10);
+    }
+
+    #[test]
+    fn a_joint_left_out_of_the_jacobian_gets_no_share_and_the_others_the_least_squares_one() {
+        let robot = Anthropomorphic3::<f64>::paper();
+        let jac = robot.position_jacobian(&V3::new(0.2, 0.4, -0.9));
+        let v = V3::new(0.01, -0.02, 0.03);
+        let reduced = without_joints(&jac, 0b010);
+        let u = damped_inverse_apply(&reduced, &v, 0.05, 0.05);
+        assert_eq!(u[1], 0.0);
+        // The normal equations of joints 0 and 2 alone: the residual is ⟂ their columns.
+        let r = jac * u - v;
+        for i in [0, 2] {
+            assert!(jac.column(i).dot(&r).abs() < 1e-12, "column {i}: {}", jac.column(i).dot(&r));
+        }
+        // Nothing left out: the plain inverse.
+        let whole = damped_inverse_apply(&without_joints(&jac, 0), &v, 0.05, 0.05);
+        assert!((jac * whole - v).amax() < 1e-12);
+    }
+
+    #[test]
+    fn joints_short_of_feedback_are_those_at_or_beyond_a_limit_pushed_further_out() {
+        let (lo, hi) = (V3::repeat(-40.0), V3::repeat(40.0));
+        // Joint 0 beyond its upper limit pushed up, joint 1 at its lower one pulled back in,
+        // joint 2 at its lower one (within rounding's margin) pushed down.
+        let base = V3::new(41.0, -40.0, -39.999);
+        let push = V3::new(2.0, 3.0, -1.0);
+        assert_eq!(joints_short_of_feedback(&base, &push, &lo, &hi), 0b101);
+        // Inside the limits no joint is short, whatever the push.
+        assert_eq!(joints_short_of_feedback(&V3::new(39.0, 0.0, -39.0), &push, &lo, &hi), 0);
     }
 }

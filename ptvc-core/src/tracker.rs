@@ -10,10 +10,10 @@
 use crate::adaptation::{Adaptation, AdaptationConfig, Estimator};
 use crate::control::{
     acceleration_bounds, computed_torque, desired_acceleration, desired_acceleration_below_nominal,
-    joint_transversal_velocity, paper_acceleration, parametrise, path_acceleration,
-    pose_transversal_velocity, scale_feedback_into, scaling_rate, transversal_velocity, AccelerationBounds,
-    EmptyBoundsRule, Gains, HeldEnd, JointState, Pace, PathAcceleration, PathEnd, PathPoint, Reference,
-    SigmaPolicy, TransversalGains, TransversalTarget,
+    joint_transversal_velocity, joints_short_of_feedback, paper_acceleration, parametrise, path_acceleration,
+    pose_transversal_velocity, scale_feedback_into, scaling_rate, transversal_velocity, without_joints,
+    AccelerationBounds, EmptyBoundsRule, Gains, HeldEnd, JointState, Pace, PathAcceleration, PathEnd,
+    PathPoint, Reference, SigmaPolicy, TransversalGains, TransversalTarget,
 };
 use crate::limits::TorqueLimits;
 use crate::observer::MomentumObserver;
@@ -128,6 +128,16 @@ pub struct Extensions<T> {
     /// still those of an acceleration the saturated joint does not make (the inertia
     /// coupling), and with PTVC's stiffer transversal term the hold rang against its limits.
     pub hold_scaled_feedback: bool,
+    /// On a Cartesian path, PTVC maps the transversal correction (41)/(42) through J without
+    /// the joints that cannot carry their share of it: those that the last command's torque
+    /// without its transversal part M̂ K_v q̇_r,⊥ put at or beyond a limit that the transversal
+    /// part pushes further into ([`crate::control::joints_short_of_feedback`]). The other
+    /// joints then make the least-squares best of the correction among themselves. Through
+    /// the full J⁻¹ each joint's share is right only together with the others': a heavier arm
+    /// sagging with its shoulder at its limit had its other joints make their shares alone,
+    /// which moved the tool along the path instead of back to it and ran it 116 mm past the
+    /// end (PVC: 54 mm; generated case `tests/cases/solved/gen-4-0049-0.toml`).
+    pub correct_with_free_joints: bool,
     /// Bandwidth K_o (1/s) of the momentum disturbance observer ([`crate::observer`]), or
     /// `None` for the paper's law. With it, PVC and PTVC command (36) minus the torque the
     /// model misses, and (47) bounds σ̈ with that torque included, so that the admissible set
@@ -232,6 +242,7 @@ impl<T: Real, const N: usize> TrackerConfig<T, N> {
                 stop_deceleration: T::of(5.0),
                 brake_past_end: false,
                 hold_scaled_feedback: false,
+                correct_with_free_joints: false,
                 disturbance_observer: None,
                 observer_in_tracking: false,
                 joint_space_transversal: true,
@@ -506,6 +517,9 @@ pub struct Tracker<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize =
     overrun: bool,
     empty_bound_ticks: u32,
     feedback_scaled_ticks: u32,
+    /// The joints that did not carry their feedback in the last command, a bit each
+    /// ([`Extensions::correct_with_free_joints`]).
+    short_joints: u8,
     /// The period of the last tick that sampled the estimator.
     last_dt: T,
     /// The hold at the start of [`Extensions::identify_at_start`].
@@ -536,6 +550,7 @@ impl<T: Real, R: Robot<T, N> + Clone, const N: usize, const P: usize> Clone for 
             overrun: self.overrun,
             empty_bound_ticks: self.empty_bound_ticks,
             feedback_scaled_ticks: self.feedback_scaled_ticks,
+            short_joints: self.short_joints,
             last_dt: self.last_dt,
             start: self.start,
             lookahead: self.lookahead,
@@ -560,6 +575,7 @@ impl<T: Real, R: Robot<T, N> + Clone, const N: usize, const P: usize> Clone for 
         self.overrun = source.overrun;
         self.empty_bound_ticks = source.empty_bound_ticks;
         self.feedback_scaled_ticks = source.feedback_scaled_ticks;
+        self.short_joints = source.short_joints;
         self.last_dt = source.last_dt;
         self.start = source.start;
         self.lookahead = source.lookahead;
@@ -659,6 +675,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
             overrun: false,
             empty_bound_ticks: 0,
             feedback_scaled_ticks: 0,
+            short_joints: 0,
             last_dt: T::zero(),
             start: Start {
                 holding: config.extensions.identify_at_start.is_some()
@@ -1059,6 +1076,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
 
         // σ̈ from (47)–(50).
         let bounds = acceleration_bounds(&law, &lower, &upper);
+        let full_law = law;
         let mut choice = match mode {
             Mode::TrajectoryTracking => PathAcceleration {
                 sigma_ddot: path.s_ddot,
@@ -1106,6 +1124,13 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
             choice.sigma_ddot = choice.sigma_ddot.larger(-self.sigma_dot / dt);
         }
         let (torque, torque_clipped) = clip(&law.torque(choice.sigma_ddot), &lower, &upper);
+        self.note_short_joints(
+            &full_law.torque(choice.sigma_ddot),
+            &model.mass,
+            &transversal,
+            &lower,
+            &upper,
+        );
 
         // γ (48), then σ̇, σ over the tick (σ̈ held, σ̇ ≥ 0).
         let gamma_rate = scaling_rate(self.gamma, path.s_dot, self.sigma_dot, choice.saturated, pv.xi_sc);
@@ -1148,9 +1173,10 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
                 // `build_into` refused models without a tool frame, so the fallback is never
                 // taken; it keeps the tick panic-free.
                 match (self.robot.dynamics_and_tool_frame(&m.q, &m.qd), self.robot.tool_orientation(&p.f)) {
-                    (Some((model, tool)), Some(reference)) => {
+                    (Some((model, mut tool)), Some(reference)) => {
                         let target = self.transversal_target(p);
                         let held = self.held_end(p, at);
+                        tool.jacobian = without_joints(&tool.jacobian, self.short_joints);
                         (model, pose_transversal_velocity(&tool, &reference, &target, held.as_ref(), gains))
                     }
                     _ => (self.robot.dynamics(&m.q, &m.qd), JointVector::zeros()),
@@ -1158,6 +1184,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
             }
             Some(p) if self.config.mode == Mode::Ptvc => {
                 let (model, x, jac) = self.robot.dynamics_and_kinematics(&m.q, &m.qd);
+                let jac = without_joints(&jac, self.short_joints);
                 let held = self.held_end(p, at);
                 (model, transversal_velocity(&x, &jac, &self.transversal_target(p), held.as_ref(), gains))
             }
@@ -1298,6 +1325,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
         let reference = Reference { q: q_end, qd: qd_r, qdd: JointVector::zeros() };
         let correction = self.model_error(m, &model.mass, dt);
         let tau = computed_torque(&model, m, &reference, &self.config.gains) - correction;
+        let tau_full = tau;
         let tau = if self.config.extensions.hold_scaled_feedback {
             // (36) with q̈_r = 0 is the holding torque Ĉq̇ + Ĝ (less the observer's estimate)
             // plus M̂ times the PD part, which carries the transversal term.
@@ -1306,6 +1334,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
         } else {
             tau
         };
+        self.note_short_joints(&tau_full, &model.mass, &qd_r, lower, upper);
         let (torque, torque_clipped) = clip(&tau, lower, upper);
         let status = match (self.finished, self.stop_at) {
             (false, _) => Status::Starting,
@@ -1313,6 +1342,29 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
             (true, None) => Status::Holding,
         };
         Command { torque, status, diagnostics: self.idle_diagnostics(torque_clipped) }
+    }
+
+    /// Which joints the next tick's transversal correction leaves out
+    /// ([`Extensions::correct_with_free_joints`]): from the law's torque `full` (its whole
+    /// feedback, before any shrinking or clipping) and its transversal part M̂ K_v q̇_r,⊥, those
+    /// already at or beyond a limit without the transversal part, which pushes them further
+    /// out ([`joints_short_of_feedback`]). That holds whatever the correction asks of the
+    /// other joints, so leaving a joint out does not bring it back in the next tick.
+    fn note_short_joints(
+        &mut self,
+        full: &JointVector<T, N>,
+        mass: &nalgebra::SMatrix<T, N, N>,
+        transversal: &JointVector<T, N>,
+        lower: &JointVector<T, N>,
+        upper: &JointVector<T, N>,
+    ) {
+        self.short_joints =
+            if self.config.extensions.correct_with_free_joints && self.config.mode == Mode::Ptvc {
+                let steer = mass * self.config.gains.kv.component_mul(transversal);
+                joints_short_of_feedback(&(full - steer), &steer, lower, upper)
+            } else {
+                0
+            };
     }
 
     fn idle_diagnostics(&self, torque_clipped: bool) -> Diagnostics<T, N> {

@@ -197,6 +197,8 @@ pub struct Settings {
     pub brake_past_end: bool,
     /// `controller.hold_scaled_feedback`.
     pub hold_scaled_feedback: bool,
+    /// `controller.correct_with_free_joints`.
+    pub correct_with_free_joints: bool,
     /// `controller.k_perp` for every robot (`None`: the paper's gain for each of its robots,
     /// as the generator writes it).
     pub k_perp: Option<f64>,
@@ -221,6 +223,7 @@ impl Default for Settings {
             replan_speedup: None,
             brake_past_end: ControllerSpec::default().brake_past_end,
             hold_scaled_feedback: ControllerSpec::default().hold_scaled_feedback,
+            correct_with_free_joints: ControllerSpec::default().correct_with_free_joints,
             k_perp: None,
             identify_at_start: ControllerSpec::default().identify_at_start,
             replan_reserve: ControllerSpec::default().replan_reserve,
@@ -244,6 +247,7 @@ fn run_case(seed: u64, index: usize, settings: Settings, out: Option<&Path>) -> 
         sc.controller.replan = settings.replan;
         sc.controller.brake_past_end = settings.brake_past_end;
         sc.controller.hold_scaled_feedback = settings.hold_scaled_feedback;
+        sc.controller.correct_with_free_joints = settings.correct_with_free_joints;
         if let Some(k) = settings.k_perp {
             sc.controller.k_perp = k;
         }

@@ -265,6 +265,11 @@ enum Command {
         /// = false`).
         #[arg(long)]
         no_hold_scaled_feedback: bool,
+        /// Map PTVC's transversal correction through the whole J in every scenario, also
+        /// through the joints that did not carry their feedback in the last tick
+        /// (`controller.correct_with_free_joints = false`).
+        #[arg(long)]
+        no_free_joint_correction: bool,
         /// K_⊥ = k I of (41)–(42) for both robots (`controller.k_perp`; default: the paper's
         /// gain for each, 10 for the planar arm and 50 for the three-joint one).
         #[arg(long)]
@@ -480,6 +485,7 @@ fn run(cli: Cli) -> Result<()> {
             replan_speedup,
             brake_past_end,
             no_hold_scaled_feedback,
+            no_free_joint_correction,
             k_perp,
             identify_at_start,
             replan_reserve,
@@ -497,6 +503,7 @@ fn run(cli: Cli) -> Result<()> {
                 replan_speedup,
                 brake_past_end: brake_past_end.unwrap_or(crate::batch::Settings::default().brake_past_end),
                 hold_scaled_feedback: !no_hold_scaled_feedback,
+                correct_with_free_joints: !no_free_joint_correction,
                 k_perp,
                 identify_at_start: identify_at_start
                     .unwrap_or(crate::batch::Settings::default().identify_at_start),

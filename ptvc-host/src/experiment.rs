@@ -297,6 +297,7 @@ pub fn tracker_config<T: Real, const N: usize>(
     cfg.extensions.lookahead = off_if_zero(c.lookahead_horizon());
     cfg.extensions.brake_past_end = c.brake_past_end;
     cfg.extensions.hold_scaled_feedback = c.hold_scaled_feedback;
+    cfg.extensions.correct_with_free_joints = c.correct_with_free_joints;
     cfg.extensions.identify_at_start = off_if_zero(c.identify_at_start);
     cfg.extensions.replan = c.replan.then(|| ReplanConfig {
         max_speedup: T::of(c.replan_speedup),

@@ -564,6 +564,12 @@ pub struct ControllerSpec {
     /// (`ptvc_core::tracker::Extensions::hold_scaled_feedback`).
     #[serde(default = "d_true")]
     pub hold_scaled_feedback: bool,
+    /// PTVC on a Cartesian path: map the transversal correction through J without the joints
+    /// that did not carry their feedback in the last tick (at a torque limit while the
+    /// feedback was shrunk or clipped), so that the others make the least-squares best of it
+    /// (`ptvc_core::tracker::Extensions::correct_with_free_joints`).
+    #[serde(default = "d_true")]
+    pub correct_with_free_joints: bool,
     /// PVC and PTVC with adaptation: hold the start point until the estimate of the load
     /// has settled (and, with `replan`, the rest is re-planned with it), at most this long
     /// (s); 0 = start at once (`ptvc_core::tracker::Extensions::identify_at_start`).
@@ -723,6 +729,7 @@ impl Default for ControllerSpec {
             replan_uncertainty: d_one(),
             brake_past_end: true,
             hold_scaled_feedback: true,
+            correct_with_free_joints: true,
             identify_at_start: d_identify_at_start(),
         }
     }

@@ -102,6 +102,12 @@ fn the_open_cases_run_within_the_limits() {
 /// made with an estimate whose inertias (and the gravity terms the poses so far hardly load)
 /// were still the prior's, asked for a braking the true arm could not do with what its
 /// feedback took: σ̈ fell below (47)'s lower bound while a joint stayed at its limit.
+/// gen-4-0049-0 (anthropomorphic3, Cartesian, payload 19%, back-EMF limits): the shoulder
+/// (joint 2) at its limit from a fifth of the way on, both laws 50–58 mm off the path; through
+/// the full J⁻¹ the other joints made their shares of the correction alone, which moved the
+/// tool along the path, and it ran 116 mm past the end (PTVC 127.8 mm against PVC's 78.5).
+/// Leaving out of J a joint that cannot carry its share
+/// (`ptvc_core::tracker::Extensions::correct_with_free_joints`) gives 86.1 mm.
 #[test]
 fn ptvc_finishes_the_solved_cases_no_worse_than_pvc() {
     for sc in cases("solved") {
