@@ -352,6 +352,19 @@ pub fn scale_feedback_into<T: Real, const N: usize>(
     (held + feedback * lambda, lambda)
 }
 
+/// Whether any joint's `torque` is at or beyond a limit, within the margin of
+/// [`joints_short_of_feedback`] (only such a joint can be short of a part that pushes out).
+pub fn any_at_a_limit<T: Real, const N: usize>(
+    torque: &JointVector<T, N>,
+    lower: &JointVector<T, N>,
+    upper: &JointVector<T, N>,
+) -> bool {
+    (0..N).any(|i| {
+        let margin = (upper[i] - lower[i]) * T::of(1e-4);
+        torque[i] >= upper[i] - margin || torque[i] <= lower[i] + margin
+    })
+}
+
 /// The joints (a bit each, joint i as 1 << i) that cannot carry the part `push` of a torque:
 /// the rest of it, `base`, is already at or beyond a limit (within 10⁻⁴ of the joint's range,
 /// rounding's margin) and `push` pushes further out. A joint that `push` pulls back inside is
@@ -485,11 +498,31 @@ fn damped_solve<T: Real, const M: usize>(
     damping: T,
 ) -> SVector<T, M> {
     let factor = cholesky(gram);
-    let w = factor.as_ref().map_or(T::zero(), |(_, det)| det.square_root());
+    let mut w = factor.as_ref().map_or(T::zero(), |(_, det)| det.square_root());
     if w >= threshold {
         // Undamped: the factor at hand solves it.
         if let Some((l, _)) = factor {
             return cholesky_solve(&l, r);
+        }
+    }
+    // A zero row and column (a joint left out, `without_joints`: r is 0 there too) is no
+    // singularity of the others: a unit row gives that joint nothing and the others their
+    // solution, undamped unless they are near a singularity themselves.
+    let mut gram = *gram;
+    let mut unit = false;
+    for i in 0..M {
+        if gram[(i, i)] == T::zero() {
+            gram[(i, i)] = T::one();
+            unit = true;
+        }
+    }
+    if unit {
+        let factor = cholesky(&gram);
+        w = factor.as_ref().map_or(T::zero(), |(_, det)| det.square_root());
+        if w >= threshold {
+            if let Some((l, _)) = factor {
+                return cholesky_solve(&l, r);
+            }
         }
     }
     let lambda2 = if w < threshold {
@@ -510,7 +543,7 @@ fn damped_solve<T: Real, const M: usize>(
 /// M = 6 (three rows in m, the angular rows dimensionless). Fixed work.
 ///
 /// A joint whose column of J is zero (one left out by [`without_joints`]) gets no share of
-/// v: for N ≤ M its row of the Gram matrix is set to the unit one, so that the other joints
+/// v: for N ≤ M its row of the Gram matrix is taken as the unit one, so that the other joints
 /// take the least-squares solution among themselves, undamped unless they are near a
 /// singularity of their own.
 pub fn damped_inverse_apply<T: Real, const M: usize, const N: usize>(
@@ -520,13 +553,7 @@ pub fn damped_inverse_apply<T: Real, const M: usize, const N: usize>(
     damping: T,
 ) -> JointVector<T, N> {
     if N <= M {
-        let mut gram = jac.transpose() * jac;
-        for i in 0..N {
-            if gram[(i, i)] == T::zero() {
-                gram[(i, i)] = T::one();
-            }
-        }
-        damped_solve(&gram, &(jac.transpose() * v), threshold, damping)
+        damped_solve(&(jac.transpose() * jac), &(jac.transpose() * v), threshold, damping)
     } else {
         jac.transpose() * damped_solve(&(jac * jac.transpose()), v, threshold, damping)
     }

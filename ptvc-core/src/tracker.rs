@@ -9,11 +9,12 @@
 
 use crate::adaptation::{Adaptation, AdaptationConfig, Estimator};
 use crate::control::{
-    acceleration_bounds, computed_torque, desired_acceleration, desired_acceleration_below_nominal,
-    joint_transversal_velocity, joints_short_of_feedback, paper_acceleration, parametrise, path_acceleration,
-    pose_transversal_velocity, scale_feedback_into, scaling_rate, transversal_velocity, without_joints,
-    AccelerationBounds, EmptyBoundsRule, Gains, HeldEnd, JointState, Pace, PathAcceleration, PathEnd,
-    PathPoint, Reference, SigmaPolicy, TransversalGains, TransversalTarget,
+    acceleration_bounds, any_at_a_limit, computed_torque, desired_acceleration,
+    desired_acceleration_below_nominal, joint_transversal_velocity, joints_short_of_feedback,
+    paper_acceleration, parametrise, path_acceleration, pose_transversal_velocity, scale_feedback_into,
+    scaling_rate, transversal_velocity, without_joints, AccelerationBounds, EmptyBoundsRule, Gains, HeldEnd,
+    JointState, Pace, PathAcceleration, PathEnd, PathPoint, Reference, SigmaPolicy, TransversalGains,
+    TransversalTarget,
 };
 use crate::limits::TorqueLimits;
 use crate::observer::MomentumObserver;
@@ -1076,7 +1077,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
 
         // σ̈ from (47)–(50).
         let bounds = acceleration_bounds(&law, &lower, &upper);
-        let full_law = law;
+        let full_feedback = law.feedback;
         let mut choice = match mode {
             Mode::TrajectoryTracking => PathAcceleration {
                 sigma_ddot: path.s_ddot,
@@ -1124,13 +1125,9 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
             choice.sigma_ddot = choice.sigma_ddot.larger(-self.sigma_dot / dt);
         }
         let (torque, torque_clipped) = clip(&law.torque(choice.sigma_ddot), &lower, &upper);
-        self.note_short_joints(
-            &full_law.torque(choice.sigma_ddot),
-            &model.mass,
-            &transversal,
-            &lower,
-            &upper,
-        );
+        // The law's torque with its whole feedback, before any shrinking or clipping.
+        let full = law.torque(choice.sigma_ddot) - law.feedback + full_feedback;
+        self.note_short_joints(&full, &model.mass, &transversal, &lower, &upper);
 
         // γ (48), then σ̇, σ over the tick (σ̈ held, σ̇ ≥ 0).
         let gamma_rate = scaling_rate(self.gamma, path.s_dot, self.sigma_dot, choice.saturated, pv.xi_sc);
@@ -1176,7 +1173,9 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
                     (Some((model, mut tool)), Some(reference)) => {
                         let target = self.transversal_target(p);
                         let held = self.held_end(p, at);
-                        tool.jacobian = without_joints(&tool.jacobian, self.short_joints);
+                        if self.short_joints != 0 {
+                            tool.jacobian = without_joints(&tool.jacobian, self.short_joints);
+                        }
                         (model, pose_transversal_velocity(&tool, &reference, &target, held.as_ref(), gains))
                     }
                     _ => (self.robot.dynamics(&m.q, &m.qd), JointVector::zeros()),
@@ -1184,7 +1183,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
             }
             Some(p) if self.config.mode == Mode::Ptvc => {
                 let (model, x, jac) = self.robot.dynamics_and_kinematics(&m.q, &m.qd);
-                let jac = without_joints(&jac, self.short_joints);
+                let jac = if self.short_joints == 0 { jac } else { without_joints(&jac, self.short_joints) };
                 let held = self.held_end(p, at);
                 (model, transversal_velocity(&x, &jac, &self.transversal_target(p), held.as_ref(), gains))
             }
@@ -1358,13 +1357,15 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
         lower: &JointVector<T, N>,
         upper: &JointVector<T, N>,
     ) {
-        self.short_joints =
-            if self.config.extensions.correct_with_free_joints && self.config.mode == Mode::Ptvc {
-                let steer = mass * self.config.gains.kv.component_mul(transversal);
-                joints_short_of_feedback(&(full - steer), &steer, lower, upper)
-            } else {
-                0
-            };
+        let on = self.config.extensions.correct_with_free_joints && self.config.mode == Mode::Ptvc;
+        // Only a joint whose whole torque is at or beyond a limit can be short (the part pushes
+        // out, so without it the torque is further in): most ticks end here.
+        self.short_joints = if on && any_at_a_limit(full, lower, upper) {
+            let steer = mass * self.config.gains.kv.component_mul(transversal);
+            joints_short_of_feedback(&(full - steer), &steer, lower, upper)
+        } else {
+            0
+        };
     }
 
     fn idle_diagnostics(&self, torque_clipped: bool) -> Diagnostics<T, N> {
