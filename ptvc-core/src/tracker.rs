@@ -136,8 +136,8 @@ pub struct Extensions<T> {
     /// joints then make the least-squares best of the correction among themselves. Through
     /// the full J⁻¹ each joint's share is right only together with the others': a heavier arm
     /// sagging with its shoulder at its limit had its other joints make their shares alone,
-    /// which moved the tool along the path instead of back to it and ran it 116 mm past the
-    /// end (PVC: 54 mm; generated case `tests/cases/solved/gen-4-0049-0.toml`).
+    /// which moved the tool along the path instead of back to it and ran it 118 mm past the
+    /// end (PVC: 52 mm; generated case `tests/cases/solved/gen-4-0049-0.toml`).
     pub correct_with_free_joints: bool,
     /// Bandwidth K_o (1/s) of the momentum disturbance observer ([`crate::observer`]), or
     /// `None` for the paper's law. With it, PVC and PTVC command (36) minus the torque the
@@ -1125,9 +1125,11 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
             choice.sigma_ddot = choice.sigma_ddot.larger(-self.sigma_dot / dt);
         }
         let (torque, torque_clipped) = clip(&law.torque(choice.sigma_ddot), &lower, &upper);
-        // The law's torque with its whole feedback, before any shrinking or clipping.
-        let full = law.torque(choice.sigma_ddot) - law.feedback + full_feedback;
-        self.note_short_joints(&full, &model.mass, &transversal, &lower, &upper);
+        if self.free_joint_law() {
+            // The law's torque with its whole feedback, before any shrinking or clipping.
+            let full = law.torque(choice.sigma_ddot) - law.feedback + full_feedback;
+            self.note_short_joints(&full, &model.mass, &transversal, &lower, &upper);
+        }
 
         // γ (48), then σ̇, σ over the tick (σ̈ held, σ̇ ≥ 0).
         let gamma_rate = scaling_rate(self.gamma, path.s_dot, self.sigma_dot, choice.saturated, pv.xi_sc);
@@ -1333,7 +1335,9 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
         } else {
             tau
         };
-        self.note_short_joints(&tau_full, &model.mass, &qd_r, lower, upper);
+        if self.free_joint_law() {
+            self.note_short_joints(&tau_full, &model.mass, &qd_r, lower, upper);
+        }
         let (torque, torque_clipped) = clip(&tau, lower, upper);
         let status = match (self.finished, self.stop_at) {
             (false, _) => Status::Starting,
@@ -1341,6 +1345,11 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
             (true, None) => Status::Holding,
         };
         Command { torque, status, diagnostics: self.idle_diagnostics(torque_clipped) }
+    }
+
+    /// PTVC with [`Extensions::correct_with_free_joints`] (`short_joints` stays 0 otherwise).
+    fn free_joint_law(&self) -> bool {
+        self.config.extensions.correct_with_free_joints && self.config.mode == Mode::Ptvc
     }
 
     /// Which joints the next tick's transversal correction leaves out
@@ -1357,10 +1366,9 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
         lower: &JointVector<T, N>,
         upper: &JointVector<T, N>,
     ) {
-        let on = self.config.extensions.correct_with_free_joints && self.config.mode == Mode::Ptvc;
         // Only a joint whose whole torque is at or beyond a limit can be short (the part pushes
         // out, so without it the torque is further in): most ticks end here.
-        self.short_joints = if on && any_at_a_limit(full, lower, upper) {
+        self.short_joints = if any_at_a_limit(full, lower, upper) {
             let steer = mass * self.config.gains.kv.component_mul(transversal);
             joints_short_of_feedback(&(full - steer), &steer, lower, upper)
         } else {

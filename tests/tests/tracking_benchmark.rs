@@ -105,7 +105,7 @@ fn the_open_cases_run_within_the_limits() {
 /// gen-4-0049-0 (anthropomorphic3, Cartesian, payload 19%, back-EMF limits): the shoulder
 /// (joint 2) at its limit from a fifth of the way on, both laws 50–58 mm off the path; through
 /// the full J⁻¹ the other joints made their shares of the correction alone, which moved the
-/// tool along the path, and it ran 116 mm past the end (PTVC 127.8 mm against PVC's 78.5).
+/// tool along the path, and it ran 118 mm past the end (PTVC 127.8 mm against PVC's 78.5).
 /// Leaving out of J a joint that cannot carry its share
 /// (`ptvc_core::tracker::Extensions::correct_with_free_joints`) gives 86.1 mm.
 #[test]
