@@ -45,6 +45,7 @@ fn sweep(name: &str, law: Law) -> (Vec<String>, Vec<String>) {
             base.controller.replan = defaults.replan;
             base.controller.brake_past_end = defaults.brake_past_end;
             base.controller.identify_at_start = defaults.identify_at_start;
+            base.controller.correct_with_free_joints = defaults.correct_with_free_joints;
         }
     }
     println!("{name}, {law:?}:");
