@@ -45,8 +45,10 @@ fn tracking_benchmark_small() {
 
 /// The worst cases of full runs, kept as files: `cases/open/` holds those of the latest runs
 /// (seeds 1–4) that PTVC does not finish, or where PTVC's maximum deviation is above 1.25×
-/// PVC's: now only gen-2-0158-1, a path the true robot cannot hold at rest, which neither law
-/// finishes; `cases/solved/` those that a change since solved. All run without a torque
+/// PVC's: gen-2-0158-1, a path the true robot cannot hold at rest, which neither law finishes,
+/// and gen-4-0028-0, 0.43 mm against PVC's 0.31 (both swing by about 0.4 mm where a line meets
+/// an arc and the reference's acceleration steps; PVC's swing starts from an offset on the
+/// other side); `cases/solved/` those that a change since solved. All run without a torque
 /// outside the true limits.
 fn cases(which: &str) -> Vec<ptvc_host::scenario::Scenario> {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("cases").join(which);
@@ -116,7 +118,7 @@ fn ptvc_finishes_the_solved_cases_no_worse_than_pvc() {
 }
 
 #[test]
-#[ignore = "open (robustness issue): gen-2-0158-1, which neither law finishes (the true arm cannot hold the path)"]
+#[ignore = "open (robustness issue): gen-2-0158-1, which neither law finishes (the true arm cannot hold the path), and gen-4-0028-0 (1.38× PVC's 0.31 mm)"]
 fn ptvc_finishes_the_open_cases_no_worse_than_pvc() {
     for sc in cases("open") {
         finishes_no_worse_than_pvc(&sc);
