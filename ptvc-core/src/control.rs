@@ -360,14 +360,20 @@ pub fn any_at_a_limit<T: Real, const N: usize>(
     upper: &JointVector<T, N>,
 ) -> bool {
     (0..N).any(|i| {
-        let margin = (upper[i] - lower[i]) * T::of(1e-4);
+        let margin = limit_margin(lower[i], upper[i]);
         torque[i] >= upper[i] - margin || torque[i] <= lower[i] + margin
     })
 }
 
+/// How close to a limit counts as at it: 10⁻⁴ of the joint's torque range, rounding's margin
+/// (a torque the law put on its limit by scaling lands there only to rounding).
+fn limit_margin<T: Real>(lower: T, upper: T) -> T {
+    (upper - lower) * T::of(1e-4)
+}
+
 /// The joints (a bit each, joint i as 1 << i) that cannot carry the part `push` of a torque:
-/// the rest of it, `base`, is already at or beyond a limit (within 10⁻⁴ of the joint's range,
-/// rounding's margin) and `push` pushes further out. A joint that `push` pulls back inside is
+/// the rest of it, `base`, is already at or beyond a limit (within [`limit_margin`]) and
+/// `push` pushes further out. A joint that `push` pulls back inside is
 /// not counted. O(N).
 pub fn joints_short_of_feedback<T: Real, const N: usize>(
     base: &JointVector<T, N>,
@@ -377,7 +383,7 @@ pub fn joints_short_of_feedback<T: Real, const N: usize>(
 ) -> u8 {
     let mut bits = 0u8;
     for i in 0..N.min(8) {
-        let margin = (upper[i] - lower[i]) * T::of(1e-4);
+        let margin = limit_margin(lower[i], upper[i]);
         let pushing_up = base[i] >= upper[i] - margin && push[i] > T::zero();
         let pushing_down = base[i] <= lower[i] + margin && push[i] < T::zero();
         if pushing_up || pushing_down {
@@ -505,9 +511,10 @@ fn damped_solve<T: Real, const M: usize>(
             return cholesky_solve(&l, r);
         }
     }
-    // A zero row and column (a joint left out, `without_joints`: r is 0 there too) is no
-    // singularity of the others: a unit row gives that joint nothing and the others their
-    // solution, undamped unless they are near a singularity themselves.
+    // A zero row and column is no singularity of the rest, from which it is decoupled: for
+    // JᵀJ a joint left out (`without_joints`; r is 0 there, so it gets nothing), for JJᵀ a
+    // direction no joint moves (whatever it gets, Jᵀ maps it to nothing). A unit row solves
+    // the rest undamped unless it is near a singularity itself.
     let mut gram = *gram;
     let mut unit = false;
     for i in 0..M {

@@ -518,8 +518,8 @@ pub struct Tracker<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize =
     overrun: bool,
     empty_bound_ticks: u32,
     feedback_scaled_ticks: u32,
-    /// The joints that did not carry their feedback in the last command, a bit each
-    /// ([`Extensions::correct_with_free_joints`]).
+    /// The joints left out of the next tick's transversal correction, a bit each: those the
+    /// last command could not give their share of it ([`Extensions::correct_with_free_joints`]).
     short_joints: u8,
     /// The period of the last tick that sampled the estimator.
     last_dt: T,
@@ -1326,7 +1326,9 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
         let reference = Reference { q: q_end, qd: qd_r, qdd: JointVector::zeros() };
         let correction = self.model_error(m, &model.mass, dt);
         let tau = computed_torque(&model, m, &reference, &self.config.gains) - correction;
-        let tau_full = tau;
+        if self.free_joint_law() {
+            self.note_short_joints(&tau, &model.mass, &qd_r, lower, upper);
+        }
         let tau = if self.config.extensions.hold_scaled_feedback {
             // (36) with q̈_r = 0 is the holding torque Ĉq̇ + Ĝ (less the observer's estimate)
             // plus M̂ times the PD part, which carries the transversal term.
@@ -1335,9 +1337,6 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
         } else {
             tau
         };
-        if self.free_joint_law() {
-            self.note_short_joints(&tau_full, &model.mass, &qd_r, lower, upper);
-        }
         let (torque, torque_clipped) = clip(&tau, lower, upper);
         let status = match (self.finished, self.stop_at) {
             (false, _) => Status::Starting,
@@ -1347,9 +1346,12 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
         Command { torque, status, diagnostics: self.idle_diagnostics(torque_clipped) }
     }
 
-    /// PTVC with [`Extensions::correct_with_free_joints`] (`short_joints` stays 0 otherwise).
+    /// PTVC with [`Extensions::correct_with_free_joints`] on a path whose correction goes
+    /// through J (not the joint-space law); `short_joints` stays 0 otherwise.
     fn free_joint_law(&self) -> bool {
-        self.config.extensions.correct_with_free_joints && self.config.mode == Mode::Ptvc
+        self.config.extensions.correct_with_free_joints
+            && self.config.mode == Mode::Ptvc
+            && !self.joint_space_law()
     }
 
     /// Which joints the next tick's transversal correction leaves out

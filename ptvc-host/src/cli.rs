@@ -266,8 +266,8 @@ enum Command {
         #[arg(long)]
         no_hold_scaled_feedback: bool,
         /// Map PTVC's transversal correction through the whole J in every scenario, also
-        /// through the joints that did not carry their feedback in the last tick
-        /// (`controller.correct_with_free_joints = false`).
+        /// through joints that cannot carry their share of it (at or beyond a torque limit
+        /// without it) (`controller.correct_with_free_joints = false`).
         #[arg(long)]
         no_free_joint_correction: bool,
         /// K_⊥ = k I of (41)–(42) for both robots (`controller.k_perp`; default: the paper's

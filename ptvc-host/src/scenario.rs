@@ -565,8 +565,9 @@ pub struct ControllerSpec {
     #[serde(default = "d_true")]
     pub hold_scaled_feedback: bool,
     /// PTVC on a Cartesian path: map the transversal correction through J without the joints
-    /// that did not carry their feedback in the last tick (at a torque limit while the
-    /// feedback was shrunk or clipped), so that the others make the least-squares best of it
+    /// that cannot carry their share of it (the last command put them at or beyond a torque
+    /// limit even without the transversal part, which pushes them further out), so that the
+    /// others make the least-squares best of it
     /// (`ptvc_core::tracker::Extensions::correct_with_free_joints`).
     #[serde(default = "d_true")]
     pub correct_with_free_joints: bool,
