@@ -372,7 +372,7 @@ fn limit_margin<T: Real>(lower: T, upper: T) -> T {
 }
 
 /// The joints (a bit each, joint i as 1 << i) that cannot carry the part `push` of a torque:
-/// the rest of it, `base`, is already at or beyond a limit (within [`limit_margin`]) and
+/// the rest of it, `base`, is already at or beyond a limit (within 10⁻⁴ of the joint's range) and
 /// `push` pushes further out. A joint that `push` pulls back inside is
 /// not counted. O(N).
 pub fn joints_short_of_feedback<T: Real, const N: usize>(
