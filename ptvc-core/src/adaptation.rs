@@ -23,7 +23,8 @@
 //!   without excitation the estimator does not wind up);
 //! - **excitation**: a row that tells less than a thousandth of its noise about θ
 //!   (φᵀPφ < 10⁻³) is skipped, and the model takes the estimate only after the filter's
-//!   settling time 5/λ;
+//!   settling time 5/λ, or at rest once the holding torque is known to within the noise of
+//!   a row ([`Estimator::note_holding`]);
 //! - **validation**: the estimate replaces the model only as far as it explains the measured
 //!   torque better than the model does on the same rows ([`Estimator::trust`]), so an
 //!   estimate led astray by noise, delay or an effect outside the model is not used;
@@ -146,6 +147,9 @@ pub struct Estimator<T: Real, const N: usize> {
     /// does not reset it: the filtered relation holds again from the restart's zero state,
     /// and what the estimate has learnt stays valid.
     samples: u32,
+    /// The holding torque at the start point is known ([`Estimator::note_holding`]): the
+    /// estimate may replace the model before the filter has settled.
+    holding_known: bool,
     /// The joint whose row updates next.
     joint: usize,
     /// Rows used so far.
@@ -196,6 +200,7 @@ impl<T: Real, const N: usize> Estimator<T, N> {
             filtered: SMatrix::zeros(),
             filtered_torque: JointVector::zeros(),
             samples: 0,
+            holding_known: false,
             joint: 0,
             updates: 0,
             residual_estimate: T::zero(),
@@ -259,14 +264,49 @@ impl<T: Real, const N: usize> Estimator<T, N> {
         T::of((self.samples as usize * STRIDE) as f64) * dt * self.config.filter_bandwidth >= T::of(5.0)
     }
 
+    /// True when the estimate may replace the model: the filter has settled
+    /// ([`Self::settled`]), or at rest the holding torque is known
+    /// ([`Self::note_holding`]).
+    pub fn usable(&self, dt: T) -> bool {
+        self.holding_known || self.settled(dt)
+    }
+
+    /// At rest at `q`: whether the estimate's holding torque G(q; θ̂) is known as well as one
+    /// settled row of data tells a torque, its standard deviation √(yᵀ P y) (y the gravity
+    /// regressor of joint i) within the row noise [`AdaptationConfig::torque_noise`] × the
+    /// joint's torque range, for every joint. Once it is, the estimate is usable
+    /// ([`Self::usable`]) from then on.
+    ///
+    /// At rest the momentum relation is τ = G(q; θ): the filtered rows are exact from the
+    /// first sample (both sides start at zero), and what the filter's settling time adds is
+    /// only their size, the information each row carries. This asks for the information
+    /// itself: rows taken as the filter rises tell less, and more of them are needed. (The
+    /// covariance treats the rows as independent; consecutive filtered rows are not, so it is
+    /// the optimistic side of what is known.) The torque range is the one of the last
+    /// filtered sample; false before any. One evaluation of the regressor and N quadratic
+    /// forms in the parameters.
+    pub fn note_holding<R: Robot<T, N>>(&mut self, robot: &R, q: &JointVector<T, N>) -> bool {
+        if self.holding_known || self.samples == 0 {
+            return self.holding_known;
+        }
+        let rest = robot.momentum_regressor(q, &JointVector::zeros());
+        let known = (0..N).all(|i| {
+            // Row i of the drift at rest is −G_i's regressor; the sign does not matter here.
+            let noise = self.config.torque_noise * self.pending_range[i];
+            self.model_deviation(&rest.drift.row(i).transpose(), T::one()) <= noise
+        });
+        self.holding_known = known;
+        known
+    }
+
     /// How far the estimate is trusted, w ∈ [0, 1]: the model to use is θ + w (θ̂ − θ).
     /// The estimate must earn it on the data: with ρ the ratio of the RMS residuals of the
     /// estimate and of the model over the same rows (the memory), w = 0 for ρ ≥ 1 (the
     /// estimate explains the torque no better than the model) rising to 1 at ρ ≤ ½ (twice
     /// as well). An estimate led astray (noise on the regressor, delayed samples, an
-    /// unmodelled effect) is not used; 0 until the filter has settled.
+    /// unmodelled effect) is not used; 0 until the estimate is usable ([`Self::usable`]).
     pub fn trust(&self, dt: T) -> T {
-        if !self.settled(dt) || !(self.residual_model > T::zero()) {
+        if !self.usable(dt) || !(self.residual_model > T::zero()) {
             return T::zero();
         }
         let rho = (self.residual_estimate / self.residual_model).square_root();
@@ -595,6 +635,39 @@ mod tests {
         cfg.mode = Adaptation::Full;
         assert!(Estimator::<f64, 2>::new(cfg, Parameters::none()).is_none());
         assert!(Estimator::<f64, 2>::new(cfg, Planar2::paper().parameters()).is_some());
+    }
+
+    /// Held at rest by a heavier arm's gravity torque: the holding torque becomes known
+    /// (`note_holding`) before the filter's settling time, and once it is, the estimate's
+    /// holding torque is the true one to within the row noise it was judged by.
+    #[test]
+    fn at_rest_the_holding_torque_is_known_before_the_filter_settles() {
+        let model = Planar2::<f64>::paper();
+        let truth = Planar2 { m2: 1.4 * model.m2, ..model };
+        let mut cfg = AdaptationConfig::off();
+        cfg.mode = Adaptation::Full;
+        let mut est = Estimator::<f64, 2>::new(cfg, model.parameters()).unwrap();
+        let (q, qd, dt) = (Vector2::new(0.4, 0.9), Vector2::zeros(), 1e-3);
+        let range = Vector2::repeat(80.0);
+        assert!(!est.note_holding(&model, &q), "nothing is known before a sample");
+        let g = truth.gravity(&q);
+        let mut ticks = 0;
+        while !est.note_holding(&model, &q) && ticks < 1000 {
+            assert!(!est.usable(dt) || est.settled(dt));
+            est.update(&model, &q, &qd, dt, &range);
+            est.fit_pending(&model);
+            est.applied(&g);
+            ticks += 1;
+        }
+        assert!(est.usable(dt) && !est.settled(dt), "known after {ticks} ticks, before 5/λ = 125");
+        let mut estimated = model;
+        estimated.set_parameters(est.estimate());
+        let error = estimated.gravity(&q) - g;
+        let noise = cfg.torque_noise * range;
+        assert!(error.iter().zip(noise.iter()).all(|(e, n)| e.abs() <= *n), "{error:?} vs {noise:?}");
+        // It stays known, and the estimate stays usable through a restart of the filter.
+        est.restart();
+        assert!(est.note_holding(&model, &q) && est.usable(dt));
     }
 
     #[test]

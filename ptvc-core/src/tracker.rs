@@ -184,11 +184,23 @@ pub struct Extensions<T> {
     /// by the time the estimate has settled in motion (5/λ) the state may be one no control
     /// recovers. At rest the momentum relation of [`crate::adaptation`] is the holding
     /// torque τ = G(q; θ): every gravity parameter is observed at once. The tracker holds
-    /// f(0) with (36) ([`Status::Starting`]) until the estimator has settled and, with
-    /// [`Extensions::replan`], a plan with the settled estimate has its forward pass under
+    /// f(0) with (36) ([`Status::Starting`]) until the estimate is usable (the estimator's
+    /// filter has settled, or with [`Extensions::start_when_holding_known`] the holding
+    /// torque is known) and, with
+    /// [`Extensions::replan`], a plan with that estimate has its forward pass under
     /// way from the start (its backward pass has covered the whole path); then the reference
     /// starts. Without an estimator it starts at once.
     pub identify_at_start: Option<T>,
+    /// With [`Extensions::identify_at_start`]: end the hold's identification once the
+    /// estimate's holding torque at f(0) is known as well as one settled row of data tells a
+    /// torque ([`crate::adaptation::Estimator::note_holding`]), instead of after the filter's
+    /// settling time 5/λ. At rest the filtered relation is exact from the first sample, and
+    /// the settling time only adds rows; the estimate then is usable from then on (its
+    /// trust no longer waits for 5/λ). Off by default: on the generated benchmark it cut
+    /// the hold from 0.154 to ≈ 0.09 s and the median traversal from 1.157 to 1.129
+    /// t*_true, but a plan made with that estimate left s3 at 0.9 × the masses with PTVC
+    /// 1.3 mm past the end point against PVC's 0.85 mm maximum (BENCHMARKS.md §4).
+    pub start_when_holding_known: bool,
 }
 
 /// Controller parameters: the paper's gains, this implementation's extensions, and the
@@ -251,6 +263,7 @@ impl<T: Real, const N: usize> TrackerConfig<T, N> {
                 lookahead: None,
                 replan: None,
                 identify_at_start: None,
+                start_when_holding_known: false,
             },
             supervision: SupervisionConfig::standard(),
         }
@@ -493,8 +506,8 @@ struct Start<T> {
     holding: bool,
     /// Time held (s).
     held: T,
-    /// Backward passes the replanner had completed when the estimator settled.
-    passes_when_settled: Option<u32>,
+    /// Backward passes the replanner had completed when the estimate became usable.
+    passes_when_usable: Option<u32>,
 }
 
 /// The tracker: a validated table, the model, the gains and the state (σ, σ̇, γ).
@@ -682,7 +695,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
                 holding: config.extensions.identify_at_start.is_some()
                     && config.mode != Mode::TrajectoryTracking,
                 held: T::zero(),
-                passes_when_settled: None,
+                passes_when_usable: None,
             },
         });
         if replanning && !tracker.replan.start_from(&table) {
@@ -807,7 +820,14 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
         if let Some(e) = self.estimator.as_mut() {
             // The row the last sample left; once per round of the N joints' rows the
             // estimate moves into the model, as far as it is trusted.
-            if e.fit_pending(&self.robot) && e.round_complete() {
+            let fitted = e.fit_pending(&self.robot);
+            if fitted && self.start.holding && self.config.extensions.start_when_holding_known {
+                // Held at the start point: is its holding torque known yet?
+                if let Some(start) = self.table.row(0) {
+                    e.note_holding(&self.robot, &start.f);
+                }
+            }
+            if fitted && e.round_complete() {
                 self.robot.set_parameters(&e.blended(self.last_dt));
                 self.replan.invalidate();
             }
@@ -1266,9 +1286,10 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
     }
 
     /// Whether the hold at the start ([`Extensions::identify_at_start`]) is over, or else one
-    /// more period `dt` of it: the estimator has settled and, with re-planning, a plan begun
-    /// then has its forward pass under way (the one under way when it settled, with an older
-    /// estimate, is abandoned); or the longest hold has passed. The forward pass covers the
+    /// more period `dt` of it: the estimate is usable ([`Estimator::usable`]: the filter
+    /// settled, or the holding torque known) and, with re-planning, a plan begun
+    /// then has its forward pass under way (the one under way when it became usable, with an
+    /// older estimate, is abandoned); or the longest hold has passed. The forward pass covers the
     /// rows from the start on, `rows_per_period` rows' work a period and at most four a row,
     /// ahead of a reference leaving rest; were σ to reach a row it has not, the tracker would
     /// follow the table's nominal there, as it does wherever a plan is under way.
@@ -1277,19 +1298,19 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
         let ready = match self.estimator.as_ref() {
             None => true,
             Some(_) if self.start.held >= longest => true,
-            Some(e) if !e.settled(dt) => false,
+            Some(e) if !e.usable(dt) => false,
             Some(_) if !self.replan.in_use() => true,
             Some(_) => {
                 let passes = self.replan.backward_passes();
-                let settled_at = match self.start.passes_when_settled {
+                let usable_at = match self.start.passes_when_usable {
                     Some(n) => n,
                     None => {
                         // The plan under way uses an older estimate: start one with this.
                         self.replan.restart();
-                        *self.start.passes_when_settled.insert(passes)
+                        *self.start.passes_when_usable.insert(passes)
                     }
                 };
-                passes > settled_at
+                passes > usable_at
             }
         };
         self.start.holding = !ready;
@@ -1753,22 +1774,26 @@ mod tests {
 
     /// Ticks of a tracker at rest at the start point (an arm the model matches, held still)
     /// before its reference starts, and σ over them.
-    fn ticks_before_the_start(adaptation: Adaptation, longest: Option<f64>) -> (usize, f64) {
+    fn ticks_before_the_start(adaptation: Adaptation, longest: Option<f64>, known: bool) -> (usize, f64) {
         let robot = Planar2::<f64>::paper();
         let bytes = table_bytes_in(&robot);
         let table = Table::<f64, 2>::from_bytes(&bytes).unwrap();
         let mut cfg = TrackerConfig::paper(Mode::Ptvc, 10.0, TorqueLimits::symmetric(40.0));
         cfg.extensions.adaptation.mode = adaptation;
         cfg.extensions.identify_at_start = longest;
+        cfg.extensions.start_when_holding_known = known;
         let mut tracker = Tracker::new(robot, table, cfg).unwrap();
         let m = Measurement { q: Vector2::new(0.3, 1.2), qd: Vector2::zeros() };
         let mut sigma_max = 0.0f64;
         for k in 0..2000 {
+            let usable = tracker.estimator.as_ref().is_some_and(|e| e.usable(1e-3));
             let cmd = tracker.tick(&m, 1e-3).unwrap();
             tracker.background(16);
             if cmd.status != Status::Starting {
                 return (k, sigma_max);
             }
+            // Without re-planning nothing but the estimate holds the start.
+            assert!(!usable, "held at {k} although the estimate was usable");
             // Holding f(0) at rest: the torque is the model's gravity there.
             let g = robot.gravity(&m.q);
             assert!((cmd.torque - g).amax() < 1e-9, "{:?} vs {g:?}", cmd.torque);
@@ -1841,14 +1866,19 @@ mod tests {
         // The estimator settles after 5/λ = 125 ms of samples (λ = 40 rad/s); it takes one
         // sample per STRIDE = 4 ticks, the first once a stride has a predecessor, so up to
         // two strides more.
-        let (held, sigma) = ticks_before_the_start(Adaptation::Full, Some(0.5));
+        let (held, sigma) = ticks_before_the_start(Adaptation::Full, Some(0.5), false);
         assert!((125..=130).contains(&held), "held {held} ticks");
         assert_eq!(sigma, 0.0, "σ stays at 0 while held");
+        // With `start_when_holding_known`, until the holding torque at f(0) is known to
+        // within a row's noise (`Estimator::note_holding`): sooner, and not before.
+        let (held, sigma) = ticks_before_the_start(Adaptation::Full, Some(0.5), true);
+        assert!(held > 0 && held < 125, "held {held} ticks");
+        assert_eq!(sigma, 0.0);
         // Never longer than the bound, and not at all without an estimator or without the rule.
         // (50 periods of 1 ms, summed in floating point: 50 or 51 ticks.)
-        assert!((50..=51).contains(&ticks_before_the_start(Adaptation::Full, Some(0.05)).0));
-        assert_eq!(ticks_before_the_start(Adaptation::Off, Some(0.5)).0, 0);
-        assert_eq!(ticks_before_the_start(Adaptation::Full, None).0, 0);
+        assert!((50..=51).contains(&ticks_before_the_start(Adaptation::Full, Some(0.05), true).0));
+        assert_eq!(ticks_before_the_start(Adaptation::Off, Some(0.5), true).0, 0);
+        assert_eq!(ticks_before_the_start(Adaptation::Full, None, true).0, 0);
     }
 
     #[test]

@@ -204,6 +204,8 @@ pub struct Settings {
     pub k_perp: Option<f64>,
     /// `controller.identify_at_start` (s; 0 = off).
     pub identify_at_start: f64,
+    /// `controller.start_when_holding_known`.
+    pub start_when_holding_known: bool,
     /// `controller.replan_reserve`.
     pub replan_reserve: f64,
     /// `controller.replan_uncertainty`.
@@ -226,6 +228,7 @@ impl Default for Settings {
             correct_with_free_joints: ControllerSpec::default().correct_with_free_joints,
             k_perp: None,
             identify_at_start: ControllerSpec::default().identify_at_start,
+            start_when_holding_known: ControllerSpec::default().start_when_holding_known,
             replan_reserve: ControllerSpec::default().replan_reserve,
             replan_uncertainty: ControllerSpec::default().replan_uncertainty,
         }
@@ -252,6 +255,7 @@ fn run_case(seed: u64, index: usize, settings: Settings, out: Option<&Path>) -> 
             sc.controller.k_perp = k;
         }
         sc.controller.identify_at_start = settings.identify_at_start;
+        sc.controller.start_when_holding_known = settings.start_when_holding_known;
         sc.controller.replan_reserve = settings.replan_reserve;
         sc.controller.replan_uncertainty = settings.replan_uncertainty;
         if let Some(x) = settings.replan_speedup {

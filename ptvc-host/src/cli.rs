@@ -270,6 +270,11 @@ enum Command {
         /// without it) (`controller.correct_with_free_joints = false`).
         #[arg(long)]
         no_free_joint_correction: bool,
+        /// End the hold at the start once the estimate's holding torque there is known to
+        /// within one settled row's noise, in every scenario, instead of after the estimator's
+        /// settling time (`controller.start_when_holding_known = true`).
+        #[arg(long)]
+        start_when_holding_known: bool,
         /// K_⊥ = k I of (41)–(42) for both robots (`controller.k_perp`; default: the paper's
         /// gain for each, 10 for the planar arm and 50 for the three-joint one).
         #[arg(long)]
@@ -486,6 +491,7 @@ fn run(cli: Cli) -> Result<()> {
             brake_past_end,
             no_hold_scaled_feedback,
             no_free_joint_correction,
+            start_when_holding_known,
             k_perp,
             identify_at_start,
             replan_reserve,
@@ -504,6 +510,7 @@ fn run(cli: Cli) -> Result<()> {
                 brake_past_end: brake_past_end.unwrap_or(crate::batch::Settings::default().brake_past_end),
                 hold_scaled_feedback: !no_hold_scaled_feedback,
                 correct_with_free_joints: !no_free_joint_correction,
+                start_when_holding_known,
                 k_perp,
                 identify_at_start: identify_at_start
                     .unwrap_or(crate::batch::Settings::default().identify_at_start),

@@ -579,6 +579,12 @@ pub struct ControllerSpec {
     /// a hold ends after ≈ 0.15–0.2 s; the bound only stops a hold that would not end.
     #[serde(default = "d_identify_at_start")]
     pub identify_at_start: f64,
+    /// With `identify_at_start`: end the hold once the estimate's holding torque at the
+    /// start point is known to within the noise of one settled row, instead of after the
+    /// estimator's settling time 5/λ (`ptvc_core::tracker::Extensions::start_when_holding_known`).
+    /// Off by default (BENCHMARKS.md §4).
+    #[serde(default)]
+    pub start_when_holding_known: bool,
 }
 
 impl ControllerSpec {
@@ -732,6 +738,7 @@ impl Default for ControllerSpec {
             hold_scaled_feedback: true,
             correct_with_free_joints: true,
             identify_at_start: d_identify_at_start(),
+            start_when_holding_known: false,
         }
     }
 }
