@@ -1144,6 +1144,11 @@ impl Scenario {
         if !(c.identify_at_start >= 0.0 && c.identify_at_start.is_finite()) {
             return Err("controller.identify_at_start must be a hold ≥ 0 (s; 0 = start at once)".into());
         }
+        if c.start_when_holding_known && c.identify_at_start == 0.0 {
+            return Err("controller.start_when_holding_known ends the hold at the start, but \
+                        controller.identify_at_start = 0 holds nothing"
+                .into());
+        }
         let sup = &self.supervision;
         finite("supervision", &[sup.max_joint_speed, sup.consistency_tolerance, sup.max_following_error])?;
         if !(sup.max_joint_speed > 0.0 && sup.consistency_tolerance >= 0.0 && sup.max_following_error >= 0.0)

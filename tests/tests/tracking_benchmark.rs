@@ -190,6 +190,16 @@ fn a_negative_hold_at_the_start_is_refused() {
     refused_naming("identify_at_start = 0.0", "identify_at_start = -0.5", "controller.identify_at_start");
 }
 
+/// Ending the start's hold early where there is no hold would do nothing: refused, naming the key.
+#[test]
+fn ending_a_hold_that_is_not_there_is_refused() {
+    refused_naming(
+        "identify_at_start = 0.0",
+        "identify_at_start = 0.0\nstart_when_holding_known = true",
+        "controller.start_when_holding_known",
+    );
+}
+
 /// A negative transversal gain (a scenario's key, or `ptvc bench tracking --k-perp`) is refused
 /// with the key's name.
 #[test]
