@@ -681,6 +681,76 @@ pub fn pose_transversal_velocity<T: Real, const N: usize>(
     bounded_rate(qd, gains.max_correction_rate)
 }
 
+/// How far, in s, the tool point `x` lies ahead of the reference point along the path's
+/// tangent there: (x − f(σ))·π(σ), with f(σ) and π(σ) taken `offset` along the path from the
+/// interval's first row `anchor`, whose frame is `frame` ([`NaturalFrame::point_ahead`]; s is
+/// the tool point's arc length on a Cartesian path). Negative behind the reference.
+pub fn lead_along<T: Real>(x: &Vector3<T>, frame: &NaturalFrame<T>, anchor: &Vector3<T>, offset: T) -> T {
+    let (point, tangent) = frame.point_ahead(anchor, offset);
+    (x - point).dot(&tangent)
+}
+
+/// How far, in s, the joints `q` lie ahead of f(σ) along a joint path: e·f′/‖f′‖² with
+/// e = q − f(σ), the first-order Δs with f(σ + Δs) nearest to q; 0 where f′ = 0.
+pub fn joint_lead_along<T: Real, const N: usize>(q: &JointVector<T, N>, path: &PathPoint<T, N>) -> T {
+    let speed2 = path.df.norm_squared();
+    if speed2 > T::zero() {
+        (q - path.f).dot(&path.df) / speed2
+    } else {
+        T::zero()
+    }
+}
+
+/// The lead rule's velocity reference ([`crate::tracker::Extensions::correct_lead`]), not in
+/// the paper: for an arm `ahead` (in s) ahead of f(σ), −K_⊥ f′(σ)·ahead, the joint motion
+/// that takes it back along the path itself (on a Cartesian path J f′ = π, so this is (42)'s
+/// form along π, in 1/s; on a 6D path it turns the tool with the path, too); 0 for an arm
+/// behind f(σ). It is 0 where the arm is abreast of f(σ), so the reference stays continuous.
+/// Bounded like (41)/(42).
+///
+/// Only a lead is taken back. (41)/(42) steer along n and b, and the PD of (36) alone at ω0
+/// acts along the path; on s3 with the true masses the model's, PTVC's tool led f(σ) by
+/// 0.4–0.7 mm over the last second (0.1 mm with K_⊥ = 0.001: the transversal correction feeds
+/// it) and carried the lead past the end point, where it is path error. A lag is what a
+/// heavier, saturated arm makes; pushing it on would ask for more speed along the path than
+/// the reference has (on the generated benchmark one case then left the path by 29 mm
+/// against 12 mm).
+pub fn lead_velocity<T: Real, const N: usize>(
+    df: &JointVector<T, N>,
+    ahead: T,
+    gains: &TransversalGains<T, N>,
+) -> JointVector<T, N> {
+    let ahead = ahead.larger(T::zero());
+    bounded_rate(-gains.k_perp.component_mul(df) * ahead, gains.max_correction_rate)
+}
+
+/// The share λ ∈ [0, 1] of a correction `extra` of lower rank than the law that `torque`
+/// leaves room for: the largest λ with |λ·extra_i| within joint i's distance to its *nearer*
+/// limit, min(upper_i − τ_i, τ_i − lower_i), on every joint (0 on a joint at or beyond a
+/// limit). Either way the correction turns, each joint stays inside its limits. Unlike the
+/// room toward the limit `extra` points at, this is continuous in `torque`: a joint coming
+/// off a limit lets the correction in gradually, not in one step, and an arm held at a limit
+/// on one joint gets none of it on the others (which would turn it off its path). O(N).
+pub fn headroom_share<T: Real, const N: usize>(
+    torque: &JointVector<T, N>,
+    extra: &JointVector<T, N>,
+    lower: &JointVector<T, N>,
+    upper: &JointVector<T, N>,
+) -> T {
+    let mut lambda = T::one();
+    for i in 0..N {
+        let room = (upper[i] - torque[i]).smaller(torque[i] - lower[i]);
+        let size = extra[i].abs();
+        if !(room > T::zero()) {
+            return T::zero();
+        }
+        if size > room {
+            lambda = lambda.smaller(room / size);
+        }
+    }
+    lambda
+}
+
 /// q̇ scaled down as a whole, keeping its direction, so that max_i |q̇_i| ≤ `max_rate`.
 fn bounded_rate<T: Real, const N: usize>(qd: JointVector<T, N>, max_rate: T) -> JointVector<T, N> {
     let peak = qd.amax();
@@ -1350,6 +1420,74 @@ mod tests {
         let normal = Vector2::new(0.0, 0.02);
         for at in [PathEnd::Inside, PathEnd::Start, PathEnd::End] {
             assert!(same(law(normal, at), -normal * 10.0));
+        }
+    }
+
+    /// The lead rule measures the lead along the path on both kinds of path and takes back a
+    /// lead only, along f′, bounded like (41)/(42).
+    #[test]
+    fn the_lead_rule_takes_back_a_lead_along_the_path_and_leaves_a_lag() {
+        // A circle of radius 0.4 m about the origin, frame taken at (0.4, 0, 0); f(σ) lies
+        // 0.01 m further along. A tool 2 mm further still, and 1 mm outside the circle.
+        let r = 0.4f64;
+        let frame =
+            NaturalFrame { tangent: V3::y(), normal: -V3::x(), binormal: V3::z(), curvature: 1.0 / r };
+        let anchor = V3::new(r, 0.0, 0.0);
+        let at =
+            |s: f64, radial: f64| V3::new((r + radial) * (s / r).cos(), (r + radial) * (s / r).sin(), 0.0);
+        let ahead = lead_along(&at(0.012, 1e-3), &frame, &anchor, 0.01);
+        // 2 mm along the arc, to the second order of the frame (doc of point_ahead) and the
+        // chord (≈ 2 mm · (1 mm / R)).
+        assert!((ahead - 2e-3).abs() < 1e-5, "{ahead}");
+        assert!(lead_along(&at(0.008, 0.0), &frame, &anchor, 0.01) < -1.9e-3, "behind: negative");
+        // A joint path with f′ = (2, 0): 0.01 rad ahead in q1 is 0.005 in s; across is 0.
+        let point =
+            PathPoint { f: Vector2::new(0.3f64, -0.2), df: Vector2::new(2.0, 0.0), ddf: Vector2::zeros() };
+        assert!((joint_lead_along(&(point.f + Vector2::new(0.01, 0.03)), &point) - 0.005).abs() < 1e-15);
+        let standing = PathPoint { df: Vector2::zeros(), ..point };
+        assert_eq!(joint_lead_along(&(point.f + Vector2::new(0.01, 0.0)), &standing), 0.0);
+        // −K_⊥ f′ · ahead for a lead, 0 for a lag, bounded as a whole.
+        let gains = TransversalGains {
+            k_perp: Vector2::repeat(10.0),
+            kappa_low: 0.05,
+            dls_threshold: 1e-9,
+            dls_damping: 0.05,
+            max_correction_rate: 1.0,
+        };
+        let df = Vector2::new(2.0, -1.0);
+        assert!((lead_velocity(&df, 0.01, &gains) - Vector2::new(-0.2, 0.1)).amax() < 1e-15);
+        assert_eq!(lead_velocity(&df, -0.01, &gains), Vector2::zeros());
+        let bounded = lead_velocity(&df, 1.0, &gains);
+        assert!((bounded - Vector2::new(-1.0, 0.5)).amax() < 1e-15, "{bounded}");
+    }
+
+    proptest! {
+        /// The lead's share keeps every joint inside its limits whichever way it turns, is
+        /// 0 at a limit, and grows from there without a step.
+        #[test]
+        fn the_leads_share_fits_either_way_and_starts_from_zero_at_a_limit(
+            tau in prop::array::uniform3(-45.0f64..45.0),
+            extra in prop::array::uniform3(-20.0f64..20.0),
+        ) {
+            let (tau, extra) = (V3::from(tau), V3::from(extra));
+            let (lo, hi) = (V3::repeat(-40.0), V3::repeat(40.0));
+            let share = headroom_share(&tau, &extra, &lo, &hi);
+            prop_assert!((0.0..=1.0).contains(&share));
+            for sign in [1.0, -1.0] {
+                let turned = tau + extra * (sign * share);
+                if share > 0.0 {
+                    prop_assert!(turned.iter().zip(lo.iter().zip(hi.iter())).all(|(t, (l, h))| t >= &(l - 1e-9) && t <= &(h + 1e-9)));
+                }
+            }
+            if tau.iter().any(|t| t.abs() >= 40.0) {
+                prop_assert_eq!(share, 0.0);
+            }
+            // Continuity: a joint 1e-6 N m inside a limit admits a share of at most
+            // 1e-6 / |extra_i|.
+            let mut edge = tau;
+            edge[0] = 40.0 - 1e-6;
+            let near = headroom_share(&edge, &extra, &lo, &hi);
+            prop_assert!(near * extra[0].abs() <= 1e-6 + 1e-12);
         }
     }
 

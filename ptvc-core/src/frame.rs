@@ -28,6 +28,20 @@ impl<T: Real> NaturalFrame<T> {
         self.radius().map(|r| p + self.normal * r)
     }
 
+    /// The curve's point and unit tangent a distance `ds` along it from the point `p` where
+    /// this frame was taken, to second order in `ds` from (15)–(21): p + π ds + ½ κ n ds² and
+    /// π + κ n ds (dπ/ds = κ n), the tangent normalised. The point's error is of order
+    /// κ² ds³ (on a circle κ² ds³ / 6), the tangent's κ² ds² — at a table's row spacing, far
+    /// below the distances the transversal law steers. No kinematics: the tracker's reference
+    /// point between two rows without a forward-kinematics call.
+    pub fn point_ahead(&self, p: &Vector3<T>, ds: T) -> (Vector3<T>, Vector3<T>) {
+        let bend = self.curvature * ds;
+        let point = p + self.tangent * ds + self.normal * (T::of(0.5) * bend * ds);
+        let tangent = self.tangent + self.normal * bend;
+        let length = tangent.norm_squared().square_root();
+        (point, tangent / length)
+    }
+
     /// The frame of a curve from its first two derivatives with respect to any regular
     /// parameter: π = p′/‖p′‖, κ = ‖p′ × p″‖/‖p′‖³, n ∥ (p′ × p″) × p′, b = π × n.
     ///
@@ -105,5 +119,32 @@ mod tests {
         assert!(
             NaturalFrame::from_derivatives(&Vector3::z(), &Vector3::zeros(), 1e-9, &Vector3::z()).is_none()
         );
+    }
+
+    #[test]
+    fn the_point_ahead_is_on_the_circle_to_third_order() {
+        // Radius 0.4 m, counter-clockwise about the origin, frame taken at (0.4, 0, 0).
+        let r = 0.4f64;
+        let fr = NaturalFrame {
+            tangent: Vector3::y(),
+            normal: -Vector3::x(),
+            binormal: Vector3::z(),
+            curvature: 1.0 / r,
+        };
+        let p = Vector3::new(r, 0.0, 0.0);
+        for ds in [0.0, 1e-3, 2e-3, 1e-2] {
+            let (point, tangent) = fr.point_ahead(&p, ds);
+            let th = ds / r;
+            let exact = Vector3::new(r * th.cos(), r * th.sin(), 0.0);
+            let exact_tangent = Vector3::new(-th.sin(), th.cos(), 0.0);
+            // The bounds of the doc: κ² ds³ / 6 for the point, κ² ds² for the tangent.
+            assert!((point - exact).norm() <= ds.powi(3) / (6.0 * r * r) + 1e-15, "ds {ds}");
+            assert!((tangent - exact_tangent).norm() <= (ds / r).powi(2) + 1e-15, "ds {ds}");
+            assert!((tangent.norm() - 1.0).abs() < 1e-15);
+        }
+        // A straight piece: exactly along π.
+        let line = NaturalFrame { curvature: 0.0, ..fr };
+        let (point, tangent) = line.point_ahead(&p, 0.3);
+        assert!((point - Vector3::new(r, 0.3, 0.0)).norm() < 1e-15 && tangent == Vector3::y());
     }
 }

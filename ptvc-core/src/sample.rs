@@ -30,6 +30,9 @@ pub struct PathSample<T: Real, const N: usize> {
     pub anchor: Vector3<T>,
     /// Index of the interval's first row.
     pub interval: usize,
+    /// σ − s_k: how far along the path σ lies from the interval's first row (m, ≥ 0), where
+    /// `anchor` and `frame` were taken ([`NaturalFrame::point_ahead`]).
+    pub offset: T,
 }
 
 /// Value, first and second derivative of a function at one knot.
@@ -149,6 +152,7 @@ impl<T: Real, const N: usize> Segment<T, N> {
             frame: self.frame,
             anchor: self.anchor,
             interval: self.interval,
+            offset: sigma - self.s0,
         }
     }
 }

@@ -10,11 +10,11 @@
 use crate::adaptation::{Adaptation, AdaptationConfig, Estimator};
 use crate::control::{
     acceleration_bounds, any_at_a_limit, computed_torque, desired_acceleration,
-    desired_acceleration_below_nominal, joint_transversal_velocity, joints_short_of_feedback,
-    paper_acceleration, parametrise, path_acceleration, pose_transversal_velocity, scale_feedback_into,
-    scaling_rate, transversal_velocity, without_joints, AccelerationBounds, EmptyBoundsRule, Gains, HeldEnd,
-    JointState, Pace, PathAcceleration, PathEnd, PathPoint, Reference, SigmaPolicy, TransversalGains,
-    TransversalTarget,
+    desired_acceleration_below_nominal, headroom_share, joint_lead_along, joint_transversal_velocity,
+    joints_short_of_feedback, lead_along, lead_velocity, paper_acceleration, parametrise, path_acceleration,
+    pose_transversal_velocity, scale_feedback_into, scaling_rate, transversal_velocity, without_joints,
+    AccelerationBounds, EmptyBoundsRule, Gains, HeldEnd, JointState, Pace, PathAcceleration, PathEnd,
+    PathPoint, Reference, SigmaPolicy, TransversalGains, TransversalTarget,
 };
 use crate::limits::TorqueLimits;
 use crate::observer::MomentumObserver;
@@ -87,6 +87,7 @@ pub struct PathVelocityGains<T> {
 fn past_end<T: Real, const N: usize>(end: PathSample<T, N>, beyond: T) -> PathSample<T, N> {
     PathSample {
         f: end.f + end.df * beyond,
+        offset: end.offset + beyond,
         ddf: JointVector::zeros(),
         s_dot: T::zero(),
         s_ddot: T::zero(),
@@ -196,11 +197,19 @@ pub struct Extensions<T> {
     /// torque ([`crate::adaptation::Estimator::note_holding`]), instead of after the filter's
     /// settling time 5/λ. At rest the filtered relation is exact from the first sample, and
     /// the settling time only adds rows; the estimate then is usable from then on (its
-    /// trust no longer waits for 5/λ). Off by default: on the generated benchmark it cut
-    /// the hold from 0.154 to ≈ 0.09 s and the median traversal from 1.157 to 1.129
-    /// t*_true, but a plan made with that estimate left s3 at 0.9 × the masses with PTVC
-    /// 1.3 mm past the end point against PVC's 0.85 mm maximum (BENCHMARKS.md §4).
+    /// trust no longer waits for 5/λ). On the generated benchmark it cut the hold from 0.154
+    /// to ≈ 0.09 s and the median traversal from 1.157 to 1.128 t*_true; it is the host's
+    /// default since the lead rule ([`Extensions::correct_lead`]) keeps the tool from running
+    /// past the end point ahead of a plan made with that estimate (BENCHMARKS.md §4). Off in
+    /// [`TrackerConfig::paper`].
     pub start_when_holding_known: bool,
+    /// PTVC: take back a lead along the path, a tool ahead of the reference f(σ), with the
+    /// torque the limits leave after the rest of the law ([`crate::control::lead_velocity`],
+    /// [`crate::control::headroom_share`]); a tool behind f(σ) is left to the PD of (36), as
+    /// in the paper. The paper's law leaves the whole error along the path to the PD, and a
+    /// lead made while the transversal correction works reaches the end point, where it is
+    /// path error. About 20 + N² + 3N operations per tick, no kinematics.
+    pub correct_lead: bool,
 }
 
 /// Controller parameters: the paper's gains, this implementation's extensions, and the
@@ -264,6 +273,7 @@ impl<T: Real, const N: usize> TrackerConfig<T, N> {
                 replan: None,
                 identify_at_start: None,
                 start_when_holding_known: false,
+                correct_lead: false,
             },
             supervision: SupervisionConfig::standard(),
         }
@@ -1090,7 +1100,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
         }
         // References (43)–(45), with the transversal term (41)/(42) in PTVC.
         let point = PathPoint { f: path.f, df: path.df, ddf: path.ddf };
-        let (model, transversal) = self.model_and_transversal(m, Some(&path), PathEnd::Inside);
+        let (model, transversal, ahead) = self.model_and_transversal(m, Some(&path), PathEnd::Inside);
         let mut law = parametrise(&model, m, &point, self.sigma_dot, &transversal, &gains);
         // τ = (36) − r̂: the torque the model misses enters the law and (47) alike.
         law.beta2 -= self.model_error(m, &model.mass, dt);
@@ -1144,7 +1154,15 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
         if sigma_policy.forward_only {
             choice.sigma_ddot = choice.sigma_ddot.larger(-self.sigma_dot / dt);
         }
-        let (torque, torque_clipped) = clip(&law.torque(choice.sigma_ddot), &lower, &upper);
+        let mut tau = law.torque(choice.sigma_ddot);
+        if ahead > T::zero() {
+            // The lead rule: q̇_r (44) gains λ·q̇_lead, which (36) turns into λ·M̂ K_v q̇_lead, with
+            // λ the largest share the limits leave after the rest of the law (outside (47)).
+            let lead = model.mass
+                * lead_velocity(&path.df, ahead, &self.config.transversal).component_mul(&gains.kv);
+            tau += lead * headroom_share(&tau, &lead, &lower, &upper);
+        }
+        let (torque, torque_clipped) = clip(&tau, &lower, &upper);
         if self.free_joint_law() {
             // The law's torque with its whole feedback, before any shrinking or clipping.
             let full = law.torque(choice.sigma_ddot) - law.feedback + full_feedback;
@@ -1174,18 +1192,28 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
 
     /// The model's dynamics at the measurement and, in PTVC with a path sample, the transversal
     /// reference q̇_r,⊥: (41)/(42) through the Jacobian, or the joint-space law on a joint path
-    /// (which needs no kinematics); zero otherwise.
+    /// (which needs no kinematics); zero otherwise. Third, inside the path with
+    /// [`Extensions::correct_lead`], how far (in s) the arm is ahead of f(σ) (else 0).
     fn model_and_transversal(
         &self,
         m: &Measurement<T, N>,
         path: Option<&PathSample<T, N>>,
         at: PathEnd,
-    ) -> (crate::robot::Dynamics<T, N>, JointVector<T, N>) {
+    ) -> (crate::robot::Dynamics<T, N>, JointVector<T, N>, T) {
         let gains = &self.config.transversal;
+        let lead = at == PathEnd::Inside && self.config.extensions.correct_lead;
+        let ahead = |x: &nalgebra::Vector3<T>, p: &PathSample<T, N>| {
+            if lead {
+                lead_along(x, &p.frame, &p.anchor, p.offset)
+            } else {
+                T::zero()
+            }
+        };
         match path {
             Some(p) if self.config.mode == Mode::Ptvc && self.joint_space_law() => {
                 let point = PathPoint { f: p.f, df: p.df, ddf: p.ddf };
-                (self.robot.dynamics(&m.q, &m.qd), joint_transversal_velocity(&m.q, &point, at, gains))
+                let ahead = if lead { joint_lead_along(&m.q, &point) } else { T::zero() };
+                (self.robot.dynamics(&m.q, &m.qd), joint_transversal_velocity(&m.q, &point, at, gains), ahead)
             }
             Some(p) if self.config.mode == Mode::Ptvc && self.orientation_law() => {
                 // A 6D path (Section 8.4): the reference orientation is the tool's at f(σ).
@@ -1198,18 +1226,20 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
                         if self.short_joints != 0 {
                             tool.jacobian = without_joints(&tool.jacobian, self.short_joints);
                         }
-                        (model, pose_transversal_velocity(&tool, &reference, &target, held.as_ref(), gains))
+                        let qd = pose_transversal_velocity(&tool, &reference, &target, held.as_ref(), gains);
+                        (model, qd, ahead(&tool.position, p))
                     }
-                    _ => (self.robot.dynamics(&m.q, &m.qd), JointVector::zeros()),
+                    _ => (self.robot.dynamics(&m.q, &m.qd), JointVector::zeros(), T::zero()),
                 }
             }
             Some(p) if self.config.mode == Mode::Ptvc => {
                 let (model, x, jac) = self.robot.dynamics_and_kinematics(&m.q, &m.qd);
                 let jac = if self.short_joints == 0 { jac } else { without_joints(&jac, self.short_joints) };
                 let held = self.held_end(p, at);
-                (model, transversal_velocity(&x, &jac, &self.transversal_target(p), held.as_ref(), gains))
+                let qd = transversal_velocity(&x, &jac, &self.transversal_target(p), held.as_ref(), gains);
+                (model, qd, ahead(&x, p))
             }
-            _ => (self.robot.dynamics(&m.q, &m.qd), JointVector::zeros()),
+            _ => (self.robot.dynamics(&m.q, &m.qd), JointVector::zeros(), T::zero()),
         }
     }
 
@@ -1343,7 +1373,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
             (true, None) => PathEnd::End,
             (true, Some(_)) => PathEnd::Inside,
         };
-        let (model, qd_r) = self.model_and_transversal(m, end.as_ref(), at);
+        let (model, qd_r, _) = self.model_and_transversal(m, end.as_ref(), at);
         let reference = Reference { q: q_end, qd: qd_r, qdd: JointVector::zeros() };
         let correction = self.model_error(m, &model.mass, dt);
         let tau = computed_torque(&model, m, &reference, &self.config.gains) - correction;

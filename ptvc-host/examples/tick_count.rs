@@ -295,10 +295,10 @@ fn main() {
         return;
     }
     let (dir, name, mode, scalar) = (arg(0), arg(1), arg(2), arg(3));
-    // `…-adaptive`: with this project's defaults, adaptation, the look-ahead and re-planning
-    // (the paper's scenarios run its law). The worst-case search is of the paper's law; with
-    // them, a tick adds one stage of the estimator's stride, one look-ahead row and the
-    // re-planned nominal's lookup, all fixed work (the re-planning itself runs between ticks,
+    // `…-adaptive`: with this project's defaults, adaptation, the look-ahead, re-planning and
+    // the lead rule (the paper's scenarios run its law). The worst-case search is of the paper's
+    // law; with them, a tick adds one stage of the estimator's stride, one look-ahead row, the
+    // re-planned nominal's lookup and the lead's measure and share, all fixed work (the re-planning itself runs between ticks,
     // `Tracker::background`, and is not counted).
     let adaptive = mode.ends_with("-adaptive");
     let mode = mode.trim_end_matches("-adaptive").to_string();
@@ -309,6 +309,7 @@ fn main() {
         sc.controller.adaptation = defaults.adaptation;
         sc.controller.lookahead = defaults.lookahead;
         sc.controller.replan = defaults.replan;
+        sc.controller.correct_lead = defaults.correct_lead;
     }
     let bytes = std::fs::read(Path::new(&dir).join(format!("{name}.{scalar}.ptvc"))).unwrap();
     match (sc.robot.kind, scalar.as_str()) {

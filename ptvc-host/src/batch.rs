@@ -62,7 +62,8 @@ pub struct Case {
 }
 
 impl Case {
-    fn run(&self, c: Controller) -> &RunSummary {
+    /// The run of controller `c`.
+    pub fn run(&self, c: Controller) -> &RunSummary {
         &self.runs[Controller::ALL.iter().position(|x| *x == c).unwrap_or(0)]
     }
 }
@@ -204,8 +205,10 @@ pub struct Settings {
     pub k_perp: Option<f64>,
     /// `controller.identify_at_start` (s; 0 = off).
     pub identify_at_start: f64,
-    /// `controller.start_when_holding_known`.
-    pub start_when_holding_known: bool,
+    /// `controller.start_when_holding_known` (`None`: the scenario's, by default on).
+    pub start_when_holding_known: Option<bool>,
+    /// `controller.correct_lead`.
+    pub correct_lead: bool,
     /// `controller.replan_reserve`.
     pub replan_reserve: f64,
     /// `controller.replan_uncertainty`.
@@ -229,6 +232,7 @@ impl Default for Settings {
             k_perp: None,
             identify_at_start: ControllerSpec::default().identify_at_start,
             start_when_holding_known: ControllerSpec::default().start_when_holding_known,
+            correct_lead: ControllerSpec::default().correct_lead,
             replan_reserve: ControllerSpec::default().replan_reserve,
             replan_uncertainty: ControllerSpec::default().replan_uncertainty,
         }
@@ -255,7 +259,10 @@ fn run_case(seed: u64, index: usize, settings: Settings, out: Option<&Path>) -> 
             sc.controller.k_perp = k;
         }
         sc.controller.identify_at_start = settings.identify_at_start;
-        sc.controller.start_when_holding_known = settings.start_when_holding_known;
+        if settings.start_when_holding_known.is_some() {
+            sc.controller.start_when_holding_known = settings.start_when_holding_known;
+        }
+        sc.controller.correct_lead = settings.correct_lead;
         sc.controller.replan_reserve = settings.replan_reserve;
         sc.controller.replan_uncertainty = settings.replan_uncertainty;
         if let Some(x) = settings.replan_speedup {

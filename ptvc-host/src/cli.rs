@@ -271,10 +271,15 @@ enum Command {
         #[arg(long)]
         no_free_joint_correction: bool,
         /// End the hold at the start once the estimate's holding torque there is known to
-        /// within one settled row's noise, in every scenario, instead of after the estimator's
-        /// settling time (`controller.start_when_holding_known = true`).
+        /// within one settled row's noise (true), or after the estimator's settling time
+        /// (false), in every scenario (`controller.start_when_holding_known`; default: the
+        /// controller's default, true).
+        #[arg(long, action = clap::ArgAction::Set)]
+        start_when_holding_known: Option<bool>,
+        /// Leave the error along the path to the PD of (36) in every scenario, also where the
+        /// tool runs ahead of the reference point (`controller.correct_lead = false`).
         #[arg(long)]
-        start_when_holding_known: bool,
+        no_lead_correction: bool,
         /// K_⊥ = k I of (41)–(42) for both robots (`controller.k_perp`; default: the paper's
         /// gain for each, 10 for the planar arm and 50 for the three-joint one).
         #[arg(long)]
@@ -492,6 +497,7 @@ fn run(cli: Cli) -> Result<()> {
             no_hold_scaled_feedback,
             no_free_joint_correction,
             start_when_holding_known,
+            no_lead_correction,
             k_perp,
             identify_at_start,
             replan_reserve,
@@ -511,6 +517,7 @@ fn run(cli: Cli) -> Result<()> {
                 hold_scaled_feedback: !no_hold_scaled_feedback,
                 correct_with_free_joints: !no_free_joint_correction,
                 start_when_holding_known,
+                correct_lead: !no_lead_correction,
                 k_perp,
                 identify_at_start: identify_at_start
                     .unwrap_or(crate::batch::Settings::default().identify_at_start),

@@ -299,7 +299,8 @@ pub fn tracker_config<T: Real, const N: usize>(
     cfg.extensions.hold_scaled_feedback = c.hold_scaled_feedback;
     cfg.extensions.correct_with_free_joints = c.correct_with_free_joints;
     cfg.extensions.identify_at_start = off_if_zero(c.identify_at_start);
-    cfg.extensions.start_when_holding_known = c.start_when_holding_known;
+    cfg.extensions.start_when_holding_known = c.ends_hold_when_holding_known();
+    cfg.extensions.correct_lead = c.correct_lead;
     cfg.extensions.replan = c.replan.then(|| ReplanConfig {
         max_speedup: T::of(c.replan_speedup),
         reserve: T::of(c.replan_reserve),

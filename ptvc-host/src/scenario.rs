@@ -582,12 +582,24 @@ pub struct ControllerSpec {
     /// With `identify_at_start`: end the hold once the estimate's holding torque at the
     /// start point is known to within the noise of one settled row, instead of after the
     /// estimator's settling time 5/λ (`ptvc_core::tracker::Extensions::start_when_holding_known`).
-    /// Off by default (BENCHMARKS.md §4).
-    #[serde(default)]
-    pub start_when_holding_known: bool,
+    /// Default (unset): on wherever there is a hold (BENCHMARKS.md §4); `true` with
+    /// `identify_at_start = 0` is refused.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start_when_holding_known: Option<bool>,
+    /// PTVC: steer a tool that runs ahead of the reference point f(σ) back to it along the
+    /// path, as one past the end point; one behind it is left to the PD of (36) as in the
+    /// paper (`ptvc_core::tracker::Extensions::correct_lead`). On by default.
+    #[serde(default = "d_true")]
+    pub correct_lead: bool,
 }
 
 impl ControllerSpec {
+    /// Whether the hold at the start ends once the holding torque is known
+    /// (`start_when_holding_known`, default on).
+    pub fn ends_hold_when_holding_known(&self) -> bool {
+        self.start_when_holding_known.unwrap_or(true)
+    }
+
     /// The look-ahead horizon in force (s; 0 = off).
     pub fn lookahead_horizon(&self) -> f64 {
         self.lookahead.unwrap_or(4.0 / self.omega0)
@@ -738,7 +750,8 @@ impl Default for ControllerSpec {
             hold_scaled_feedback: true,
             correct_with_free_joints: true,
             identify_at_start: d_identify_at_start(),
-            start_when_holding_known: false,
+            start_when_holding_known: None,
+            correct_lead: true,
         }
     }
 }
@@ -1144,7 +1157,7 @@ impl Scenario {
         if !(c.identify_at_start >= 0.0 && c.identify_at_start.is_finite()) {
             return Err("controller.identify_at_start must be a hold ≥ 0 (s; 0 = start at once)".into());
         }
-        if c.start_when_holding_known && c.identify_at_start == 0.0 {
+        if c.start_when_holding_known == Some(true) && c.identify_at_start == 0.0 {
             return Err("controller.start_when_holding_known ends the hold at the start, but \
                         controller.identify_at_start = 0 holds nothing"
                 .into());

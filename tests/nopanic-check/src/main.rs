@@ -41,6 +41,7 @@ fn exercise<T: Real, R: Robot<T, N> + Copy, const N: usize>(robot: R, bytes: &[u
             // The hold at the start ends at its longest, half-way through the ticks below.
             config.extensions.identify_at_start = Some(T::of(0.05));
             config.extensions.start_when_holding_known = true;
+            config.extensions.correct_lead = true;
             if robot.parameters().len > 0 {
                 config.extensions.adaptation.mode = Adaptation::Full;
             }
