@@ -710,8 +710,9 @@ pub fn joint_lead_along<T: Real, const N: usize>(q: &JointVector<T, N>, path: &P
 ///
 /// Only a lead is taken back. (41)/(42) steer along n and b, and the PD of (36) alone at ω0
 /// acts along the path; on s3 with the true masses the model's, PTVC's tool led f(σ) by
-/// 0.4–0.7 mm over the last second (0.1 mm with K_⊥ = 0.001: the transversal correction feeds
-/// it) and carried the lead past the end point, where it is path error. A lag is what a
+/// 0.17–0.76 mm over the second half of the motion (with K_⊥ = 0.001 the error along the path
+/// changes sign and ends at +0.2 mm: the transversal correction feeds the lead) and carried it
+/// past the end point, where it is path error. A lag is what a
 /// heavier, saturated arm makes; pushing it on would ask for more speed along the path than
 /// the reference has (on the generated benchmark one case then left the path by 29 mm
 /// against 12 mm).
@@ -1238,13 +1239,7 @@ mod tests {
         let robot = Planar2::<f64>::paper();
         let q = Vector2::new(0.3, 1.4);
         let (fr, anchor) = circle_frame();
-        let gains = TransversalGains {
-            k_perp: Vector2::repeat(10.0),
-            kappa_low: 0.05,
-            dls_threshold: 0.05,
-            dls_damping: 0.05,
-            max_correction_rate: 1.0,
-        };
+        let gains = test_gains(10.0, 0.05, 1.0);
         let far = robot.tool_position(&q) + V3::new(0.0, 3.0, 0.0);
         let jac = robot.position_jacobian(&q);
         let target = TransversalTarget::of(&fr, &anchor, gains.kappa_low, || anchor);
@@ -1349,6 +1344,18 @@ mod tests {
 
     /// A six-joint arm with a spherical wrist: base yaw, shoulder and elbow pitch, then roll,
     /// pitch, roll at the wrist.
+    /// K_⊥ = `k` I, κ_l = 0.05, the damped inverse from manipulability `dls_threshold` with
+    /// λ_max = 0.05, and the rate bound `rate`.
+    fn test_gains<const N: usize>(k: f64, dls_threshold: f64, rate: f64) -> TransversalGains<f64, N> {
+        TransversalGains {
+            k_perp: JointVector::repeat(k),
+            kappa_low: 0.05,
+            dls_threshold,
+            dls_damping: 0.05,
+            max_correction_rate: rate,
+        }
+    }
+
     fn six_joint_arm() -> crate::robot::SerialChain<f64, 6> {
         use crate::robot::{ChainJoint, SerialChain};
         use nalgebra::Matrix3;
@@ -1393,13 +1400,7 @@ mod tests {
     /// all of it; continuous where e·π_q = 0.
     #[test]
     fn at_an_end_the_joint_law_steers_back_to_the_end_point_from_beyond_it() {
-        let gains = TransversalGains {
-            k_perp: Vector2::repeat(10.0),
-            kappa_low: 0.05,
-            dls_threshold: 1e-9,
-            dls_damping: 0.05,
-            max_correction_rate: f64::MAX,
-        };
+        let gains = test_gains(10.0, 1e-9, f64::MAX);
         let point =
             PathPoint { f: Vector2::new(0.3, -0.2), df: Vector2::new(2.0, 0.0), ddf: Vector2::zeros() };
         let law = |e: Vector2<f64>, at| joint_transversal_velocity(&(point.f + e), &point, at, &gains);
@@ -1447,13 +1448,7 @@ mod tests {
         let standing = PathPoint { df: Vector2::zeros(), ..point };
         assert_eq!(joint_lead_along(&(point.f + Vector2::new(0.01, 0.0)), &standing), 0.0);
         // −K_⊥ f′ · ahead for a lead, 0 for a lag, bounded as a whole.
-        let gains = TransversalGains {
-            k_perp: Vector2::repeat(10.0),
-            kappa_low: 0.05,
-            dls_threshold: 1e-9,
-            dls_damping: 0.05,
-            max_correction_rate: 1.0,
-        };
+        let gains = test_gains(10.0, 1e-9, 1.0);
         let df = Vector2::new(2.0, -1.0);
         assert!((lead_velocity(&df, 0.01, &gains) - Vector2::new(-0.2, 0.1)).amax() < 1e-15);
         assert_eq!(lead_velocity(&df, -0.01, &gains), Vector2::zeros());
@@ -1518,13 +1513,7 @@ mod tests {
             assert!(same(total(normal, at), -normal));
         }
         // Through the Jacobian: with J = I (a point robot), K_⊥ times the direction.
-        let gains = TransversalGains {
-            k_perp: V3::repeat(10.0),
-            kappa_low: 0.05,
-            dls_threshold: 1e-9,
-            dls_damping: 0.05,
-            max_correction_rate: f64::MAX,
-        };
+        let gains = test_gains(10.0, 1e-9, f64::MAX);
         let qd = transversal_velocity(
             &(x_e + past),
             &Matrix3::identity(),
@@ -1541,13 +1530,7 @@ mod tests {
         let arm = six_joint_arm();
         let q = nalgebra::SVector::<f64, 6>::from([0.2, -0.4, 0.9, 0.3, -0.6, 0.4]);
         let tool = arm.tool_frame(&q).unwrap();
-        let gains = TransversalGains {
-            k_perp: nalgebra::SVector::repeat(1.0),
-            kappa_low: 0.05,
-            dls_threshold: 1e-9,
-            dls_damping: 0.05,
-            max_correction_rate: 1e9,
-        };
+        let gains = test_gains(1.0, 1e-9, 1e9);
         // On the line through the tool point: no position correction.
         let fr = NaturalFrame { tangent: V3::x(), normal: V3::y(), binormal: V3::z(), curvature: 0.0 };
         let line = TransversalTarget::of(&fr, &tool.position, 0.05, || tool.position);

@@ -145,8 +145,8 @@ fn s1_mass_sweep() {
 }
 
 /// The lead rule (`ptvc_core::tracker::Extensions::correct_lead`): on s3 with the defaults
-/// and the true masses the model's, PTVC's tool led f(σ) along the path over the last second
-/// and carried the lead past the end point, so that its largest deviation was the end point
+/// and the true masses the model's, PTVC's tool led f(σ) along the path over the second half of
+/// the motion (by up to 0.76 mm) and carried the lead past the end point, so that its largest deviation was the end point
 /// itself (0.87 mm; PVC 1.32). Taking the lead back, it comes to rest nearer the end point, and
 /// its largest deviation is no longer the end point.
 #[test]
