@@ -1,8 +1,8 @@
 //! Sampling the table at a path parameter σ between two rows.
 //!
-//! q_r = f(σ), f′(σ), f″(σ) come from one quintic Hermite interpolant per interval, built from
-//! f, f′, f″ at both rows, so the sampled f′ is exactly d/dσ of the sampled f (the reference
-//! (37)–(39) is self-consistent). The nominal b = ṡ² is linear on the interval and s̈ = a_k
+//! q_r = f(σ), f′(σ), f″(σ) come from one Hermite interpolant per interval, built from f at
+//! the first row and f′, f″ at both ([`Quintic::from_derivatives`]), so the sampled f′ is
+//! exactly d/dσ of the sampled f (the reference (37)–(39) is self-consistent). The nominal b = ṡ² is linear on the interval and s̈ = a_k
 //! constant, as the planner's discretisation of (34) assumes.
 
 use crate::frame::NaturalFrame;
@@ -94,6 +94,38 @@ impl<T: Real, const N: usize> Quintic<T, N> {
         }
     }
 
+    /// The interpolant from f at `k0` and f′, f″ at both knots: the increment f(s1) − f(s0) is
+    /// taken from the derivatives, h(f′0 + f′1)/2 + h²(f″0 − f″1)/12 (exact to O(h⁵ f⁽⁵⁾)),
+    /// not from the two stored values, which makes it a quartic (c5 = 0).
+    ///
+    /// Why: the stored f carry the table's rounding, ε|f| each (1.2e-7 rad at |f| = 2 in
+    /// `f32`). The quintic through both values turns an error δ in their difference into
+    /// f″ errors up to 5.8 δ/h²: 0.4 rad/m² at the paper's grid (h ≈ 1.9 mm), which σ̇² makes
+    /// a few rad/s² of noise in q̈_r, sampled at random phase each tick (on s3 in `f32` it
+    /// doubled the error of every controller against `f64`). From the derivatives the
+    /// rounding enters f″ as ≤ 3ε|f′|/h instead, and f at the next knot differs from its
+    /// stored value by that rounding and the O(h⁵) term only.
+    pub fn from_derivatives(k0: &Knot<T, N>, k1: &Knot<T, N>) -> Self {
+        let h = k1.s - k0.s;
+        let c = |x: f64| T::of(x);
+        let (v0, v1) = (k0.df * h, k1.df * h);
+        let (w0, w1) = (k0.ddf * (h * h), k1.ddf * (h * h));
+        // p′(1) = v1 and p″(1) = w1 with p = f0 + v0 t + w0 t²/2 + c3 t³ + c4 t⁴.
+        let dv = v1 - v0;
+        let c4 = (w0 + w1) * c(0.25) - dv * c(0.5);
+        let c3 = (dv - w0 - c4 * c(4.0)) * c(1.0 / 3.0);
+        Quintic {
+            s0: k0.s,
+            inv_h: T::one() / h,
+            f0: k0.f,
+            v0,
+            c2: w0 * c(0.5),
+            c3,
+            c4,
+            c5: JointVector::zeros(),
+        }
+    }
+
     /// f, f′, f″ at σ.
     pub fn eval(&self, sigma: T) -> (JointVector<T, N>, JointVector<T, N>, JointVector<T, N>) {
         let c = |x: f64| T::of(x);
@@ -131,7 +163,7 @@ impl<T: Real, const N: usize> Segment<T, N> {
             s1: r1.s,
             b0: r0.b,
             a0: r0.a,
-            quintic: Quintic::new(&r0.knot(), &r1.knot()),
+            quintic: Quintic::from_derivatives(&r0.knot(), &r1.knot()),
             frame: r0.frame,
             anchor: r0.p,
         }
@@ -282,6 +314,39 @@ mod tests {
             // and within the quintic Hermite error bound max|f⁽⁶⁾|/6! · h⁶ (t(1−t))³ ≤ 3⁶/720 · h⁶/64.
             let bound = 729.0 / 720.0 * 0.15f64.powi(6) / 64.0;
             assert!((f - Vector2::new((3.0 * s).sin(), (2.0 * s).cos())).amax() <= bound);
+        }
+    }
+
+    /// A table stored in `f32`: the sampled f″ carries the rounding of the stored f′ only
+    /// (bound 3ε|f′|/h of [`Quintic::from_derivatives`], with as much again for f″'s own
+    /// rounding and the evaluation's), not that of the stored f (5.8 · 2ε|f|/h² ≈ 0.7 rad/m²
+    /// here with the quintic through both values); f itself stays within the rounding.
+    #[test]
+    fn an_f32_interval_samples_f2_within_the_rounding_of_its_derivatives() {
+        // f(s) = 2 + sin 3s (|f| ≈ 2, as a joint angle), h = 2 mm as at the paper's grid.
+        let exact = |s: f64| (2.0 + (3.0 * s).sin(), 3.0 * (3.0 * s).cos(), -9.0 * (3.0 * s).sin());
+        let knot = |s: f64| {
+            // The values at the knot's own (rounded) position.
+            let s = s as f32 as f64;
+            let (f, df, ddf) = exact(s);
+            let v = |x: f64| nalgebra::Vector1::new(x as f32);
+            Knot { s: s as f32, f: v(f), df: v(df), ddf: v(ddf) }
+        };
+        let eps = f32::EPSILON as f64;
+        let h = 0.002;
+        for k in 0..200 {
+            let s0 = 0.5 + k as f64 * h;
+            let (k0, k1) = (knot(s0), knot(s0 + h));
+            let h32 = (k1.s - k0.s) as f64;
+            let q = Quintic::from_derivatives(&k0, &k1);
+            for i in 0..=10 {
+                let s = k0.s as f64 + h32 * i as f64 / 10.0;
+                let (f, _, ddf) = q.eval(s as f32);
+                let (fe, dfe, ddfe) = exact(s);
+                let f2_bound = 2.0 * (3.0 * eps * dfe.abs() / h32 + 4.0 * eps * 9.0);
+                assert!((ddf[0] as f64 - ddfe).abs() <= f2_bound, "f″ at {s}: {} against {ddfe}", ddf[0]);
+                assert!((f[0] as f64 - fe).abs() <= 4.0 * eps * 3.0, "f at {s}");
+            }
         }
     }
 
