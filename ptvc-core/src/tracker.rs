@@ -210,6 +210,38 @@ pub struct Extensions<T> {
     /// lead made while the transversal correction works reaches the end point, where it is
     /// path error. About 20 + N² + 3N operations per tick, no kinematics.
     pub correct_lead: bool,
+    /// Evaluate the law's feed-forward β1, β2 − feedback (46) at the middle of the tick,
+    /// where the held torque acts on average, instead of at its start: each is carried on by
+    /// half a tick at the rate it changed over the last tick, β(t + dt/2) ≈ β(t) +
+    /// (β(t) − β(t − dt_last))·dt/(2 dt_last). The paper's law is continuous; a torque held
+    /// over a tick lags it by dt/2, and where the feed-forward changes fast (braking on a
+    /// curve: f″σ̇² falls at 2f″σ̇σ̈) that lag is an error the PD of (36) takes up at ω0
+    /// only. 4N multiply-adds and 2N stored values per tick; the feedback is left as it is
+    /// (differencing measured velocities would feed their noise through). Off in
+    /// [`TrackerConfig::paper`].
+    pub mid_tick_feedforward: bool,
+    /// PTVC on a joint path: the reference acceleration q̈_r (45) gains the rate of the
+    /// transversal velocity reference, d/dt q̇_r,⊥ (its change over the last tick), so that q̈_r is the derivative of
+    /// the q̇_r (44) it goes with. The paper keeps q̈_r along the nominal path. Then (36) with an
+    /// exact model leaves the error across the path e_⊥ to ë_⊥ + K_v ė_⊥ + (K_p + K_v K_⊥) e_⊥ =
+    /// d (for the joint-space law and (42); (41) alike with its in-plane gain): stiffer than
+    /// PVC's ë + K_v ė + K_p e = d but no better damped (ζ = K_v / 2√(K_p + K_v K_⊥) = 0.53
+    /// at ω0 = 8, K_⊥ = 10; 0.27 at K_⊥ = 50), so a disturbance d above √(K_p + K_v K_⊥/2)
+    /// (12 rad/s at K_⊥ = 10) moves PTVC's tool across the path by more than PVC's, up to
+    /// 1.27× (K_⊥ = 10) or 2.0× (K_⊥ = 50). With the rate the
+    /// damping grows too, ë_⊥ + (K_v + K_⊥) ė_⊥ + (K_p + K_v K_⊥) e_⊥ = d, and the response
+    /// is below PVC's at every frequency: |k′ − ω² + ic′ω|² − |k − ω² + icω|² =
+    /// K_v K_⊥ (k′ + k) + K_⊥² ω² > 0.
+    ///
+    /// On joint paths only, as the backward difference of q̇_r,⊥ over the last tick (a
+    /// function of positions; no kinematics, N stored values, 3N operations per tick): there
+    /// the law is smooth along the path. On Cartesian paths (41)/(42) change from one
+    /// interval's circle or line to the next and with the columns of the free-joint rule, and
+    /// the difference steps there; on seed 4 of the generated benchmark 11 runs of the
+    /// three-joint arm diverged with it. The law's own derivative along the motion (this
+    /// tick's frame and J, at the tool a tick on) did not diverge but raised gen-4-0049-0 from
+    /// 93 to 115 mm (PVC 85). Off in [`TrackerConfig::paper`].
+    pub transversal_rate: bool,
 }
 
 /// Controller parameters: the paper's gains, this implementation's extensions, and the
@@ -274,6 +306,8 @@ impl<T: Real, const N: usize> TrackerConfig<T, N> {
                 identify_at_start: None,
                 start_when_holding_known: false,
                 correct_lead: false,
+                mid_tick_feedforward: false,
+                transversal_rate: false,
             },
             supervision: SupervisionConfig::standard(),
         }
@@ -561,6 +595,12 @@ pub struct Tracker<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize =
     estimator: Option<Estimator<T, N>>,
     /// The re-planned profile of [`Extensions::replan`] (`P` rows).
     replan: Replanner<T, N, P>,
+    /// The last tracking tick's feed-forward β1, β2 − feedback and its period, for
+    /// [`Extensions::mid_tick_feedforward`]; `None` after any tick that did not run the law.
+    feedforward_last: Option<(JointVector<T, N>, JointVector<T, N>, T)>,
+    /// PTVC's last q̇_r,⊥ on a joint path and its tick's period, for
+    /// [`Extensions::transversal_rate`]; `None` after any tick that did not run the law.
+    transversal_last: Option<(JointVector<T, N>, T)>,
 }
 
 impl<T: Real, R: Robot<T, N> + Clone, const N: usize, const P: usize> Clone for Tracker<'_, T, R, N, P> {
@@ -586,6 +626,8 @@ impl<T: Real, R: Robot<T, N> + Clone, const N: usize, const P: usize> Clone for 
             observer: self.observer,
             estimator: self.estimator,
             replan: self.replan,
+            feedforward_last: self.feedforward_last,
+            transversal_last: self.transversal_last,
         }
     }
     fn clone_from(&mut self, source: &Self) {
@@ -611,6 +653,8 @@ impl<T: Real, R: Robot<T, N> + Clone, const N: usize, const P: usize> Clone for 
         self.observer = source.observer;
         self.estimator = source.estimator;
         self.replan = source.replan;
+        self.feedforward_last = source.feedforward_last;
+        self.transversal_last = source.transversal_last;
     }
 }
 
@@ -694,6 +738,8 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
             }),
             estimator,
             replan: Replanner::unused(),
+            feedforward_last: None,
+            transversal_last: None,
             lookahead: Lookahead::new(),
             stop_at: None,
             overrun: false,
@@ -1041,6 +1087,9 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
     // Inlined into `tick`, so that its result is written in place, not copied out.
     #[inline(always)]
     fn run_tick(&mut self, m: &Measurement<T, N>, dt: T) -> Result<Command<T, N>, TickError<T, N>> {
+        // Taken here, so that every tick that returns before the law leaves it unset.
+        let feedforward_last = self.feedforward_last.take();
+        let transversal_last = self.transversal_last.take();
         let finite = m.q.iter().chain(m.qd.iter()).all(|x| x.finite());
         if !finite {
             return Err(self.refuse(TickFault::NonFiniteMeasurement));
@@ -1102,6 +1151,24 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
         let point = PathPoint { f: path.f, df: path.df, ddf: path.ddf };
         let (model, transversal, ahead) = self.model_and_transversal(m, Some(&path), PathEnd::Inside);
         let mut law = parametrise(&model, m, &point, self.sigma_dot, &transversal, &gains);
+        if self.config.extensions.mid_tick_feedforward {
+            let feedforward = law.beta2 - law.feedback;
+            self.feedforward_last = Some((law.beta1, feedforward, dt));
+            if let Some((beta1, last, dt_last)) = feedforward_last {
+                let w = dt / (T::of(2.0) * dt_last);
+                law.beta1 += (law.beta1 - beta1) * w;
+                law.beta2 += (feedforward - last) * w;
+            }
+        }
+        if mode == Mode::Ptvc && self.config.extensions.transversal_rate && self.joint_space_law() {
+            // q̈_r gains q̇_r,⊥'s change over the last tick; it is feedback (shrunk with the rest).
+            self.transversal_last = Some((transversal, dt));
+            if let Some((last, dt_last)) = transversal_last {
+                let rate = model.mass * ((transversal - last) / dt_last);
+                law.beta2 += rate;
+                law.feedback += rate;
+            }
+        }
         // τ = (36) − r̂: the torque the model misses enters the law and (47) alike.
         law.beta2 -= self.model_error(m, &model.mass, dt);
 

@@ -310,6 +310,8 @@ fn main() {
         sc.controller.lookahead = defaults.lookahead;
         sc.controller.replan = defaults.replan;
         sc.controller.correct_lead = defaults.correct_lead;
+        sc.controller.mid_tick_feedforward = defaults.mid_tick_feedforward;
+        sc.controller.transversal_rate = defaults.transversal_rate;
     }
     let bytes = std::fs::read(Path::new(&dir).join(format!("{name}.{scalar}.ptvc"))).unwrap();
     match (sc.robot.kind, scalar.as_str()) {

@@ -209,6 +209,10 @@ pub struct Settings {
     pub start_when_holding_known: Option<bool>,
     /// `controller.correct_lead`.
     pub correct_lead: bool,
+    /// `controller.mid_tick_feedforward`.
+    pub mid_tick_feedforward: bool,
+    /// `controller.transversal_rate`.
+    pub transversal_rate: bool,
     /// `controller.replan_reserve`.
     pub replan_reserve: f64,
     /// `controller.replan_uncertainty`.
@@ -233,6 +237,8 @@ impl Default for Settings {
             identify_at_start: ControllerSpec::default().identify_at_start,
             start_when_holding_known: ControllerSpec::default().start_when_holding_known,
             correct_lead: ControllerSpec::default().correct_lead,
+            mid_tick_feedforward: ControllerSpec::default().mid_tick_feedforward,
+            transversal_rate: ControllerSpec::default().transversal_rate,
             replan_reserve: ControllerSpec::default().replan_reserve,
             replan_uncertainty: ControllerSpec::default().replan_uncertainty,
         }
@@ -263,6 +269,8 @@ fn run_case(seed: u64, index: usize, settings: Settings, out: Option<&Path>) -> 
             sc.controller.start_when_holding_known = settings.start_when_holding_known;
         }
         sc.controller.correct_lead = settings.correct_lead;
+        sc.controller.mid_tick_feedforward = settings.mid_tick_feedforward;
+        sc.controller.transversal_rate = settings.transversal_rate;
         sc.controller.replan_reserve = settings.replan_reserve;
         sc.controller.replan_uncertainty = settings.replan_uncertainty;
         if let Some(x) = settings.replan_speedup {

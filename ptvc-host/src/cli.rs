@@ -280,6 +280,15 @@ enum Command {
         /// tool runs ahead of the reference point (`controller.correct_lead = false`).
         #[arg(long)]
         no_lead_correction: bool,
+        /// Evaluate the feed-forward of (46) at the start of each tick, as the paper's
+        /// continuous law reads, in every scenario and controller
+        /// (`controller.mid_tick_feedforward = false`).
+        #[arg(long)]
+        no_mid_tick_feedforward: bool,
+        /// Keep PTVC's reference acceleration along the nominal path, as the paper does, in
+        /// every scenario (`controller.transversal_rate = false`).
+        #[arg(long)]
+        no_transversal_rate: bool,
         /// K_⊥ = k I of (41)–(42) for both robots (`controller.k_perp`; default: the paper's
         /// gain for each, 10 for the planar arm and 50 for the three-joint one).
         #[arg(long)]
@@ -498,6 +507,8 @@ fn run(cli: Cli) -> Result<()> {
             no_free_joint_correction,
             start_when_holding_known,
             no_lead_correction,
+            no_mid_tick_feedforward,
+            no_transversal_rate,
             k_perp,
             identify_at_start,
             replan_reserve,
@@ -518,6 +529,8 @@ fn run(cli: Cli) -> Result<()> {
                 correct_with_free_joints: !no_free_joint_correction,
                 start_when_holding_known,
                 correct_lead: !no_lead_correction,
+                mid_tick_feedforward: !no_mid_tick_feedforward,
+                transversal_rate: !no_transversal_rate,
                 k_perp,
                 identify_at_start: identify_at_start
                     .unwrap_or(crate::batch::Settings::default().identify_at_start),

@@ -301,6 +301,8 @@ pub fn tracker_config<T: Real, const N: usize>(
     cfg.extensions.identify_at_start = off_if_zero(c.identify_at_start);
     cfg.extensions.start_when_holding_known = c.ends_hold_when_holding_known();
     cfg.extensions.correct_lead = c.correct_lead;
+    cfg.extensions.mid_tick_feedforward = c.mid_tick_feedforward;
+    cfg.extensions.transversal_rate = c.transversal_rate;
     cfg.extensions.replan = c.replan.then(|| ReplanConfig {
         max_speedup: T::of(c.replan_speedup),
         reserve: T::of(c.replan_reserve),

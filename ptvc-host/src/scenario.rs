@@ -591,6 +591,16 @@ pub struct ControllerSpec {
     /// paper (`ptvc_core::tracker::Extensions::correct_lead`). On by default.
     #[serde(default = "d_true")]
     pub correct_lead: bool,
+    /// Evaluate the feed-forward of (46) at the middle of the tick, where the held torque acts
+    /// (`ptvc_core::tracker::Extensions::mid_tick_feedforward`), in every controller. On by
+    /// default.
+    #[serde(default = "d_true")]
+    pub mid_tick_feedforward: bool,
+    /// PTVC on joint paths: the reference acceleration gains the rate of the transversal
+    /// velocity reference, so that the error across the path is damped as well as stiffened
+    /// (`ptvc_core::tracker::Extensions::transversal_rate`). On by default.
+    #[serde(default = "d_true")]
+    pub transversal_rate: bool,
 }
 
 impl ControllerSpec {
@@ -752,6 +762,8 @@ impl Default for ControllerSpec {
             identify_at_start: d_identify_at_start(),
             start_when_holding_known: None,
             correct_lead: true,
+            mid_tick_feedforward: true,
+            transversal_rate: true,
         }
     }
 }

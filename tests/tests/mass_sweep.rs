@@ -2,8 +2,7 @@
 //! s1 and s3, with this project's defaults (adaptation, look-ahead, re-planning, braking past the end,
 //! identification at the start) and with the paper's
 //! law (the scenario files' settings). PTVC must finish the path at rest at every k, with a maximum deviation not
-//! above PVC's; it does with the paper's law, and with the defaults on s1 and on s3 but for one k
-//! (see `s3_mass_sweep`). Before the forward-only rule (`controller.forward_only`), PTVC on s1 tripped the
+//! above PVC's; it does with the paper's law and with the defaults. Before the forward-only rule (`controller.forward_only`), PTVC on s1 tripped the
 //! following-error limit from k = 1.3 on: its σ̈ far below −σ̇/Δt drove the arm backwards along
 //! the path while the reference stood still.
 
@@ -53,6 +52,8 @@ fn apply(sc: &mut Scenario, law: Law) {
             sc.controller.identify_at_start = defaults.identify_at_start;
             sc.controller.correct_with_free_joints = defaults.correct_with_free_joints;
             sc.controller.correct_lead = defaults.correct_lead;
+            sc.controller.mid_tick_feedforward = defaults.mid_tick_feedforward;
+            sc.controller.transversal_rate = defaults.transversal_rate;
             sc.controller.start_when_holding_known = defaults.start_when_holding_known;
         }
     }
@@ -121,14 +122,15 @@ fn with_the_defaults_ptvc_finishes_at_every_k() {
 }
 
 /// Met from 2026-12-22 (the re-plan's uncertainty margin) until the hold at the start became
-/// short by default (`controller.start_when_holding_known`, 2026-12-23): now PTVC's maximum is
-/// below PVC's at every k but 0.9, where it is 0.91 against 0.85 mm. That PTVC maximum is a
-/// swing across the path in the final braking of the third arc (the heavier model's braking
-/// torque on the lighter arm); without the lead rule PTVC swings across by 0.84 mm on that arc too,
-/// and its maximum was the end point at 1.34 mm. PVC's maximum is its sag in the hold, which
-/// the shorter hold cut from 1.77 to 0.85 mm. Run it with `--ignored`.
+/// short by default (`controller.start_when_holding_known`, 2026-12-23), and again since the
+/// table's f32 samples lost their f″ noise and the feed-forward is taken at the middle of the
+/// tick (`ptvc_core::sample::Quintic::from_derivatives`,
+/// `ptvc_core::tracker::Extensions::mid_tick_feedforward`, 2026-12-23). In between it failed
+/// at k = 0.9 (PTVC 0.91 against PVC's 0.85 mm): a swing across the path in the final braking
+/// of the third arc, inward toward the center of curvature in both laws — the lag of the
+/// held torque behind f″σ̇² falling at 2f″σ̇σ̈ — which PVC happened to start from an outward
+/// error. Now k = 0.9 is 0.52 against 0.85 mm (PVC's maximum is its sag in the hold).
 #[test]
-#[ignore = "open (robustness issue): k = 0.9, PTVC 0.91 mm against PVC's 0.85 mm (see the doc)"]
 fn s3_mass_sweep() {
     sweep_meets_the_requirement("s3-3d-arcs", Law::Defaults);
 }
@@ -144,22 +146,109 @@ fn s1_mass_sweep() {
     sweep_meets_the_requirement("s1-circle", Law::Defaults);
 }
 
-/// The lead rule (`ptvc_core::tracker::Extensions::correct_lead`): on s3 with the defaults
-/// and the true masses the model's, PTVC's tool led f(σ) along the path over the second half of
-/// the motion (by up to 0.76 mm) and carried the lead past the end point, so that its largest deviation was the end point
-/// itself (0.87 mm; PVC 1.32). Taking the lead back, it comes to rest nearer the end point, and
-/// its largest deviation is no longer the end point.
+/// The lead rule (`ptvc_core::tracker::Extensions::correct_lead`) on a generated case where it
+/// matters (`cases/lead/gen-1-0009-2.toml`: the three-joint arm on a Cartesian path, the
+/// defaults): taking back the tool's lead along the path lowers PTVC's maximum and RMS
+/// deviation (0.92 → 0.59 mm and 0.33 → 0.23 mm when this test was written; PVC 1.55 mm).
+///
+/// The rule was written for s3 with the true masses the model's, where the tool led f(σ) by up
+/// to 0.76 mm and carried the lead past the end point. Most of that lead was the f32 table's
+/// f″ noise and the held torque's lag (`ptvc_core::sample::Quintic::from_derivatives`,
+/// `Extensions::mid_tick_feedforward`); with both fixed, s3's maximum there is 0.12 mm with
+/// the rule or without it.
 #[test]
-fn the_lead_rule_keeps_the_tool_from_running_past_the_end_point() {
-    let on = s3_with(Law::Defaults, [1.0; 3]);
+fn the_lead_rule_takes_back_a_lead_along_the_path() {
+    let path = format!("{}/cases/lead/gen-1-0009-2.toml", env!("CARGO_MANIFEST_DIR"));
+    let on = Scenario::load(std::path::Path::new(&path)).unwrap();
+    assert!(on.controller.correct_lead);
     let mut off = on.clone();
     off.controller.correct_lead = false;
     let ([with, pvc], [without, _]) = (runs(&on).unwrap(), runs(&off).unwrap());
     for r in [&with, &without] {
         assert!(r.finished && r.torque_violations == 0);
     }
-    assert_eq!(without.max_path_error_m, without.end_error_m, "without: the maximum is the end point");
-    assert!(with.end_error_m < without.end_error_m, "{} / {}", with.end_error_m, without.end_error_m);
-    assert!(with.max_path_error_m > with.end_error_m, "with: the maximum is not the end point");
+    assert!(
+        with.max_path_error_m < without.max_path_error_m,
+        "{} / {}",
+        with.max_path_error_m,
+        without.max_path_error_m
+    );
+    assert!(
+        with.rms_path_error_m < without.rms_path_error_m,
+        "{} / {}",
+        with.rms_path_error_m,
+        without.rms_path_error_m
+    );
     assert!(with.max_path_error_m < pvc.max_path_error_m);
+}
+
+/// The feed-forward at the middle of the tick
+/// (`ptvc_core::tracker::Extensions::mid_tick_feedforward`). On s3 (f32 core) with the model
+/// exact, no adaptation and torque to spare (actuators at 400 N m, the plan at 40), nothing
+/// saturates and the model is right: what is left of the path error is the lag of a torque held
+/// over each tick behind the continuous law, and every controller's error falls with the
+/// feed-forward taken at the middle of the tick (max PTVC 0.51 → 0.17 mm, PVC 0.60 → 0.35,
+/// trajectory tracking 0.70 → 0.62 when this test was written).
+#[test]
+fn the_mid_tick_feedforward_takes_up_the_lag_of_the_held_torque() {
+    let mut on = s3_with(Law::Paper, [1.0; 3]);
+    on.limits.actuator = ptvc_host::scenario::LimitLaw::Constant { max: vec![400.0; 3] };
+    on.controller.mid_tick_feedforward = true;
+    let mut off = on.clone();
+    off.controller.mid_tick_feedforward = false;
+    for c in [Controller::Ptvc, Controller::Pvc, Controller::Tt] {
+        let run = |sc: &Scenario| -> ptvc_host::Result<RunSummary> {
+            with_paper_arm!(sc, arm => {
+                let prep = prepare(sc, arm)?;
+                Ok(simulate(&prep, c, &RunOptions::default())?.summary)
+            })
+        };
+        let (with, without) = (run(&on).unwrap(), run(&off).unwrap());
+        assert!(with.finished && without.finished && with.clipped_ticks == 0 && without.clipped_ticks == 0);
+        assert!(
+            with.max_path_error_m < without.max_path_error_m
+                && with.rms_path_error_m < without.rms_path_error_m,
+            "{c:?}: max {} / {} m, RMS {} / {} m",
+            with.max_path_error_m,
+            without.max_path_error_m,
+            with.rms_path_error_m,
+            without.rms_path_error_m
+        );
+    }
+}
+
+/// The rate of the transversal reference in q̈_r on a joint path
+/// (`ptvc_core::tracker::Extensions::transversal_rate`): without it (36) leaves the error
+/// across the path stiffer than PVC's but no better damped, and a disturbance above
+/// √(K_p + K_v K_⊥/2) moves PTVC's tool across by more than PVC's; with it the response is below
+/// PVC's at every frequency. On s4 (the planar arm's joint path) with the model exact and torque
+/// to spare (actuators at 400 N m), a 200 N push on the tool for 10 ms half-way (the `impulse`
+/// fault, broadband) moves PTVC's tool off by at most 67.8 mm without the rate and 52.3 mm with
+/// it (RMS 17.6 → 13.8 mm; PVC 84.4 / 30.2) when this test was written.
+#[test]
+fn the_transversal_rate_damps_a_push_across_a_joint_path() {
+    let path = format!("{}/../scenarios/s4-joint-waypoints.toml", env!("CARGO_MANIFEST_DIR"));
+    let mut on = Scenario::load(std::path::Path::new(&path)).unwrap();
+    on.true_robot.masses = Some(on.robot.links.iter().map(|l| l.mass).collect());
+    on.limits.actuator = ptvc_host::scenario::LimitLaw::Constant { max: vec![400.0; 2] };
+    on.simulation.faults = vec!["impulse:200".parse().unwrap()];
+    on.controller.mid_tick_feedforward = true;
+    on.controller.transversal_rate = true;
+    let mut off = on.clone();
+    off.controller.transversal_rate = false;
+    let ([with, pvc], [without, _]) = (runs(&on).unwrap(), runs(&off).unwrap());
+    assert!(with.finished && without.finished && with.clipped_ticks == 0);
+    assert!(
+        with.max_path_error_m < without.max_path_error_m,
+        "{} / {}",
+        with.max_path_error_m,
+        without.max_path_error_m
+    );
+    assert!(
+        with.rms_path_error_m < without.rms_path_error_m,
+        "{} / {}",
+        with.rms_path_error_m,
+        without.rms_path_error_m
+    );
+    assert!(with.max_path_error_m < pvc.max_path_error_m && with.rms_path_error_m < pvc.rms_path_error_m);
 }

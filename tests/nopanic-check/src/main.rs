@@ -42,6 +42,8 @@ fn exercise<T: Real, R: Robot<T, N> + Copy, const N: usize>(robot: R, bytes: &[u
             config.extensions.identify_at_start = Some(T::of(0.05));
             config.extensions.start_when_holding_known = true;
             config.extensions.correct_lead = true;
+            config.extensions.mid_tick_feedforward = true;
+            config.extensions.transversal_rate = true;
             if robot.parameters().len > 0 {
                 config.extensions.adaptation.mode = Adaptation::Full;
             }
