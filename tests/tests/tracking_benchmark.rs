@@ -138,7 +138,8 @@ fn the_open_cases_run_within_the_limits() {
 /// now 1.61 against 2.42), gen-2-0057-0 (16.7/12.7, now 4.16/5.10), gen-2-0251-0 (6.50/3.54,
 /// now 1.39/1.85), gen-2-0284-0 (1.20/0.86, now 0.57/0.64), gen-3-0247-1 (6.21/4.94, now
 /// 1.68/2.24), gen-4-0022-0 (7.93/4.11, now 4.94/4.11, 1.20×) and gen-4-0066-0, which neither
-/// law finished (now PTVC does, 90.6 mm; PVC does not). In those joint-space cases the plan,
+/// law finished (now PTVC does, 90.6 mm; PVC does not; 134.6 mm since the transversal rate on
+/// joint paths, `ptvc_core::tracker::Extensions::transversal_rate`, 100.9 just before it). In those joint-space cases the plan,
 /// made with an estimate whose inertias (and the gravity terms the poses so far hardly load)
 /// were still the prior's, asked for a braking the true arm could not do with what its
 /// feedback took: σ̈ fell below (47)'s lower bound while a joint stayed at its limit.
@@ -185,6 +186,11 @@ fn ptvc_finishes_the_open_cases_no_worse_than_pvc() {
 ///   where (47) forced the path to speed up; τ1 was clipped at its limit and the arm left the
 ///   path by 11.9 mm against PVC's 1.9. Speeding up as little as (47) allows
 ///   (`ptvc_core::control::Pace::AboveForecast`) gives 1.46 mm.
+/// - gen-4-0090-0 (planar2, joint path, payload 12%): once the f32 samples lost their f″
+///   noise and the feed-forward was taken at the middle of the tick, PVC's maximum fell to
+///   0.51 mm and PTVC's to 0.65 (1.27×): the joint-space law stiffens the error across the
+///   path without damping it, and passes on faster disturbances more than PVC does. With the
+///   rate of q̇_r,⊥ in q̈_r (`ptvc_core::tracker::Extensions::transversal_rate`) 0.47 mm.
 /// - gen-2-0083-0 was here (the feedback shrunk as a whole in the holds,
 ///   `ptvc_core::control::scale_feedback_into`: 5.10 → 3.37 mm against PVC's 3.96); with the
 ///   short hold it is 1.20× PVC's and among the solved cases (see there).
