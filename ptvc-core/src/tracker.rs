@@ -199,9 +199,7 @@ pub struct Extensions<T> {
     /// the settling time only adds rows; the estimate then is usable from then on (its
     /// trust no longer waits for 5/λ). On the generated benchmark it cut the hold from 0.154
     /// to ≈ 0.09 s and the median traversal from 1.157 to 1.128 t*_true; it is the host's
-    /// default since the lead rule ([`Extensions::correct_lead`]) keeps the tool from running
-    /// past the end point ahead of a plan made with that estimate (BENCHMARKS.md §4). Off in
-    /// [`TrackerConfig::paper`].
+    /// default (BENCHMARKS.md §4). Off in [`TrackerConfig::paper`].
     pub start_when_holding_known: bool,
     /// PTVC: take back a lead along the path, a tool ahead of the reference f(σ), with the
     /// torque the limits leave after the rest of the law ([`crate::control::lead_velocity`],
@@ -209,6 +207,14 @@ pub struct Extensions<T> {
     /// in the paper. The paper's law leaves the whole error along the path to the PD, and a
     /// lead made while the transversal correction works reaches the end point, where it is
     /// path error. About 20 + N² + 3N operations per tick, no kinematics.
+    ///
+    /// Off in the host's defaults since 2026-12-23's fourth session: the lead it was written
+    /// for (s3, the model exact) was mostly the f32 samples' f″ noise and the held torque's lag
+    /// ([`crate::sample::Quintic::from_derivatives`], [`Extensions::mid_tick_feedforward`]),
+    /// and like the transversal law without [`Extensions::transversal_rate`] it stiffens an
+    /// error (here the one along the path) without damping it: on seed 5 of the generated
+    /// benchmark it put PTVC's maximum at 1.67× PVC's (gen-5-0032-0, 0.25 against 0.15 mm;
+    /// 0.13 without it).
     pub correct_lead: bool,
     /// Evaluate the law's feed-forward β1, β2 − feedback (46) at the middle of the tick,
     /// where the held torque acts on average, instead of at its start: each is carried on by

@@ -276,10 +276,11 @@ enum Command {
         /// controller's default, true).
         #[arg(long, action = clap::ArgAction::Set)]
         start_when_holding_known: Option<bool>,
-        /// Leave the error along the path to the PD of (36) in every scenario, also where the
-        /// tool runs ahead of the reference point (`controller.correct_lead = false`).
-        #[arg(long)]
-        no_lead_correction: bool,
+        /// Steer a tool that runs ahead of the reference point back along the path (true) or
+        /// leave the error along the path to the PD of (36), as the paper does (false), in
+        /// every scenario (`controller.correct_lead`; default: the controller's default, false).
+        #[arg(long, action = clap::ArgAction::Set)]
+        lead_correction: Option<bool>,
         /// Evaluate the feed-forward of (46) at the start of each tick, as the paper's
         /// continuous law reads, in every scenario and controller
         /// (`controller.mid_tick_feedforward = false`).
@@ -506,7 +507,7 @@ fn run(cli: Cli) -> Result<()> {
             no_hold_scaled_feedback,
             no_free_joint_correction,
             start_when_holding_known,
-            no_lead_correction,
+            lead_correction,
             no_mid_tick_feedforward,
             no_transversal_rate,
             k_perp,
@@ -528,7 +529,7 @@ fn run(cli: Cli) -> Result<()> {
                 hold_scaled_feedback: !no_hold_scaled_feedback,
                 correct_with_free_joints: !no_free_joint_correction,
                 start_when_holding_known,
-                correct_lead: !no_lead_correction,
+                correct_lead: lead_correction.unwrap_or(crate::batch::Settings::default().correct_lead),
                 mid_tick_feedforward: !no_mid_tick_feedforward,
                 transversal_rate: !no_transversal_rate,
                 k_perp,

@@ -588,8 +588,11 @@ pub struct ControllerSpec {
     pub start_when_holding_known: Option<bool>,
     /// PTVC: steer a tool that runs ahead of the reference point f(σ) back to it along the
     /// path, as one past the end point; one behind it is left to the PD of (36) as in the
-    /// paper (`ptvc_core::tracker::Extensions::correct_lead`). On by default.
-    #[serde(default = "d_true")]
+    /// paper (`ptvc_core::tracker::Extensions::correct_lead`). Off by default since
+    /// 2026-12-23's fourth session (BENCHMARKS.md §4): it stiffens the error along the path
+    /// without damping it, and on seed 5 of the generated benchmark it put PTVC's maximum at
+    /// 1.67× PVC's.
+    #[serde(default)]
     pub correct_lead: bool,
     /// Evaluate the feed-forward of (46) at the middle of the tick, where the held torque acts
     /// (`ptvc_core::tracker::Extensions::mid_tick_feedforward`), in every controller. On by
@@ -761,7 +764,7 @@ impl Default for ControllerSpec {
             correct_with_free_joints: true,
             identify_at_start: d_identify_at_start(),
             start_when_holding_known: None,
-            correct_lead: true,
+            correct_lead: false,
             mid_tick_feedforward: true,
             transversal_rate: true,
         }
