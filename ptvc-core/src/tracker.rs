@@ -223,8 +223,9 @@ pub struct Extensions<T> {
     /// over a tick lags it by dt/2, and where the feed-forward changes fast (braking on a
     /// curve: f″σ̇² falls at 2f″σ̇σ̈) that lag is an error the PD of (36) takes up at ω0
     /// only. 4N multiply-adds and 2N stored values per tick; the feedback is left as it is
-    /// (differencing measured velocities would feed their noise through). Off in
-    /// [`TrackerConfig::paper`].
+    /// (differencing measured velocities would feed their noise through). Where the
+    /// feed-forward steps between two ticks (f″ jumps where an arc meets a line), half of the
+    /// step is carried on for that one tick too. Off in [`TrackerConfig::paper`].
     pub mid_tick_feedforward: bool,
     /// PTVC on a joint path: the reference acceleration q̈_r (45) gains the rate of the
     /// transversal velocity reference, d/dt q̇_r,⊥ (its change over the last tick), so that q̈_r is the derivative of

@@ -10,12 +10,36 @@ use ptvc_host::experiment::{prepare, simulate, Controller, RunOptions, RunSummar
 use ptvc_host::scenario::{AdaptationSpec, Scenario};
 use ptvc_host::with_paper_arm;
 
-fn runs(sc: &Scenario) -> ptvc_host::Result<[RunSummary; 2]> {
+/// One run of `sc` per controller, from one plan.
+fn summaries<const K: usize>(
+    sc: &Scenario,
+    controllers: [Controller; K],
+) -> ptvc_host::Result<[RunSummary; K]> {
     with_paper_arm!(sc, arm => {
         let prep = prepare(sc, arm)?;
-        let run = |c| simulate(&prep, c, &RunOptions::default()).map(|r| r.summary);
-        Ok([run(Controller::Ptvc)?, run(Controller::Pvc)?])
+        let mut out = Vec::with_capacity(K);
+        for c in controllers {
+            out.push(simulate(&prep, c, &RunOptions::default())?.summary);
+        }
+        Ok(out.try_into().unwrap_or_else(|_| unreachable!("one summary per controller")))
     })
+}
+
+/// PTVC's and PVC's runs of `sc`.
+fn runs(sc: &Scenario) -> ptvc_host::Result<[RunSummary; 2]> {
+    summaries(sc, [Controller::Ptvc, Controller::Pvc])
+}
+
+/// Asserts that a rule lowers both the maximum and the RMS deviation of a run.
+fn assert_lower(what: &str, with: &RunSummary, without: &RunSummary) {
+    assert!(
+        with.max_path_error_m < without.max_path_error_m && with.rms_path_error_m < without.rms_path_error_m,
+        "{what}: max {} / {} m, RMS {} / {} m (with / without)",
+        with.max_path_error_m,
+        without.max_path_error_m,
+        with.rms_path_error_m,
+        without.rms_path_error_m
+    );
 }
 
 /// s3 with this project's defaults (or the paper's law) and the true link masses `masses`.
@@ -167,18 +191,7 @@ fn the_lead_rule_takes_back_a_lead_along_the_path() {
     for r in [&with, &without] {
         assert!(r.finished && r.torque_violations == 0);
     }
-    assert!(
-        with.max_path_error_m < without.max_path_error_m,
-        "{} / {}",
-        with.max_path_error_m,
-        without.max_path_error_m
-    );
-    assert!(
-        with.rms_path_error_m < without.rms_path_error_m,
-        "{} / {}",
-        with.rms_path_error_m,
-        without.rms_path_error_m
-    );
+    assert_lower("PTVC", &with, &without);
     assert!(with.max_path_error_m < pvc.max_path_error_m);
 }
 
@@ -196,24 +209,11 @@ fn the_mid_tick_feedforward_takes_up_the_lag_of_the_held_torque() {
     on.controller.mid_tick_feedforward = true;
     let mut off = on.clone();
     off.controller.mid_tick_feedforward = false;
-    for c in [Controller::Ptvc, Controller::Pvc, Controller::Tt] {
-        let run = |sc: &Scenario| -> ptvc_host::Result<RunSummary> {
-            with_paper_arm!(sc, arm => {
-                let prep = prepare(sc, arm)?;
-                Ok(simulate(&prep, c, &RunOptions::default())?.summary)
-            })
-        };
-        let (with, without) = (run(&on).unwrap(), run(&off).unwrap());
+    let controllers = [Controller::Ptvc, Controller::Pvc, Controller::Tt];
+    let (with, without) = (summaries(&on, controllers).unwrap(), summaries(&off, controllers).unwrap());
+    for ((c, with), without) in controllers.iter().zip(&with).zip(&without) {
         assert!(with.finished && without.finished && with.clipped_ticks == 0 && without.clipped_ticks == 0);
-        assert!(
-            with.max_path_error_m < without.max_path_error_m
-                && with.rms_path_error_m < without.rms_path_error_m,
-            "{c:?}: max {} / {} m, RMS {} / {} m",
-            with.max_path_error_m,
-            without.max_path_error_m,
-            with.rms_path_error_m,
-            without.rms_path_error_m
-        );
+        assert_lower(&format!("{c:?}"), with, without);
     }
 }
 
@@ -238,17 +238,6 @@ fn the_transversal_rate_damps_a_push_across_a_joint_path() {
     off.controller.transversal_rate = false;
     let ([with, pvc], [without, _]) = (runs(&on).unwrap(), runs(&off).unwrap());
     assert!(with.finished && without.finished && with.clipped_ticks == 0);
-    assert!(
-        with.max_path_error_m < without.max_path_error_m,
-        "{} / {}",
-        with.max_path_error_m,
-        without.max_path_error_m
-    );
-    assert!(
-        with.rms_path_error_m < without.rms_path_error_m,
-        "{} / {}",
-        with.rms_path_error_m,
-        without.rms_path_error_m
-    );
+    assert_lower("PTVC", &with, &without);
     assert!(with.max_path_error_m < pvc.max_path_error_m && with.rms_path_error_m < pvc.rms_path_error_m);
 }
