@@ -49,7 +49,7 @@ pub struct ChainJoint<T: Real> {
 
 /// A revolute serial chain with N joints (`N ≤ 7`), base frame = the chain's root. Built by
 /// [`SerialChain::new`], which also turns every link's frame so that its axis is z for the
-/// link-frame algorithms the tick runs (`links.rs`).
+/// forms the tick runs (`links.rs`).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SerialChain<T: Real, const N: usize> {
     joints: [ChainJoint<T>; N],
@@ -61,12 +61,13 @@ pub struct SerialChain<T: Real, const N: usize> {
     /// The tool frame's origin and orientation in the last link's turned frame.
     tool_offset: Vector3<T>,
     tool_turn: Matrix3<T>,
-    /// −g in link 0's turned frame at q = 0, where the link-frame RNEA starts.
+    /// −g in link 0's turned frame at q = 0, where the planar RNEA of a parallel chain starts.
     lift: Vector3<T>,
-    /// Every joint axis parallel to the first, the frames lined up (every turn none, as in a
-    /// planar arm): the dynamics run in link frames, where each link then costs only its
-    /// joint's rotation about z. Otherwise in base axes, where the turns cost nothing and each
-    /// link's terms do not wait for the previous link's (`links.rs`).
+    /// Every joint axis parallel to the first, the frames past the first lined up (every turn
+    /// after link 0's none, as in a planar arm or a SCARA's): the pose and the dynamics run in
+    /// the planar forms of `links.rs`, where a link costs a rotation in x–y. Otherwise in base
+    /// axes, where the turns cost nothing and each link's terms do not wait for the previous
+    /// link's.
     parallel: bool,
 }
 
@@ -319,7 +320,7 @@ impl<T: Real, const N: usize> SerialChain<T, N> {
         if let Some(first) = chain.links.first() {
             chain.lift = first.turn.matrix().tr_mul(&-gravity);
         }
-        chain.parallel = chain.links.iter().all(|l| l.turn == Turn::Straight);
+        chain.parallel = links::parallel(&chain.links);
         chain.tool_turn = parent.tr_mul(&tool_rotation);
         chain.place_bodies();
         chain
@@ -544,11 +545,27 @@ impl<T: Real, const N: usize> SerialChain<T, N> {
         self.inverse_dynamics(q, qd, qdd)
     }
 
-    /// M and C q̇ + G (link-frame CRBA and RNEA) at a pose of the links.
+    /// The link frames' poses at q (by the sum formulas when every axis is parallel).
+    fn link_poses(&self, q: &JointVector<T, N>) -> links::Pose<T, N> {
+        if self.parallel {
+            links::pose_parallel(&self.links, q)
+        } else {
+            links::pose(&self.links, q)
+        }
+    }
+
+    /// M and C q̇ + G (CRBA and RNEA, planar for a parallel chain) at a pose of the links.
     fn dynamics_at(&self, pose: &links::Pose<T, N>, qd: &JointVector<T, N>) -> Dynamics<T, N> {
         if self.parallel {
-            let mass = links::mass_matrix(&self.links, pose);
-            let bias = links::rnea(&self.links, &pose.cos, &pose.sin, qd, &JointVector::zeros(), &self.lift);
+            let mass = links::mass_matrix_parallel(&self.links, &pose.cos, &pose.sin);
+            let bias = links::rnea_parallel(
+                &self.links,
+                &pose.cos,
+                &pose.sin,
+                qd,
+                &JointVector::zeros(),
+                &self.lift,
+            );
             return Dynamics { mass, bias };
         }
         let bodies = links::bodies(&self.links, pose);
@@ -565,7 +582,7 @@ impl<T: Real, const N: usize> SerialChain<T, N> {
         qdd: &JointVector<T, N>,
     ) -> JointVector<T, N> {
         if self.parallel {
-            links::rnea(&self.links, &pose.cos, &pose.sin, qd, qdd, &self.lift)
+            links::rnea_parallel(&self.links, &pose.cos, &pose.sin, qd, qdd, &self.lift)
         } else {
             links::rnea_base(&self.links, pose, &links::bodies(&self.links, pose), qd, qdd, &self.gravity)
         }
@@ -613,14 +630,14 @@ impl<T: Real, const N: usize> SerialChain<T, N> {
 
     /// The tool frame's orientation and position in the base frame.
     pub fn tool_pose(&self, q: &JointVector<T, N>) -> (Matrix3<T>, Vector3<T>) {
-        let pose = links::pose(&self.links, q);
+        let pose = self.link_poses(q);
         (pose.last() * self.tool_turn, links::tool_point(&pose, &self.tool_offset))
     }
 
     /// The tool frame's 6 × N geometric Jacobian: rows 0–2 the linear velocity of its origin,
     /// rows 3–5 its angular velocity, both in base axes.
     pub fn jacobian(&self, q: &JointVector<T, N>) -> SMatrix<T, 6, N> {
-        let pose = links::pose(&self.links, q);
+        let pose = self.link_poses(q);
         links::jacobian(&pose, &links::tool_point(&pose, &self.tool_offset))
     }
 
@@ -702,9 +719,9 @@ impl<T: Real> SerialChain<T, 3> {
 
 impl<T: Real, const N: usize> Robot<T, N> for SerialChain<T, N> {
     fn mass_matrix(&self, q: &JointVector<T, N>) -> JointMatrix<T, N> {
-        let pose = links::pose(&self.links, q);
+        let pose = self.link_poses(q);
         if self.parallel {
-            links::mass_matrix(&self.links, &pose)
+            links::mass_matrix_parallel(&self.links, &pose.cos, &pose.sin)
         } else {
             links::mass_matrix_base(&self.links, &pose, &links::bodies(&self.links, &pose))
         }
@@ -717,11 +734,11 @@ impl<T: Real, const N: usize> Robot<T, N> for SerialChain<T, N> {
 
     fn gravity(&self, q: &JointVector<T, N>) -> JointVector<T, N> {
         let zero = JointVector::zeros();
-        self.torques_at(&links::pose(&self.links, q), &zero, &zero)
+        self.torques_at(&self.link_poses(q), &zero, &zero)
     }
 
     fn tool_position(&self, q: &JointVector<T, N>) -> Vector3<T> {
-        links::tool_point(&links::pose(&self.links, q), &self.tool_offset)
+        links::tool_point(&self.link_poses(q), &self.tool_offset)
     }
 
     fn position_jacobian(&self, q: &JointVector<T, N>) -> PositionJacobian<T, N> {
@@ -887,11 +904,11 @@ impl<T: Real, const N: usize> Robot<T, N> for SerialChain<T, N> {
     }
 
     fn dynamics(&self, q: &JointVector<T, N>, qd: &JointVector<T, N>) -> Dynamics<T, N> {
-        self.dynamics_at(&links::pose(&self.links, q), qd)
+        self.dynamics_at(&self.link_poses(q), qd)
     }
 
     fn kinematics(&self, q: &JointVector<T, N>) -> (Vector3<T>, PositionJacobian<T, N>) {
-        let pose = links::pose(&self.links, q);
+        let pose = self.link_poses(q);
         let tool = links::tool_point(&pose, &self.tool_offset);
         (tool, links::position_jacobian(&pose, &tool))
     }
@@ -901,7 +918,7 @@ impl<T: Real, const N: usize> Robot<T, N> for SerialChain<T, N> {
         q: &JointVector<T, N>,
         qd: &JointVector<T, N>,
     ) -> (Dynamics<T, N>, Vector3<T>, PositionJacobian<T, N>) {
-        let pose = links::pose(&self.links, q);
+        let pose = self.link_poses(q);
         let tool = links::tool_point(&pose, &self.tool_offset);
         (self.dynamics_at(&pose, qd), tool, links::position_jacobian(&pose, &tool))
     }
@@ -912,15 +929,15 @@ impl<T: Real, const N: usize> Robot<T, N> for SerialChain<T, N> {
         qd: &JointVector<T, N>,
         qdd: &JointVector<T, N>,
     ) -> JointVector<T, N> {
-        self.torques_at(&links::pose(&self.links, q), qd, qdd)
+        self.torques_at(&self.link_poses(q), qd, qdd)
     }
 
     fn tool_orientation(&self, q: &JointVector<T, N>) -> Option<Matrix3<T>> {
-        Some(links::pose(&self.links, q).last() * self.tool_turn)
+        Some(self.link_poses(q).last() * self.tool_turn)
     }
 
     fn tool_frame(&self, q: &JointVector<T, N>) -> Option<ToolFrame<T, N>> {
-        Some(self.frame_at(&links::pose(&self.links, q)))
+        Some(self.frame_at(&self.link_poses(q)))
     }
 
     fn dynamics_and_tool_frame(
@@ -928,7 +945,7 @@ impl<T: Real, const N: usize> Robot<T, N> for SerialChain<T, N> {
         q: &JointVector<T, N>,
         qd: &JointVector<T, N>,
     ) -> Option<(Dynamics<T, N>, ToolFrame<T, N>)> {
-        let pose = links::pose(&self.links, q);
+        let pose = self.link_poses(q);
         Some((self.dynamics_at(&pose, qd), self.frame_at(&pose)))
     }
 }
@@ -970,15 +987,23 @@ mod tests {
         assert!((d.mass - m).amax() < 1e-12 && (d.bias - bias).amax() < 1e-12, "M, C q̇ + G");
         let tau = chain.rnea(&at, &qd, &qdd, &chain.gravity);
         assert!((chain.torques(q, &qd, &qdd) - tau).amax() < 1e-12, "τ");
-        // Both turned forms, whichever the chain runs.
+        // The base-axes forms, whichever the chain runs; the planar ones where they apply.
         let pose = links::pose(&chain.links, q);
         let bodies = links::bodies(&chain.links, &pose);
-        assert!((links::mass_matrix(&chain.links, &pose) - m).amax() < 1e-12, "M, link frames");
         assert!((links::mass_matrix_base(&chain.links, &pose, &bodies) - m).amax() < 1e-12, "M, base axes");
-        let linked = links::rnea(&chain.links, &pose.cos, &pose.sin, &qd, &qdd, &chain.lift);
-        assert!((linked - tau).amax() < 1e-12, "τ, link frames");
         let based = links::rnea_base(&chain.links, &pose, &bodies, &qd, &qdd, &chain.gravity);
         assert!((based - tau).amax() < 1e-12, "τ, base axes");
+        if chain.parallel {
+            let planar = links::pose_parallel(&chain.links, q);
+            for i in 0..N {
+                assert!((planar.frame[i] - pose.frame[i]).amax() < 1e-12, "frame {i}, sum formulas");
+                assert!((planar.origin[i] - pose.origin[i]).amax() < 1e-12, "origin {i}, sum formulas");
+            }
+            let m2 = links::mass_matrix_parallel(&chain.links, &pose.cos, &pose.sin);
+            assert!((m2 - m).amax() < 1e-12, "M, planar");
+            let tau2 = links::rnea_parallel(&chain.links, &pose.cos, &pose.sin, &qd, &qdd, &chain.lift);
+            assert!((tau2 - tau).amax() < 1e-12, "τ, planar");
+        }
         let frame = chain.tool_frame(q).unwrap();
         assert!((frame.position - at.tool).amax() < 1e-12, "tool point");
         assert!((frame.rotation - at.tool_rotation).amax() < 1e-12, "tool rotation");
@@ -1017,12 +1042,26 @@ mod tests {
             .unwrap();
         assert!(matches!(square.links[1].turn, Turn::Axes { .. }), "{:?}", square.links[1].turn);
         assert!(matches!(square.links[3].turn, Turn::General(_)));
+        // Every axis parallel to a tilted first one, the links' centres and origins out of the
+        // plane, full inertia tensors, gravity at an angle to the axes: the planar forms.
+        let spatial = odd
+            .with_joints(|joints| {
+                for (i, j) in joints.iter_mut().enumerate() {
+                    j.axis = V3::new(0.0, 0.3, 1.0);
+                    if i > 0 {
+                        j.rotation = Matrix3::identity();
+                    }
+                }
+            })
+            .unwrap();
+        assert!(spatial.parallel && matches!(spatial.links[0].turn, Turn::General(_)));
         for q in [
             JointVector::<f64, 6>::from([0.4, -1.1, 0.7, 2.0, -0.3, 1.4]),
             JointVector::<f64, 6>::from([-2.5, 0.2, -1.6, 0.0, 2.9, -0.8]),
         ] {
             assert_link_frames_agree(&odd, &q);
             assert_link_frames_agree(&square, &q);
+            assert_link_frames_agree(&spatial, &q);
         }
         let planar = SerialChain::planar2(&crate::robot::Planar2::<f64>::paper());
         assert!(planar.parallel && !odd.parallel && !square.parallel);

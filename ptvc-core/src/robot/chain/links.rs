@@ -4,11 +4,13 @@
 //! With the axis on z a joint's rotation Rz(q) costs a handful of products, the links'
 //! inertias about their own origins are constants, and the fixed rotation between two link
 //! frames is often none at all (parallel axes) or a right-angle permutation of the axes (the
-//! ±90° twists of DH tables and URDF origins). Dynamics by Featherstone's link-frame forms
-//! ("Rigid Body Dynamics Algorithms", 2008, chapters 5 and 6):
-//! - recursive Newton–Euler, the base accelerating at −g (the paper's (24) with q̈ given);
-//! - M(q) by composite rigid bodies, each composite moved into its parent's frame, each
-//!   column's joint momentum carried down to the base;
+//! ±90° twists of DH tables and URDF origins). Dynamics by Featherstone's forms ("Rigid Body
+//! Dynamics Algorithms", 2008, chapters 5 and 6):
+//! - recursive Newton–Euler, the base accelerating at −g (the paper's (24) with q̈ given), and
+//!   M(q) by composite rigid bodies, both in base axes, each link's body turned into them
+//!   once;
+//! - the same in link frames for a chain whose axes are all parallel, where both reduce to
+//!   the plane of motion ([`parallel`]);
 //!
 //! and the tool pose and Jacobian from the link frames' poses in the base frame. The
 //! base-frame forms in `chain.rs` compute the same (checked to 1e-12 in its tests) and serve
@@ -50,24 +52,6 @@ impl<T: Real> Sym3<T> {
             self.xy * v.x + self.yy * v.y + self.yz * v.z,
             self.xz * v.x + self.yz * v.y + self.zz * v.z,
         )
-    }
-
-    /// Rz S Rzᵀ for Rz the rotation about z with cosine `c` and sine `s`: the x–y block turns
-    /// by twice the angle, the column (xz, yz) by the angle, zz stays.
-    fn turned_about_z(&self, c: T, s: T) -> Self {
-        let c2 = c * c - s * s;
-        let s2 = (c + c) * s;
-        let mean = (self.xx + self.yy) * T::of(0.5);
-        let half_difference = (self.xx - self.yy) * T::of(0.5);
-        let u = c2 * half_difference - s2 * self.xy;
-        Sym3 {
-            xx: mean + u,
-            yy: mean - u,
-            zz: self.zz,
-            xy: s2 * half_difference + c2 * self.xy,
-            xz: c * self.xz - s * self.yz,
-            yz: s * self.xz + c * self.yz,
-        }
     }
 
     /// R S Rᵀ.
@@ -177,53 +161,6 @@ impl<T: Real> Turn<T> {
         }
     }
 
-    /// Fᵀ x.
-    #[inline(always)]
-    fn apply_back(&self, x: &Vector3<T>) -> Vector3<T> {
-        match self {
-            Turn::Straight => *x,
-            Turn::Axes { from, back_sign, .. } => Vector3::new(
-                back_sign[0] * x[axis(from[0])],
-                back_sign[1] * x[axis(from[1])],
-                back_sign[2] * x[axis(from[2])],
-            ),
-            Turn::General(f) => f.tr_mul(x),
-        }
-    }
-
-    /// F x for two vectors, with one test for the common case of no turn (measured: the
-    /// planar chain's model takes 1 382 instructions instead of 1 224 when each vector tests
-    /// again).
-    #[inline(always)]
-    fn apply2(&self, x: [Vector3<T>; 2]) -> [Vector3<T>; 2] {
-        match self {
-            Turn::Straight => x,
-            _ => [self.apply(&x[0]), self.apply(&x[1])],
-        }
-    }
-
-    /// Fᵀ x for three vectors, with one test for the common case of no turn ([`Turn::apply2`]).
-    #[inline(always)]
-    fn apply_back3(&self, x: [Vector3<T>; 3]) -> [Vector3<T>; 3] {
-        match self {
-            Turn::Straight => x,
-            _ => [self.apply_back(&x[0]), self.apply_back(&x[1]), self.apply_back(&x[2])],
-        }
-    }
-
-    /// F S Fᵀ.
-    fn congruence(&self, s: &Sym3<T>) -> Sym3<T> {
-        match self {
-            Turn::Straight => *s,
-            Turn::Axes { to, sign, .. } => {
-                let full = [[s.xx, s.xy, s.xz], [s.xy, s.yy, s.yz], [s.xz, s.yz, s.zz]];
-                let e = |a: usize, b: usize| sign[a] * sign[b] * full[axis(to[a])][axis(to[b])];
-                Sym3 { xx: e(0, 0), yy: e(1, 1), zz: e(2, 2), xy: e(0, 1), xz: e(0, 2), yz: e(1, 2) }
-            }
-            Turn::General(f) => s.turned(f),
-        }
-    }
-
     /// F as a matrix.
     pub(super) fn matrix(&self) -> Matrix3<T> {
         self.after(&Matrix3::identity())
@@ -287,12 +224,6 @@ fn set_symmetric<T: Real, const N: usize>(m: &mut JointMatrix<T, N>, i: usize, j
 #[inline(always)]
 fn spin<T: Real>(c: T, s: T, x: &Vector3<T>) -> Vector3<T> {
     Vector3::new(c * x.x - s * x.y, s * x.x + c * x.y, x.z)
-}
-
-/// Rz(q)ᵀ x.
-#[inline(always)]
-fn spin_back<T: Real>(c: T, s: T, x: &Vector3<T>) -> Vector3<T> {
-    Vector3::new(c * x.x + s * x.y, c * x.y - s * x.x, x.z)
 }
 
 /// One link, its frame turned so that its joint axis is z.
@@ -386,26 +317,49 @@ pub(super) fn pose<T: Real, const N: usize>(links: &[Link<T>; N], q: &JointVecto
     Pose { frame, origin, cos, sin }
 }
 
-/// A force (n, f) at a frame's origin, in its axes: n the moment about the origin.
-#[derive(Clone, Copy)]
-struct Wrench<T: Real> {
-    moment: Vector3<T>,
-    force: Vector3<T>,
-}
-
-impl<T: Real> Wrench<T> {
-    /// The same wrench at the parent's origin, in the parent's axes: the link's origin is at
-    /// `link.offset` there, its axes turned by F Rz(q).
-    #[inline(always)]
-    fn moved_to_parent(&self, link: &Link<T>, c: T, s: T) -> Self {
-        let [force, moment] = link.turn.apply2([spin(c, s, &self.force), spin(c, s, &self.moment)]);
-        Wrench { moment: moment + link.offset.cross(&force), force }
+/// The forward pass of a chain whose axes are all parallel ([`parallel`]): with F_i = 1 past
+/// the first link, P_i = F_0 Rz(θ_i) for θ_i = q_0 + … + q_i, whose cosine and sine follow by
+/// the sum formulas, and p_i = p_{i−1} + F_0 Rz(θ_{i−1}) t_i.
+pub(super) fn pose_parallel<T: Real, const N: usize>(
+    links: &[Link<T>; N],
+    q: &JointVector<T, N>,
+) -> Pose<T, N> {
+    let (cos, sin) = angles(q);
+    let mut frame = [Matrix3::identity(); N];
+    let mut origin = [Vector3::zeros(); N];
+    let Some(first) = links.first() else { return Pose { frame, origin, cos, sin } };
+    let turn = &first.turn;
+    let z = turn.apply(&Vector3::z());
+    // The origin from p_0 in link 0's turned axes at q = 0, and the angle θ so far.
+    let mut local = Vector3::<T>::zeros();
+    let (mut c, mut s) = (T::one(), T::zero());
+    let slots = frame.iter_mut().zip(origin.iter_mut()).zip(cos.iter().zip(&sin));
+    for (i, (link, ((p, o), (&ci, &si)))) in links.iter().zip(slots).enumerate() {
+        if i > 0 {
+            local += spin(c, s, &link.offset);
+        }
+        (c, s) = (c * ci - s * si, s * ci + c * si);
+        let x = turn.apply(&Vector3::new(c, s, T::zero()));
+        let y = turn.apply(&Vector3::new(-s, c, T::zero()));
+        *p = Matrix3::from_columns(&[x, y, z]);
+        *o = first.offset + turn.apply(&local);
     }
+    Pose { frame, origin, cos, sin }
 }
 
-/// τ = M q̈ + C q̇ + G by recursive Newton–Euler in link frames, the base accelerating at
-/// −g; `lift` is −g in link 0's turned frame at q = 0 (F_0ᵀ(−g)).
-pub(super) fn rnea<T: Real, const N: usize>(
+/// Every link after the first turns about an axis parallel to its parent's, the frames lined
+/// up ([`Turn::Straight`]; a planar arm, a SCARA's arm): every link's ω and α are then along z,
+/// and the planar forms below give the same M and τ as the general ones.
+pub(super) fn parallel<T: Real>(links: &[Link<T>]) -> bool {
+    links.iter().skip(1).all(|l| l.turn == Turn::Straight)
+}
+
+/// τ = M q̈ + C q̇ + G by recursive Newton–Euler in link frames for a [`parallel`] chain, the
+/// base accelerating at −g (`lift`: −g in link 0's turned frame at q = 0). With ω = ω z and
+/// α = α z, a joint's torque z · n needs only the x–y parts of the links' accelerations and
+/// forces and the z part of their moments, in which ω × (I ω) has no part: each link enters by
+/// its mass, the x–y parts of its first moment h and of its offset t, and I_zz.
+pub(super) fn rnea_parallel<T: Real, const N: usize>(
     links: &[Link<T>; N],
     cos: &[T; N],
     sin: &[T; N],
@@ -413,86 +367,79 @@ pub(super) fn rnea<T: Real, const N: usize>(
     qdd: &JointVector<T, N>,
     lift: &Vector3<T>,
 ) -> JointVector<T, N> {
-    let mut wrench = [Wrench { moment: Vector3::zeros(), force: Vector3::zeros() }; N];
-    // The parent frame's angular velocity and acceleration and its origin's acceleration,
-    // in its axes.
-    let (mut omega, mut alpha, mut accel) = (Vector3::<T>::zeros(), Vector3::<T>::zeros(), Vector3::zeros());
+    // Each link's force (x, y) and moment z about its origin, in its axes.
+    let mut force = [(T::zero(), T::zero()); N];
+    let mut moment = [T::zero(); N];
+    // The parent's ω, α and its origin's acceleration (x, y), in its axes.
+    let (mut w, mut dw) = (T::zero(), T::zero());
+    let (mut ax, mut ay) = (lift.x, lift.y);
     for (i, link) in links.iter().enumerate() {
-        let (c, s) = (cos[i], sin[i]);
-        let (w, dw, a) = if i == 0 {
-            // The base: at rest, accelerating at −g.
-            (Vector3::zeros(), Vector3::zeros(), spin_back(c, s, lift))
-        } else {
-            // The joint's origin is a point of the parent body; then into this link's axes,
-            // Rz(q)ᵀ Fᵀ.
-            let t = &link.offset;
-            let a = accel + alpha.cross(t) + omega.cross(&omega.cross(t));
-            let [w, dw, a] = link.turn.apply_back3([omega, alpha, a]);
-            (spin_back(c, s, &w), spin_back(c, s, &dw), spin_back(c, s, &a))
-        };
-        accel = a;
-        // ω_i = ω + q̇ z, α_i = α + ω × q̇ z + q̈ z.
-        omega = Vector3::new(w.x, w.y, w.z + qd[i]);
-        alpha = Vector3::new(dw.x + w.y * qd[i], dw.y - w.x * qd[i], dw.z + qdd[i]);
-        // The link's own: f = m a + α × h + ω × (ω × h), n = I α + ω × (I ω) + h × a.
-        let h = &link.moment;
-        let force = accel * link.mass + alpha.cross(h) + omega.cross(&omega.cross(h));
-        let inertia = &link.inertia;
-        let moment = inertia.times(&alpha) + omega.cross(&inertia.times(&omega)) + h.cross(&accel);
-        wrench[i] = Wrench { moment, force };
-    }
-    let mut tau = JointVector::zeros();
-    for i in (0..N).rev() {
-        tau[i] = wrench[i].moment.z;
         if i > 0 {
-            let outer = wrench[i].moved_to_parent(&links[i], cos[i], sin[i]);
-            let inner = &mut wrench[i - 1];
-            inner.moment += outer.moment;
-            inner.force += outer.force;
+            // The joint's origin is a point of the parent: a + α × t + ω × (ω × t).
+            let (t, w2) = (&link.offset, w * w);
+            (ax, ay) = (ax - dw * t.y - w2 * t.x, ay + dw * t.x - w2 * t.y);
+        }
+        let (c, s) = (cos[i], sin[i]);
+        (ax, ay) = (c * ax + s * ay, c * ay - s * ax);
+        w += qd[i];
+        dw += qdd[i];
+        // f = m a + α × h + ω × (ω × h), n_z = I_zz α + (h × a)_z.
+        let (h, w2) = (&link.moment, w * w);
+        force[i] = (link.mass * ax - dw * h.y - w2 * h.x, link.mass * ay + dw * h.x - w2 * h.y);
+        moment[i] = link.inertia.zz * dw + h.x * ay - h.y * ax;
+    }
+    let mut tau = JointVector::<T, N>::zeros();
+    let (mut fx, mut fy, mut n) = (T::zero(), T::zero(), T::zero());
+    for i in (0..N).rev() {
+        // The outer links' wrench is at this origin in these axes; add this link's.
+        fx += force[i].0;
+        fy += force[i].1;
+        n += moment[i];
+        tau[i] = n;
+        if i > 0 {
+            // Into the parent's axes by Rz(q_i), then about its origin: n + (t × f)_z.
+            let (c, s, t) = (cos[i], sin[i], &links[i].offset);
+            (fx, fy) = (c * fx - s * fy, s * fx + c * fy);
+            n += t.x * fy - t.y * fx;
         }
     }
     tau
 }
 
-/// M(q) by composite rigid bodies: each composite built in its own link frame, which gives
-/// the diagonal; its momentum turning at unit rate about its joint, moved to the base, gives
-/// the column above it as M_ij = z_i · n + (p_i × z_i) · f (n about the base origin).
-pub(super) fn mass_matrix<T: Real, const N: usize>(
+/// M(q) by composite rigid bodies for a [`parallel`] chain: the composite of links j…N in
+/// frame j by its mass, first moment (x, y) and I_zz gives M_jj = I_zz; its momentum turning
+/// at unit rate about joint j, f = z × h and n_z = I_zz, carried frame by frame towards the
+/// base, gives M_ij = n_z at each joint i < j.
+pub(super) fn mass_matrix_parallel<T: Real, const N: usize>(
     links: &[Link<T>; N],
-    pose: &Pose<T, N>,
+    cos: &[T; N],
+    sin: &[T; N],
 ) -> JointMatrix<T, N> {
     let mut m = JointMatrix::<T, N>::zeros();
-    // The joints' unit twists at the base origin: (z_i, p_i × z_i).
-    let mut lever = [Vector3::zeros(); N];
-    for ((l, f), o) in lever.iter_mut().zip(&pose.frame).zip(&pose.origin) {
-        *l = o.cross(&axis_of(f));
-    }
-    // Composite of links j…N in frame j, built outwards in: mass, first moment, inertia.
-    let (mut mass, mut moment, mut inertia) = (T::zero(), Vector3::<T>::zeros(), Sym3::of(&Matrix3::zeros()));
-    let parts = links.iter().zip(&pose.frame).zip(&pose.origin).zip(pose.cos.iter().zip(&pose.sin));
-    for (j, (((link, p), o), (&c, &s))) in parts.enumerate().rev() {
+    let (mut mass, mut hx, mut hy, mut izz) = (T::zero(), T::zero(), T::zero(), T::zero());
+    for j in (0..N).rev() {
+        let link = &links[j];
         mass += link.mass;
-        moment += link.moment;
-        inertia = inertia.add(&link.inertia);
-        if let Some(diagonal) = m.get_mut((j, j)) {
-            *diagonal = inertia.zz;
+        hx += link.moment.x;
+        hy += link.moment.y;
+        izz += link.inertia.zz;
+        set_symmetric(&mut m, j, j, izz);
+        let (mut fx, mut fy, mut n) = (-hy, hx, izz);
+        for i in (0..j).rev() {
+            // From frame i + 1 into frame i, about its origin.
+            let (c, s, t) = (cos[i + 1], sin[i + 1], &links[i + 1].offset);
+            (fx, fy) = (c * fx - s * fy, s * fx + c * fy);
+            n += t.x * fy - t.y * fx;
+            set_symmetric(&mut m, i, j, n);
         }
-        if j == 0 {
-            break;
+        if j > 0 {
+            // The composite into the parent's frame: h turned, then both moved by t
+            // (parallel axes about z: I_zz + 2 (t · h) + m |t|², in x–y).
+            let (c, s, t) = (cos[j], sin[j], &link.offset);
+            let (rx, ry) = (c * hx - s * hy, s * hx + c * hy);
+            izz += (t.x * rx + t.y * ry) * T::of(2.0) + mass * (t.x * t.x + t.y * t.y);
+            (hx, hy) = (rx + mass * t.x, ry + mass * t.y);
         }
-        // n = I z, f = z × h in frame j, then in base axes about the base origin.
-        let (x, y, z) = (column(p, 0), column(p, 1), axis_of(p));
-        let force = y * moment.x - x * moment.y;
-        let about = x * inertia.xz + y * inertia.yz + z * inertia.zz + o.cross(&force);
-        for (i, (f, l)) in pose.frame.iter().zip(&lever).enumerate().take(j) {
-            let v = axis_of(f).dot(&about) + l.dot(&force);
-            set_symmetric(&mut m, i, j, v);
-        }
-        // Into the parent's frame: turn by F Rz(q), then move to its origin.
-        let h = link.turn.apply(&spin(c, s, &moment));
-        let turned = link.turn.congruence(&inertia.turned_about_z(c, s));
-        inertia = turned.moved(&link.offset, mass, &h);
-        moment = h + link.offset * mass;
     }
     m
 }
