@@ -73,9 +73,7 @@ impl<T: Real, const N: usize> MomentumObserver<T, N> {
             self.residual = (p - self.reference) * self.gain;
         }
         // Ĉᵀq̇ − Ĝ at this state, for the next period.
-        let c = robot.coriolis_matrix(q, qd);
-        let drift = c.transpose() * qd - robot.gravity(q);
-        self.pending = Some(drift);
+        self.pending = Some(robot.momentum_drift(q, qd));
         if !self.residual.iter().all(|x| x.finite()) {
             self.reset();
         }

@@ -9,7 +9,7 @@ mod chain;
 mod planar2;
 
 pub use anthropomorphic3::Anthropomorphic3;
-pub use chain::{ChainError, ChainJoint, SerialChain};
+pub use chain::{ChainError, ChainImageError, ChainJoint, SerialChain, CHAIN_IMAGE_MAGIC};
 pub use planar2::Planar2;
 
 /// Keeps `x` at or above `floor` (the projection's lower bounds).
@@ -141,6 +141,14 @@ pub trait Robot<T: Real, const N: usize> {
     /// parameters.
     fn momentum_regressor(&self, _q: &JointVector<T, N>, _qd: &JointVector<T, N>) -> MomentumRegressor<T, N> {
         MomentumRegressor::zeros()
+    }
+
+    /// The drift of the generalised momentum p = M(q) q̇ besides the applied torque,
+    /// Cᵀ(q, q̇) q̇ − G(q) (ṗ = τ + Cᵀq̇ − G, what the momentum observer integrates). Models
+    /// may override it with a form that does not build C.
+    #[inline]
+    fn momentum_drift(&self, q: &JointVector<T, N>, qd: &JointVector<T, N>) -> JointVector<T, N> {
+        self.coriolis_matrix(q, qd).transpose() * qd - self.gravity(q)
     }
 
     /// M(q) and C q̇ + D q̇ + G together. Models may override it to share trigonometry.

@@ -28,7 +28,10 @@ use crate::scalar::Real;
 use links::{Link, Sym3, Turn};
 use nalgebra::{Matrix3, SMatrix, Vector3};
 
+mod image;
 mod links;
+
+pub use image::{ChainImageError, CHAIN_IMAGE_MAGIC};
 
 /// One joint and the link it moves.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -73,6 +76,7 @@ pub struct SerialChain<T: Real, const N: usize> {
 
 /// Why [`SerialChain::new`] refused a description.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub enum ChainError {
     /// Joint `.0`'s axis is zero or not finite.
     Axis(usize),
@@ -737,6 +741,13 @@ impl<T: Real, const N: usize> Robot<T, N> for SerialChain<T, N> {
         self.torques_at(&self.link_poses(q), &zero, &zero)
     }
 
+    fn momentum_drift(&self, q: &JointVector<T, N>, qd: &JointVector<T, N>) -> JointVector<T, N> {
+        let pose = self.link_poses(q);
+        let zero = JointVector::zeros();
+        let kinetic = links::kinetic_gradient(&self.links, &pose, &links::bodies(&self.links, &pose), qd);
+        kinetic - self.torques_at(&pose, &zero, &zero)
+    }
+
     fn tool_position(&self, q: &JointVector<T, N>) -> Vector3<T> {
         links::tool_point(&self.link_poses(q), &self.tool_offset)
     }
@@ -985,6 +996,8 @@ mod tests {
         let bias = chain.rnea(&at, &qd, &JointVector::zeros(), &chain.gravity);
         let d = chain.dynamics(q, &qd);
         assert!((d.mass - m).amax() < 1e-12 && (d.bias - bias).amax() < 1e-12, "M, C q̇ + G");
+        let drift = chain.coriolis_matrix(q, &qd).transpose() * qd - g;
+        assert!((chain.momentum_drift(q, &qd) - drift).amax() < 1e-12, "Cᵀq̇ − G");
         let tau = chain.rnea(&at, &qd, &qdd, &chain.gravity);
         assert!((chain.torques(q, &qd, &qdd) - tau).amax() < 1e-12, "τ");
         // The base-axes forms, whichever the chain runs; the planar ones where they apply.

@@ -512,6 +512,58 @@ pub(super) fn rnea_base<T: Real, const N: usize>(
     tau
 }
 
+/// Cᵀ(q, q̇) q̇ for the Christoffel C of M, in O(N): Ṁ = C + Cᵀ, so Cᵀq̇ = Ṁq̇ − Cq̇, which
+/// Lagrange's equations give as ∂T/∂q. Turning joint i by δ turns links i…N about its axis;
+/// their kinetic energy then changes only through their velocity relative to the parent's
+/// motion at joint i, which gives ∂T/∂q_i = −(S_i × v_{i−1}) · H_i: at the joint's origin
+/// p_i, where S_i = (z_i, 0) and the parent's point moves as link i's origin does,
+/// −(z_i × ω_{i−1}) · A_i − (z_i × v_i) · L_i, with (A_i, L_i) the angular momentum about
+/// p_i and the linear momentum of links i…N.
+pub(super) fn kinetic_gradient<T: Real, const N: usize>(
+    links: &[Link<T>; N],
+    pose: &Pose<T, N>,
+    bodies: &Bodies<T, N>,
+    qd: &JointVector<T, N>,
+) -> JointVector<T, N> {
+    // Per link: its momentum (angular about its origin, linear), and z_i × ω_{i−1}, z_i × v_i.
+    let mut angular = [Vector3::zeros(); N];
+    let mut linear = [Vector3::zeros(); N];
+    let mut turn_omega = [Vector3::zeros(); N];
+    let mut turn_velocity = [Vector3::zeros(); N];
+    let (mut omega, mut velocity, mut previous) =
+        (Vector3::<T>::zeros(), Vector3::<T>::zeros(), Vector3::zeros());
+    for i in 0..N {
+        let (Some(link), Some(p), Some(o), Some(h), Some(inertia)) = (
+            links.get(i),
+            pose.frame.get(i),
+            pose.origin.get(i),
+            bodies.moment.get(i),
+            bodies.inertia.get(i),
+        ) else {
+            continue;
+        };
+        velocity += omega.cross(&(o - previous));
+        let z = axis_of(p);
+        turn_omega[i] = z.cross(&omega);
+        turn_velocity[i] = z.cross(&velocity);
+        omega += z * qd[i];
+        linear[i] = velocity * link.mass + omega.cross(h);
+        angular[i] = inertia.times(&omega) + h.cross(&velocity);
+        previous = *o;
+    }
+    let mut out = JointVector::<T, N>::zeros();
+    let (mut a, mut l, mut outer) = (Vector3::<T>::zeros(), Vector3::<T>::zeros(), Vector3::<T>::zeros());
+    for i in (0..N).rev() {
+        let Some(o) = pose.origin.get(i) else { continue };
+        // Links i + 1 … N's momentum moved from p_{i+1} to p_i, then link i's added.
+        a = angular[i] + a + (outer - o).cross(&l);
+        l += linear[i];
+        outer = *o;
+        out[i] = -(turn_omega[i].dot(&a) + turn_velocity[i].dot(&l));
+    }
+    out
+}
+
 /// M(q) by composite rigid bodies in base axes about the base origin: M_ij = S_i · (I^c_j S_j)
 /// for the unit twists S_i = (z_i, p_i × z_i).
 pub(super) fn mass_matrix_base<T: Real, const N: usize>(
