@@ -225,8 +225,12 @@ where
         let table = Table::<T, N>::from_bytes(bytes).unwrap();
         let cfg = if case.is_some() { worst_config::<T, N>(sc) } else { tracker_config::<T, N>(sc, c) };
         let scalar = if T::BYTES == 4 { "f32" } else { "f64" };
-        let options =
-            QemuOptions { firmware: default_firmware(A::NAME, scalar), defmt_log: None, corrupt_every: None };
+        let options = QemuOptions {
+            firmware: default_firmware(A::NAME, scalar),
+            defmt_log: None,
+            corrupt_every: None,
+            model_image: None,
+        };
         let mut remote = Remote::launch(&options, bytes, table, cfg).unwrap_or_else(|e| panic!("{e}"));
         let counted = match case {
             Some(case) => {

@@ -91,6 +91,12 @@ pub trait Arm<const N: usize>: Robot<f64, N> + Copy + Send + Sync + 'static {
     type F32: Robot<f32, N> + Copy;
     /// The f32 copy.
     fn to_f32(&self) -> Self::F32;
+    /// What a board built for this kind needs in its model sector besides the table: the
+    /// chain's image for a URDF or DH arm (`SerialChain::write_image`), nothing for the
+    /// paper's robots, whose boards have their model built in.
+    fn board_image(&self) -> Option<Vec<u8>> {
+        None
+    }
     /// f(s), f′(s), f″(s) of a Cartesian path: the inverse kinematics of the tool's task
     /// `target(s)` (a path of length `length`), its angles unwrapped within π of `near` (the
     /// neighbouring sample) or, without one, from the configured seed; then its derivatives.
@@ -441,6 +447,11 @@ impl<const N: usize> Arm<N> for ChainArm<N> {
     type F32 = SerialChain<f32, N>;
     fn to_f32(&self) -> SerialChain<f32, N> {
         self.chain.cast()
+    }
+    fn board_image(&self) -> Option<Vec<u8>> {
+        let mut image = vec![0; SerialChain::<f64, N>::IMAGE_BYTES];
+        self.chain.write_image(&mut image)?;
+        Some(image)
     }
     fn path_point(
         &self,

@@ -929,19 +929,24 @@ fn simulate_cmd(
             ScalarKind::F64 => "f64",
         };
         let robot = match sc.robot.kind {
-            crate::scenario::RobotKind::Planar2 => "planar2",
-            crate::scenario::RobotKind::Anthropomorphic3 => "anthropomorphic3",
-            crate::scenario::RobotKind::Urdf | crate::scenario::RobotKind::Dh => {
-                return Err(Error::Input(
-                    "the emulated board's firmware is built for the paper's two robots, not URDF or DH arms"
-                        .into(),
-                ))
-            }
+            crate::scenario::RobotKind::Planar2 => "planar2".to_string(),
+            crate::scenario::RobotKind::Anthropomorphic3 => "anthropomorphic3".to_string(),
+            // A chain's board reads its model from the model sector (the experiment writes
+            // the chain's image there); `scripts/firmware build` builds 5, 6 and 7 joints.
+            crate::scenario::RobotKind::Urdf | crate::scenario::RobotKind::Dh => match sc.joints() {
+                n @ 5..=7 => format!("chain{n}"),
+                n => {
+                    return Err(Error::Input(format!(
+                        "the emulated board's firmware is built for chains of 5 to 7 joints, not {n}"
+                    )))
+                }
+            },
         };
         options.board = Some(ptvc_sim_target::qemu::QemuOptions {
-            firmware: b.firmware.unwrap_or_else(|| ptvc_sim_target::qemu::default_firmware(robot, scalar)),
+            firmware: b.firmware.unwrap_or_else(|| ptvc_sim_target::qemu::default_firmware(&robot, scalar)),
             defmt_log: None,
             corrupt_every: b.corrupt_every,
+            model_image: None,
         });
     }
     let run = with_arm!(sc, arm => {

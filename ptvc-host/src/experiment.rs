@@ -496,8 +496,12 @@ where
         }
         Some(board) => {
             let qemu = |e: ptvc_sim_target::qemu::QemuError| Error::Input(e.to_string());
+            let mut board = board.clone();
+            if board.model_image.is_none() {
+                board.model_image = prep.model.board_image();
+            }
             let mut remote =
-                ptvc_sim_target::qemu::Remote::launch(board, &bytes, table, cfg).map_err(qemu)?;
+                ptvc_sim_target::qemu::Remote::launch(&board, &bytes, table, cfg).map_err(qemu)?;
             let outcome = ptvc_sim_target::run(&mut remote, &setup, observe);
             let mut counts = remote.instructions();
             counts.sort_by(f64::total_cmp);

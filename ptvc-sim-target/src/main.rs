@@ -162,6 +162,7 @@ fn run_on<R: Robot<f32, N>, P: Robot<f64, N> + Clone + 'static, const N: usize>(
                 firmware: args.firmware.clone().unwrap_or_else(|| default_firmware(robot, "f32")),
                 defmt_log: args.defmt_log.clone(),
                 corrupt_every: args.corrupt_every,
+                model_image: None,
             };
             let mut remote = Remote::launch(&options, bytes, table, config)
                 .unwrap_or_else(|e| fail(&format!("{name}: {e}")));

@@ -44,10 +44,18 @@ pub struct QemuOptions {
     /// Corrupt one bit of every k-th sample frame on its way to the board (k ≥ 1), to
     /// exercise the link's fault path.
     pub corrupt_every: Option<u32>,
+    /// The robot's model for the board's model sector: a chain build's
+    /// (`ptvc_core::robot::SerialChain::write_image`); `None` for the paper robots' builds,
+    /// whose model is built in.
+    pub model_image: Option<Vec<u8>>,
 }
 
+/// Where the board's linker script puts the table's and the model's flash sectors.
+const TABLE_ADDRESS: u32 = 0x0020_0000;
+const MODEL_ADDRESS: u32 = 0x0030_0000;
+
 /// The firmware ELF that `scripts/firmware build` writes for `robot` ("planar2",
-/// "anthropomorphic3") and `scalar` ("f32", "f64"), under this workspace's `target/`.
+/// "anthropomorphic3", or "chain6" and "chain7" for URDF arms of 6 and 7 joints) and `scalar` ("f32", "f64"), under this workspace's `target/`.
 pub fn default_firmware(robot: &str, scalar: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .join(format!("../target/firmware/ptvc-firmware-{robot}-{scalar}.elf"))
@@ -88,7 +96,7 @@ pub struct Remote<'t, T: Real, const N: usize> {
     frames: Frames,
     table: Table<'t, T, N>,
     config: TrackerConfig<T, N>,
-    _files: [TempFile; 2],
+    _files: Vec<TempFile>,
     seq: u32,
     sigma: T,
     sigma_dot: T,
@@ -117,6 +125,12 @@ impl<'t, T: Real + Serialize + DeserializeOwned, const N: usize> Remote<'t, T, N
         }
         let table_file =
             TempFile::write(bytes, "ptvc").map_err(|e| QemuError::Launch(format!("table file: {e}")))?;
+        let model_file = match &options.model_image {
+            Some(image) => Some(
+                TempFile::write(image, "model").map_err(|e| QemuError::Launch(format!("model file: {e}")))?,
+            ),
+            None => None,
+        };
         // The link: a Unix socket this side listens on and QEMU's UART0 connects to. QEMU's
         // standard output carries the board's semihosting output (its defmt log).
         let socket = TempFile::reserve("sock");
@@ -138,7 +152,13 @@ impl<'t, T: Real + Serialize + DeserializeOwned, const N: usize> Remote<'t, T, N
             .arg("-kernel")
             .arg(&options.firmware)
             .arg("-device")
-            .arg(format!("loader,file={},addr=0x00200000,force-raw=on", table_file.0.display()))
+            .arg(format!("loader,file={},addr={TABLE_ADDRESS:#010x},force-raw=on", table_file.0.display()))
+            .args(model_file.iter().flat_map(|f| {
+                [
+                    "-device".to_string(),
+                    format!("loader,file={},addr={MODEL_ADDRESS:#010x},force-raw=on", f.0.display()),
+                ]
+            }))
             // Extra QEMU arguments, e.g. `-d exec,nochain -D trace.log` to profile the board.
             .args(std::env::var("PTVC_QEMU_ARGS").unwrap_or_default().split_whitespace())
             .stdin(Stdio::null())
@@ -170,7 +190,7 @@ impl<'t, T: Real + Serialize + DeserializeOwned, const N: usize> Remote<'t, T, N
             frames: Frames::new(),
             table,
             config,
-            _files: [table_file, socket],
+            _files: [Some(table_file), model_file, Some(socket)].into_iter().flatten().collect(),
             seq: 0,
             sigma: T::zero(),
             sigma_dot: T::zero(),

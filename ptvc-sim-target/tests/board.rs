@@ -151,6 +151,7 @@ fn a_board_without_its_firmware_is_a_clear_error_not_a_hang() {
         firmware: std::path::PathBuf::from("/nonexistent/ptvc-firmware.elf"),
         defmt_log: None,
         corrupt_every: None,
+        model_image: None,
     };
     let cfg = TrackerConfig::paper(Mode::Ptvc, 10.0, TorqueLimits::symmetric(40.0));
     match Remote::launch(&options, &bytes, table, cfg) {

@@ -15,7 +15,9 @@
 //! with the command; under QEMU's `-icount shift=3` one instruction takes 8 ns of virtual
 //! time, so one count is 5 retired instructions. Stack use is measured by painting.
 //!
-//! Build with `--features planar2` or `anthropomorphic3`, and `f64` for the soft-float core.
+//! Build with `--features planar2` or `anthropomorphic3` (the paper's robots, built in) or
+//! `chain5`, `chain6` or `chain7` (a URDF arm of that many joints, whose model the host writes
+//! into the model sector beside the table's), and `f64` for the soft-float core.
 #![no_std]
 #![no_main]
 
@@ -39,18 +41,25 @@ type T = f32;
 #[cfg(feature = "f64")]
 type T = f64;
 
-#[cfg(not(any(feature = "planar2", feature = "anthropomorphic3")))]
-compile_error!("build the firmware for one robot: --features planar2 or --features anthropomorphic3");
-#[cfg(all(feature = "planar2", feature = "anthropomorphic3"))]
-compile_error!("the firmware drives one robot: pick planar2 or anthropomorphic3, not both");
+#[cfg(not(any(
+    feature = "planar2",
+    feature = "anthropomorphic3",
+    feature = "chain5",
+    feature = "chain6",
+    feature = "chain7"
+)))]
+compile_error!(
+    "build the firmware for one robot: --features planar2, anthropomorphic3 or chain5/chain6/chain7"
+);
 
-#[cfg(all(feature = "planar2", not(feature = "anthropomorphic3")))]
+#[cfg(feature = "planar2")]
 mod arm {
     /// The robot this board drives.
     pub type Arm = ptvc_core::robot::Planar2<super::T>;
     pub const N: usize = 2;
-    pub fn model() -> Arm {
-        Arm::paper()
+    /// The model: the paper's, built in.
+    pub fn load() -> Result<Arm, ptvc_core::robot::ChainImageError> {
+        Ok(Arm::paper())
     }
 }
 #[cfg(feature = "anthropomorphic3")]
@@ -58,11 +67,30 @@ mod arm {
     /// The robot this board drives.
     pub type Arm = ptvc_core::robot::Anthropomorphic3<super::T>;
     pub const N: usize = 3;
-    pub fn model() -> Arm {
-        Arm::paper()
+    /// The model: the paper's, built in.
+    pub fn load() -> Result<Arm, ptvc_core::robot::ChainImageError> {
+        Ok(Arm::paper())
     }
 }
-use arm::{model, Arm, N};
+/// A serial chain of N joints (a URDF arm), its description read from the model sector,
+/// where the host (or a flash tool) wrote the image `ptvc_core::robot::SerialChain::
+/// write_image` makes.
+#[cfg(any(feature = "chain5", feature = "chain6", feature = "chain7"))]
+mod arm {
+    /// The robot this board drives.
+    pub type Arm = ptvc_core::robot::SerialChain<super::T, N>;
+    #[cfg(feature = "chain5")]
+    pub const N: usize = 5;
+    #[cfg(feature = "chain6")]
+    pub const N: usize = 6;
+    #[cfg(feature = "chain7")]
+    pub const N: usize = 7;
+    /// The model in the model sector, checked (magic, joint count, CRC, a valid chain).
+    pub fn load() -> Result<Arm, ptvc_core::robot::ChainImageError> {
+        Arm::from_image(super::model_sector())
+    }
+}
+use arm::{Arm, N};
 
 type Inbound = ToBoard<T, N>;
 type Outbound = FromBoard<T, N>;
@@ -99,6 +127,8 @@ struct Control {
     counter: Counter,
     frames: Frames,
     table: Table<'static, T, N>,
+    /// The robot's model (the tracker's, built again at every configuration).
+    arm: Arm,
     tracker: Option<Tracker<'static, T, Arm, N, REPLAN_ROWS>>,
     /// A copy of the tracker kept by `Checkpoint` (benchmarks tick one state many times).
     saved: Option<Tracker<'static, T, Arm, N, REPLAN_ROWS>>,
@@ -125,6 +155,8 @@ pub fn ticks() -> u32 {
 unsafe extern "C" {
     static _table_start: u8;
     static _table_size: u8;
+    static _model_start: u8;
+    static _model_size: u8;
     static __sheap: u32;
     static _stack_start: u32;
 }
@@ -137,6 +169,18 @@ fn table_sector() -> &'static [u8] {
     unsafe {
         let start = core::ptr::addr_of!(_table_start);
         let size = core::ptr::addr_of!(_table_size) as usize;
+        core::slice::from_raw_parts(start, size)
+    }
+}
+
+/// The model's flash sector (read by the chain builds only).
+#[cfg_attr(not(any(feature = "chain5", feature = "chain6", feature = "chain7")), allow(dead_code))]
+fn model_sector() -> &'static [u8] {
+    // SAFETY: as for `table_sector`, for the region the linker script reserves for the
+    // robot's model.
+    unsafe {
+        let start = core::ptr::addr_of!(_model_start);
+        let size = core::ptr::addr_of!(_model_size) as usize;
         core::slice::from_raw_parts(start, size)
     }
 }
@@ -209,6 +253,12 @@ fn main() -> ! {
         }),
     );
     defmt::info!("ptvc firmware up: {} rows, robot {=u32:#x}", table.rows() as u32, table.fingerprint());
+    // The configuration that follows refuses a model other than the table's (its
+    // fingerprint); one that cannot be read stops the board here.
+    let arm = arm::load().unwrap_or_else(|e| {
+        defmt::error!("robot model refused: {}", e);
+        halt("no valid robot model")
+    });
 
     let queue: &'static mut Queue<Telemetry, 32> =
         cortex_m::singleton!(: Queue<Telemetry, 32> = Queue::new()).unwrap_or_else(|| halt("queue taken"));
@@ -219,6 +269,7 @@ fn main() -> ! {
             counter,
             frames: Frames::new(),
             table,
+            arm,
             tracker: None,
             saved: None,
             checkpointed: false,
@@ -360,9 +411,9 @@ fn command(c: &mut Control, msg: Inbound) -> Outbound {
             c.tracker = None;
             // Built where it stays (the tracker with its profile is kilobytes), and the
             // checkpoint's slot with it, so that `Checkpoint` and `Rewind` copy in place.
-            let built = Tracker::build_into(&mut c.tracker, model(), c.table, cfg);
+            let built = Tracker::build_into(&mut c.tracker, c.arm, c.table, cfg);
             if built.is_ok() {
-                let _ = Tracker::build_into(&mut c.saved, model(), c.table, cfg);
+                let _ = Tracker::build_into(&mut c.saved, c.arm, c.table, cfg);
             }
             c.checkpointed = false;
             FromBoard::Configured(built)
