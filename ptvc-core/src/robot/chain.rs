@@ -743,9 +743,14 @@ impl<T: Real, const N: usize> Robot<T, N> for SerialChain<T, N> {
 
     fn momentum_drift(&self, q: &JointVector<T, N>, qd: &JointVector<T, N>) -> JointVector<T, N> {
         let pose = self.link_poses(q);
+        let bodies = links::bodies(&self.links, &pose);
         let zero = JointVector::zeros();
-        let kinetic = links::kinetic_gradient(&self.links, &pose, &links::bodies(&self.links, &pose), qd);
-        kinetic - self.torques_at(&pose, &zero, &zero)
+        let gravity = if self.parallel {
+            links::rnea_parallel(&self.links, &pose.cos, &pose.sin, &zero, &zero, &self.lift)
+        } else {
+            links::rnea_base(&self.links, &pose, &bodies, &zero, &zero, &self.gravity)
+        };
+        links::kinetic_gradient(&self.links, &pose, &bodies, qd) - gravity
     }
 
     fn tool_position(&self, q: &JointVector<T, N>) -> Vector3<T> {
