@@ -223,6 +223,13 @@ impl<'t, T: Real + Serialize + DeserializeOwned, const N: usize> Remote<'t, T, N
                 got.2, got.1, want.2, want.1, want.0
             )));
         }
+        if hello.fingerprint == 0 {
+            return Err(QemuError::Mismatch(
+                "the board could not read its robot model (a chain build reads it from its model sector: \
+                 see `QemuOptions::model_image`)"
+                    .into(),
+            ));
+        }
         if want != got {
             return Err(QemuError::Mismatch(format!(
                 "the board runs robot {:#010x} with {} joints in {}-byte scalars; the table needs {:#010x}, {} joints, {}-byte scalars",

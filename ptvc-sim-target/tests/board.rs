@@ -160,3 +160,70 @@ fn a_board_without_its_firmware_is_a_clear_error_not_a_hang() {
         Ok(_) => panic!("launched without firmware"),
     };
 }
+
+/// A chain board reads its model from its model sector: without the image it says so (the
+/// hello's fingerprint 0) and the host names the cause; with a damaged image too; with the
+/// image it is configured. Needs QEMU and the chain6 firmware, so it runs from
+/// `scripts/firmware wire` (`--ignored`), not in the plain test run.
+#[test]
+#[ignore = "needs qemu-system-arm and `scripts/firmware build`; run by `scripts/firmware wire`"]
+fn a_chain_board_without_its_model_names_the_cause() {
+    use nalgebra::{Matrix3, SVector};
+    use ptvc_core::robot::{ChainJoint, SerialChain};
+    use ptvc_sim_target::qemu::{default_firmware, QemuError, QemuOptions, Remote};
+    let link = |x: f32| ChainJoint {
+        rotation: Matrix3::identity(),
+        translation: Vector3::new(x, 0.0, 0.0),
+        axis: Vector3::z(),
+        mass: 1.0,
+        com: Vector3::new(0.1, 0.0, 0.0),
+        inertia: Matrix3::from_diagonal(&Vector3::new(0.01, 0.01, 0.01)),
+    };
+    let chain = SerialChain::new(
+        [link(0.0), link(0.2), link(0.2), link(0.2), link(0.2), link(0.2)],
+        Matrix3::identity(),
+        Vector3::new(0.1, 0.0, 0.0),
+        Vector3::new(0.0, -9.81, 0.0),
+    )
+    .unwrap();
+    let q = |s: f32| SVector::<f32, 6>::from_fn(|i, _| 0.1 * i as f32 + if i == 0 { s } else { 0.0 });
+    let row = |s: f32, b: f32, a: f32| Row {
+        s,
+        b,
+        a,
+        f: q(s),
+        df: SVector::<f32, 6>::from_fn(|i, _| if i == 0 { 1.0 } else { 0.0 }),
+        ddf: SVector::zeros(),
+        p: chain.tool_position(&q(s)),
+        frame: NaturalFrame {
+            tangent: Vector3::x(),
+            normal: Vector3::y(),
+            binormal: Vector3::z(),
+            curvature: 0.0,
+        },
+    };
+    let rows = [row(0.0, 0.0, 0.5), row(0.2, 0.2, -0.5), row(0.4, 0.0, 0.0)];
+    let mut bytes = vec![0u8; table_bytes(3, 6, 4)];
+    write_table(&mut bytes, chain.fingerprint(), &rows).unwrap();
+    let table = Table::<f32, 6>::from_bytes(&bytes).unwrap();
+    let cfg = TrackerConfig::paper(Mode::Ptvc, 10.0, TorqueLimits::symmetric(40.0));
+    let mut image = vec![0u8; SerialChain::<f32, 6>::IMAGE_BYTES];
+    chain.write_image(&mut image).unwrap();
+    let mut damaged = image.clone();
+    damaged[40] ^= 1;
+    let options = |model_image| QemuOptions {
+        firmware: default_firmware("chain6", "f32"),
+        defmt_log: None,
+        corrupt_every: None,
+        model_image,
+    };
+    for missing in [None, Some(damaged)] {
+        match Remote::launch(&options(missing), &bytes, table, cfg) {
+            Err(QemuError::Mismatch(why)) => assert!(why.contains("robot model"), "{why}"),
+            Err(other) => panic!("wrong error: {other}"),
+            Ok(_) => panic!("configured without a readable model"),
+        }
+    }
+    let remote = Remote::launch(&options(Some(image)), &bytes, table, cfg);
+    assert!(remote.is_ok(), "{:?}", remote.err().map(|e| e.to_string()));
+}

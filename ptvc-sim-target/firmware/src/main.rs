@@ -31,6 +31,7 @@ use cortex_m_rt::{entry, exception};
 use critical_section::Mutex;
 use heapless::spsc::{Consumer, Producer, Queue};
 use mps2::{Counter, Uart, PCLK_HZ};
+use ptvc_core::robot::Robot;
 use ptvc_core::supervision::TickFault;
 use ptvc_core::table::{Header, Table, HEADER_BYTES};
 use ptvc_core::tracker::{Status, Tracker};
@@ -243,22 +244,24 @@ fn main() -> ! {
         defmt::error!("table refused: {}", e);
         halt("no valid table in the table sector")
     });
+    // The hello carries the board's own model's fingerprint, which the host compares with the
+    // table's; 0 says the model could not be read (a chain build's model sector), and the
+    // board stops after saying so.
+    let arm = arm::load();
     send(
         &mut uart,
         &FromBoard::Ready(Hello {
-            fingerprint: table.fingerprint(),
+            fingerprint: arm.as_ref().map_or(0, |a| a.fingerprint()),
             rows: table.rows() as u32,
             scalar_bytes: core::mem::size_of::<T>() as u8,
             joints: N as u8,
         }),
     );
-    defmt::info!("ptvc firmware up: {} rows, robot {=u32:#x}", table.rows() as u32, table.fingerprint());
-    // The configuration that follows refuses a model other than the table's (its
-    // fingerprint); one that cannot be read stops the board here.
-    let arm = arm::load().unwrap_or_else(|e| {
+    let arm = arm.unwrap_or_else(|e| {
         defmt::error!("robot model refused: {}", e);
         halt("no valid robot model")
     });
+    defmt::info!("ptvc firmware up: {} rows, robot {=u32:#x}", table.rows() as u32, table.fingerprint());
 
     let queue: &'static mut Queue<Telemetry, 32> =
         cortex_m::singleton!(: Queue<Telemetry, 32> = Queue::new()).unwrap_or_else(|| halt("queue taken"));

@@ -86,7 +86,9 @@ pub enum FromBoard<T: Real, const N: usize> {
 /// What a board says when it comes up: what it was built for, and the table it found.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Hello {
-    /// Fingerprint of the robot the table was planned for (0 if its header is unreadable).
+    /// Fingerprint of the board's robot model, which must be the table's (0: the board could
+    /// not read its model, e.g. a chain build's model sector; it stops). With a refused table
+    /// (`rows` 0), the fingerprint in the table's header (0 if that is unreadable).
     pub fingerprint: u32,
     /// Table rows; 0 when the board refused the table in its flash sector (it then stops).
     pub rows: u32,
