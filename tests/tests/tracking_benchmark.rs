@@ -86,6 +86,8 @@ fn the_fixed_seed_benchmark_meets_the_robustness_targets() {
 /// The worst cases of full runs, kept as files: `cases/open/` holds those of the latest runs
 /// (seeds 1–4) that PTVC does not finish, or where PTVC's maximum deviation is above 1.25×
 /// PVC's: gen-2-0158-1, a path the true robot cannot hold at rest, which neither law finishes;
+/// and s7-so101-heavier, s7 with every link 1.5× heavier, which neither finishes with the
+/// paper's gains on that light arm (the file says why);
 /// `cases/solved/` those that a change since solved. All run without a torque outside the true
 /// limits.
 fn cases(which: &str) -> Vec<ptvc_host::scenario::Scenario> {
@@ -167,7 +169,7 @@ fn ptvc_finishes_the_solved_cases_no_worse_than_pvc() {
 }
 
 #[test]
-#[ignore = "open (robustness issue): gen-2-0158-1, which neither law finishes (the true arm cannot hold the path)"]
+#[ignore = "open (robustness issue): gen-2-0158-1 (the true arm cannot hold the path) and s7-so101-heavier (the paper's gains on a light arm), which neither law finishes"]
 fn ptvc_finishes_the_open_cases_no_worse_than_pvc() {
     for sc in cases("open") {
         finishes_no_worse_than_pvc(&sc);
