@@ -55,7 +55,7 @@ const TABLE_ADDRESS: u32 = 0x0020_0000;
 const MODEL_ADDRESS: u32 = 0x0030_0000;
 
 /// The firmware ELF that `scripts/firmware build` writes for `robot` ("planar2",
-/// "anthropomorphic3", or "chain6" and "chain7" for URDF arms of 6 and 7 joints) and `scalar` ("f32", "f64"), under this workspace's `target/`.
+/// "anthropomorphic3", or "chain5", "chain6" and "chain7" for URDF arms of 5–7 joints) and `scalar` ("f32", "f64"), under this workspace's `target/`.
 pub fn default_firmware(robot: &str, scalar: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .join(format!("../target/firmware/ptvc-firmware-{robot}-{scalar}.elf"))
