@@ -25,6 +25,7 @@ mod logger;
 mod mps2;
 
 use core::cell::RefCell;
+use core::mem::MaybeUninit;
 use core::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 use cortex_m::peripheral::syst::SystClkSource;
 use cortex_m_rt::{entry, exception};
@@ -144,7 +145,14 @@ struct Control {
     telemetry: Producer<'static, Telemetry>,
 }
 
-static CONTROL: Mutex<RefCell<Option<Control>>> = Mutex::new(RefCell::new(None));
+/// Where the control state lives: in `.uninit` (neither zeroed nor copied at reset), written
+/// once by `main` before the control interrupt is enabled. Held as `Option<Control>` in the
+/// mutex itself it was all `.data` (its `None` is not all zero bytes): 19–40 KB of flash
+/// holding an image of nothing, copied into RAM at every reset.
+#[link_section = ".uninit.CONTROL"]
+static mut CONTROL_STORAGE: MaybeUninit<Control> = MaybeUninit::uninit();
+/// The control state, once `main` has written it ([`CONTROL_STORAGE`]).
+static CONTROL: Mutex<RefCell<Option<&'static mut Control>>> = Mutex::new(RefCell::new(None));
 static FINISHED: AtomicBool = AtomicBool::new(false);
 static TICKS: AtomicU32 = AtomicU32::new(0);
 
@@ -266,22 +274,26 @@ fn main() -> ! {
     let queue: &'static mut Queue<Telemetry, 32> =
         cortex_m::singleton!(: Queue<Telemetry, 32> = Queue::new()).unwrap_or_else(|| halt("queue taken"));
     let (producer, mut consumer) = queue.split();
+    // SAFETY: `main` runs once and this is the only reference ever made to the storage; the
+    // control interrupt reaches it only through `CONTROL`, after this.
+    let storage = unsafe { &mut *core::ptr::addr_of_mut!(CONTROL_STORAGE) };
+    let control = storage.write(Control {
+        uart,
+        counter,
+        frames: Frames::new(),
+        table,
+        arm,
+        tracker: None,
+        saved: None,
+        checkpointed: false,
+        expected: 0,
+        dt: 1.0 / RATE_HZ as T,
+        report: Report::default(),
+        largest_row: 0,
+        telemetry: producer,
+    });
     critical_section::with(|cs| {
-        CONTROL.borrow(cs).replace(Some(Control {
-            uart,
-            counter,
-            frames: Frames::new(),
-            table,
-            arm,
-            tracker: None,
-            saved: None,
-            checkpointed: false,
-            expected: 0,
-            dt: 1.0 / RATE_HZ as T,
-            report: Report::default(),
-            largest_row: 0,
-            telemetry: producer,
-        }));
+        CONTROL.borrow(cs).replace(Some(control));
     });
 
     core.SYST.set_clock_source(SystClkSource::Core);
