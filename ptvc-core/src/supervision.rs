@@ -24,7 +24,8 @@ pub struct SupervisionConfig<T> {
     pub consistency_ticks: u32,
     /// Following-error limit: when some |q_i − f_i(σ)| exceeds it (rad) the robot has lost
     /// the path and the tracker latches [`TickFault::FollowingError`], then holds where it
-    /// is. `None` turns it off.
+    /// is (with the disturbance observer's integral action, if it has one). `None` turns it
+    /// off.
     pub max_following_error: Option<T>,
     /// Consecutive missing samples (lost or corrupt sensor frames) bridged by dead reckoning
     /// from the last good one — q + q̇ dt with q̇ held, through the normal law — before the

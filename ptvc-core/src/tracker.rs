@@ -924,7 +924,8 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
     /// returned torque is finite and inside this tick's limits. On bad input an error carries
     /// the safe command: for a refused sample, gravity compensation at the last good position
     /// minus K_v q̇; while a fault is latched, (36) holding the position where it was caught
-    /// ([`Status::Faulted`]).
+    /// ([`Status::Faulted`]), after a following error less the disturbance observer's
+    /// estimate.
     // Never inlined: it is called once per control period, so inlining gains nothing, and as a
     // function of its own its cost can be measured (`scripts/tick-instructions`).
     #[inline(never)]
@@ -934,6 +935,8 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
         if let Some(o) = self.observer.as_mut() {
             match &result {
                 Ok(c) => o.applied(&c.torque),
+                // Holding after a following error, on sound samples (`latched_hold`).
+                Err(e) if e.fault == TickFault::FollowingError => o.applied(&e.safe.torque),
                 // The sample (or the sensors) are not to be trusted: start afresh.
                 Err(_) => o.reset(),
             }
@@ -1136,6 +1139,10 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
             return Err(self.refuse(TickFault::TableUnreadable));
         };
         if self.supervisor.check_following(m, &path.f).is_err() {
+            if let Some(o) = self.observer.as_mut() {
+                // It holds from here on what the model misses at the point caught.
+                o.reset();
+            }
             return Err(self.latched_hold(TickFault::FollowingError, m, T::zero()));
         }
         let replanned =
@@ -1546,7 +1553,9 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
 
     /// The refusal while a fault is latched: the computed-torque law (36) holds the position
     /// where the fault was caught, at the supervisor's state estimate, so the arm brakes and
-    /// stays. Without a usable q̇, the plain safe command.
+    /// stays; after a following error (the samples sound) less the disturbance observer's
+    /// estimate, which [`Tracker::tick`] keeps running on the held torque. Without a usable
+    /// q̇, the plain safe command.
     fn latched_hold(&mut self, fault: TickFault, m: &Measurement<T, N>, dt: T) -> TickError<T, N> {
         let Some((state, hold_q)) = self.supervisor.hold_estimate(m, dt) else {
             let qd = self.supervisor.last_good().qd;
@@ -1555,7 +1564,16 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
         self.sigma_dot = T::zero();
         let model = self.robot.dynamics(&state.q, &state.qd);
         let reference = Reference { q: hold_q, qd: JointVector::zeros(), qdd: JointVector::zeros() };
-        let tau = computed_torque(&model, &state, &reference, &self.config.gains);
+        let mut tau = computed_torque(&model, &state, &reference, &self.config.gains);
+        if fault == TickFault::FollowingError {
+            // The sensors are sound (the fault is the motion's): the observer's estimate of
+            // the torque the model misses is the integral action of the hold, as at the end
+            // point. Without it an arm heavier than the model sags by ≈ ΔG/(M̂ K_p) from the
+            // point caught: 1 rad on an SO-ARM101 1.5× heavier than its URDF, K_p = 64.
+            if let Some(o) = self.observer.as_mut() {
+                tau -= o.update(&self.robot, &state.q, &state.qd, &model.mass, dt);
+            }
+        }
         let (lower, upper) = self.config.limits.at(&state.qd);
         let (torque, torque_clipped) = clip(&tau, &lower, &upper);
         let safe = Command {
@@ -1952,6 +1970,53 @@ mod tests {
         // is far below the slow observer's peak (this run gives 0.149 at K_o).
         let (sag, static_sag) = sag_while_identifying(8.0);
         assert!(sag < 0.1 * static_sag, "sag {sag} rad against a static {static_sag} rad");
+    }
+
+    /// The distance after 3 s of the latched hold from the point where a following error
+    /// latched, on a true arm whose second link is 30% heavier than the model, and the static
+    /// sag of the PD loop (36) alone under that gravity error, |M̂⁻¹ ΔG| / ω0².
+    fn drift_after_a_following_error(observer: Option<f64>) -> (f64, f64) {
+        let model = Planar2::<f64>::paper();
+        let truth = Planar2 { m2: 1.3 * model.m2, ..model };
+        let bytes = table_bytes_in(&model);
+        let table = Table::<f64, 2>::from_bytes(&bytes).unwrap();
+        let mut cfg = TrackerConfig::paper(Mode::Ptvc, 10.0, TorqueLimits::symmetric(400.0));
+        cfg.extensions.disturbance_observer = observer;
+        cfg.supervision.max_following_error = Some(0.1);
+        let mut tracker = Tracker::new(model, table, cfg).unwrap();
+        // 0.2 rad from f(0) = (0.3, 1.2), at rest: the first tick latches there.
+        let caught = Vector2::new(0.3, 1.4);
+        let (mut q, mut qd) = (caught, Vector2::zeros());
+        let mut drift = 0.0;
+        for _ in 0..3000 {
+            let e = tracker.tick(&Measurement { q, qd }, 1e-3).unwrap_err();
+            assert_eq!(e.fault, TickFault::FollowingError);
+            for _ in 0..10 {
+                let d = truth.dynamics(&q, &qd);
+                let qdd = d.mass.try_inverse().unwrap() * (e.safe.torque - d.bias);
+                qd += qdd * 1e-4;
+                q += qd * 1e-4;
+            }
+            drift = (q - caught).norm();
+        }
+        let gravity_error = truth.gravity(&caught) - model.gravity(&caught);
+        let omega0 = cfg.gains.kp[0].sqrt();
+        let static_sag =
+            (model.mass_matrix(&caught).try_inverse().unwrap() * gravity_error).norm() / (omega0 * omega0);
+        (drift, static_sag)
+    }
+
+    #[test]
+    fn the_hold_after_a_following_error_takes_up_the_gravity_error() {
+        // Without the observer (36) settles at the static sag. With it (K_o = 8 1/s, the
+        // host's default) the estimate of the torque the model misses is integral action: the
+        // sag decays as e^(−8t) (K_o and the loop's ω0) times a polynomial in t, to a few
+        // 1e-7 of the static sag after 3 s (3.1e-7 in this run). A sag that stays would be of
+        // the static sag's order; 1% tells the two apart with room for the joints' coupling.
+        let (without, static_sag) = drift_after_a_following_error(None);
+        let (with, _) = drift_after_a_following_error(Some(8.0));
+        assert!((without - static_sag).abs() < 0.05 * static_sag, "{without} vs {static_sag}");
+        assert!(with < 0.01 * static_sag, "held {with} rad from the point caught (static sag {static_sag})");
     }
 
     #[test]
