@@ -16,8 +16,8 @@
 //! scenario is a [`Scenario`] and can be written as a TOML file and run on its own.
 
 use crate::scenario::{
-    ControllerSpec, LimitLaw, LinkSpec, PathSpec, PlannerSpec, RobotKind, RobotSpec, Scenario, SegmentSpec,
-    TrueRobot,
+    paper_k_perp, ControllerSpec, LimitLaw, LinkSpec, PathSpec, PlannerSpec, RobotKind, RobotSpec, Scenario,
+    SegmentSpec, TrueRobot,
 };
 use crate::{with_arm, Result};
 use nalgebra::Vector3;
@@ -86,16 +86,6 @@ fn paper_robot(kind: RobotKind) -> RobotSpec {
         RobotKind::Urdf | RobotKind::Dh => unreachable!("the generator draws the paper's two robots"),
     };
     RobotSpec::with_links(kind, 9.81, links)
-}
-
-/// The paper's transversal gain K_⊥ = k I of (41)–(42) for a robot kind: 10 for the planar
-/// arm (Sections 7.1–7.2) and 50 for the three-joint arm (Section 7.3), as s1–s3 have it.
-fn paper_k_perp(kind: RobotKind) -> f64 {
-    match kind {
-        RobotKind::Planar2 => 10.0,
-        RobotKind::Anthropomorphic3 => 50.0,
-        RobotKind::Urdf | RobotKind::Dh => unreachable!("the generator draws the paper's two robots"),
-    }
 }
 
 /// The true links: masses, CoMs and inertias perturbed, and perhaps a payload at the tool

@@ -474,7 +474,9 @@ pub struct ControllerSpec {
     /// ξ_fb of (49).
     #[serde(default = "d_xi_fb")]
     pub xi_fb: f64,
-    /// K_⊥ = k_perp I of (41)–(42).
+    /// K_⊥ = k_perp I of (41)–(42). A scenario file that does not set it gets the paper's
+    /// gain for its robot ([`paper_k_perp`]); [`ControllerSpec::default`] has the planar
+    /// arm's 10.
     #[serde(default = "d_k_perp")]
     pub k_perp: f64,
     /// κ_l of Section 5.3.2 (1/m).
@@ -724,7 +726,25 @@ fn d_xi_fb() -> f64 {
     10.0
 }
 fn d_k_perp() -> f64 {
-    10.0
+    paper_k_perp(RobotKind::Planar2)
+}
+
+/// The paper's transversal gain K_⊥ = k I of (41)–(42) for a robot kind, the default of
+/// `controller.k_perp` in a scenario file: 10 for the planar arm (Sections 7.1–7.2), whose
+/// motion is in a plane, and 50, its gain for motion in 3D (Section 7.3, the three-joint arm),
+/// for every other robot, the URDF and DH chains among them.
+pub fn paper_k_perp(kind: RobotKind) -> f64 {
+    match kind {
+        RobotKind::Planar2 => 10.0,
+        RobotKind::Anthropomorphic3 | RobotKind::Urdf | RobotKind::Dh => 50.0,
+    }
+}
+
+/// Whether scenario text (already parsed as a scenario) sets `controller.k_perp` itself.
+fn sets_k_perp(text: &str) -> bool {
+    toml::from_str::<toml::Table>(text)
+        .ok()
+        .is_some_and(|t| t.get("controller").is_some_and(|c| c.get("k_perp").is_some()))
 }
 fn d_kappa_low() -> f64 {
     0.05
@@ -934,6 +954,9 @@ impl Scenario {
                 None => crate::Error::Input(format!("{origin}: {msg}")),
             }
         })?;
+        if !sets_k_perp(text) {
+            s.controller.k_perp = paper_k_perp(s.robot.kind);
+        }
         s.base_dir = base_dir.map(Path::to_path_buf);
         s.resolve_chain(urdf).map_err(|m| crate::Error::Input(format!("{origin}: {m}")))?;
         s.check().map_err(|m| crate::Error::Input(format!("{origin}: {m}")))?;

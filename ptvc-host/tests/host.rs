@@ -157,6 +157,23 @@ fn scenario_errors_name_the_file_and_line() {
 }
 
 #[test]
+fn a_file_without_k_perp_gets_the_papers_gain_for_its_robot() {
+    // The paper's K_⊥: 10 for the planar arm (s1, s2), 50 for motion in 3D (s3).
+    let read = |name: &str| {
+        std::fs::read_to_string(format!("{}/../scenarios/{name}.toml", env!("CARGO_MANIFEST_DIR"))).unwrap()
+    };
+    let planar = read("s1-circle");
+    let spatial = read("s3-3d-arcs");
+    assert!(planar.contains("k_perp = 10.0\n") && spatial.contains("k_perp = 50.0\n"));
+    let k = |text: &str| Scenario::parse(text, "x.toml").unwrap().controller.k_perp;
+    assert_eq!(k(&planar.replace("k_perp = 10.0\n", "")), 10.0);
+    assert_eq!(k(&spatial.replace("k_perp = 50.0\n", "")), 50.0);
+    // A file's own value stands, whatever the robot.
+    assert_eq!(k(&planar.replace("k_perp = 10.0\n", "k_perp = 50.0\n")), 50.0);
+    assert_eq!(k(&spatial.replace("k_perp = 50.0\n", "k_perp = 10.0\n")), 10.0);
+}
+
+#[test]
 fn infeasible_and_unreachable_paths_say_where() {
     let text = std::fs::read_to_string(format!("{}/../scenarios/s1-circle.toml", env!("CARGO_MANIFEST_DIR")))
         .unwrap();
