@@ -1569,7 +1569,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
             // The sensors are sound (the fault is the motion's): the observer's estimate of
             // the torque the model misses is the integral action of the hold, as at the end
             // point. Without it an arm heavier than the model sags by ≈ ΔG/(M̂ K_p) from the
-            // point caught: 1 rad on an SO-ARM101 1.5× heavier than its URDF, K_p = 64.
+            // point caught: 0.75 rad on an SO-ARM101 1.5× heavier than its URDF, K_p = 64.
             if let Some(o) = self.observer.as_mut() {
                 tau -= o.update(&self.robot, &state.q, &state.qd, &model.mass, dt);
             }
@@ -1924,6 +1924,30 @@ mod tests {
         (2000, sigma_max)
     }
 
+    /// One 1 ms period of the true planar arm under a held torque: ten explicit Euler
+    /// substeps of 0.1 ms.
+    fn true_arm_period(
+        truth: &Planar2<f64>,
+        mut q: Vector2<f64>,
+        mut qd: Vector2<f64>,
+        torque: &Vector2<f64>,
+    ) -> (Vector2<f64>, Vector2<f64>) {
+        for _ in 0..10 {
+            let d = truth.dynamics(&q, &qd);
+            let qdd = d.mass.try_inverse().unwrap() * (torque - d.bias);
+            qd += qdd * 1e-4;
+            q += qd * 1e-4;
+        }
+        (q, qd)
+    }
+
+    /// The static sag at q of the PD loop (36) with stiffness K_p = `kp` under the gravity
+    /// error of `truth` against `model`, |M̂⁻¹ ΔG| / K_p.
+    fn static_sag(model: &Planar2<f64>, truth: &Planar2<f64>, q: &Vector2<f64>, kp: f64) -> f64 {
+        let gravity_error = truth.gravity(q) - model.gravity(q);
+        (model.mass_matrix(q).try_inverse().unwrap() * gravity_error).norm() / kp
+    }
+
     /// The largest joint-space sag while the start is held for identification, on a true arm
     /// whose second link is 30% heavier than the model, and the static sag of the PD loop
     /// (36) alone under that gravity error, |M̂⁻¹ ΔG| / ω0².
@@ -1946,19 +1970,10 @@ mod tests {
             if cmd.status != Status::Starting {
                 break;
             }
-            for _ in 0..10 {
-                let d = truth.dynamics(&q, &qd);
-                let qdd = d.mass.try_inverse().unwrap() * (cmd.torque - d.bias);
-                qd += qdd * 1e-4;
-                q += qd * 1e-4;
-            }
+            (q, qd) = true_arm_period(&truth, q, qd, &cmd.torque);
             sag = sag.max((q - q0).norm());
         }
-        let gravity_error = truth.gravity(&q0) - model.gravity(&q0);
-        let omega0 = cfg.gains.kp[0].sqrt();
-        let static_sag =
-            (model.mass_matrix(&q0).try_inverse().unwrap() * gravity_error).norm() / (omega0 * omega0);
-        (sag, static_sag)
+        (sag, static_sag(&model, &truth, &q0, cfg.gains.kp[0]))
     }
 
     #[test]
@@ -1991,19 +2006,10 @@ mod tests {
         for _ in 0..3000 {
             let e = tracker.tick(&Measurement { q, qd }, 1e-3).unwrap_err();
             assert_eq!(e.fault, TickFault::FollowingError);
-            for _ in 0..10 {
-                let d = truth.dynamics(&q, &qd);
-                let qdd = d.mass.try_inverse().unwrap() * (e.safe.torque - d.bias);
-                qd += qdd * 1e-4;
-                q += qd * 1e-4;
-            }
+            (q, qd) = true_arm_period(&truth, q, qd, &e.safe.torque);
             drift = (q - caught).norm();
         }
-        let gravity_error = truth.gravity(&caught) - model.gravity(&caught);
-        let omega0 = cfg.gains.kp[0].sqrt();
-        let static_sag =
-            (model.mass_matrix(&caught).try_inverse().unwrap() * gravity_error).norm() / (omega0 * omega0);
-        (drift, static_sag)
+        (drift, static_sag(&model, &truth, &caught, cfg.gains.kp[0]))
     }
 
     #[test]
@@ -2013,6 +2019,9 @@ mod tests {
         // sag decays as e^(−8t) (K_o and the loop's ω0) times a polynomial in t, to a few
         // 1e-7 of the static sag after 3 s (3.1e-7 in this run). A sag that stays would be of
         // the static sag's order; 1% tells the two apart with room for the joints' coupling.
+        // Without it the arm settles where (36) balances the error, which the linear formula,
+        // taken at the point caught, gives to within the change of G and M̂ over that sag
+        // (0.025 rad): 5%.
         let (without, static_sag) = drift_after_a_following_error(None);
         let (with, _) = drift_after_a_following_error(Some(8.0));
         assert!((without - static_sag).abs() < 0.05 * static_sag, "{without} vs {static_sag}");

@@ -147,7 +147,7 @@ struct Control {
 
 /// Where the control state lives: in `.uninit` (neither zeroed nor copied at reset), written
 /// once by `main` before the control interrupt is enabled. Held as `Option<Control>` in the
-/// mutex itself it was all `.data` (its `None` is not all zero bytes): 19–40 KB of flash
+/// mutex itself it was all `.data` (its `None` is not all zero bytes): 12.7–40.1 KB of flash
 /// holding an image of nothing, copied into RAM at every reset.
 #[link_section = ".uninit.CONTROL"]
 static mut CONTROL_STORAGE: MaybeUninit<Control> = MaybeUninit::uninit();
