@@ -391,6 +391,8 @@ impl<T: Real, const N: usize> Estimator<T, N> {
                 self.filtered[(i, j)] = f + a * (first - f);
             }
         }
+        // The torque the known momentum took (the armature's) is not the parameters' to explain.
+        let torque = torque - (now.known - before.known) * inv_dt;
         self.stage_torque += (torque - self.stage_torque) * a;
         self.filtered_torque += (self.stage_torque - self.filtered_torque) * a;
         self.samples = self.samples.saturating_add(1);
@@ -612,6 +614,13 @@ mod tests {
         let mut adapted = model;
         adapted.set_parameters(est.estimate());
         // Where it matters: the inverse dynamics on states the motion did not visit exactly.
+        let worst = worst_torque_error(&adapted, &truth);
+        assert!(worst <= 0.05, "adapted torques within 5% of the true ones: {worst}");
+    }
+
+    /// The largest error of `adapted`'s inverse dynamics against `truth`'s on 50 states the
+    /// motion of [`identify`] did not visit exactly, relative to the true torque (or 1 N m).
+    fn worst_torque_error<R: Robot<f64, 3>>(adapted: &R, truth: &R) -> f64 {
         let mut worst: f64 = 0.0;
         for k in 0..50 {
             let x = k as f64;
@@ -625,6 +634,36 @@ mod tests {
             let (a, b) = (adapted.inverse_dynamics(&q, &qd, &qdd), truth.inverse_dynamics(&q, &qd, &qdd));
             worst = worst.max((a - b).amax() / b.amax().max(1.0));
         }
+        worst
+    }
+
+    /// The drives' armature is known, not learnt: the estimator leaves its torque out of what
+    /// the link parameters explain. A chain whose armature is as large as its links' inertias
+    /// (a geared arm), with heavier links than the model: the adapted chain predicts the true
+    /// torques as the bare one does (the 5% of the closed form's test above). Without the
+    /// known momentum the fit takes the armature's torque for link inertia.
+    #[test]
+    fn a_geared_chain_learns_its_links_and_keeps_its_armature() {
+        use crate::robot::SerialChain;
+        let armature = SVector::<f64, 3>::new(1.0, 0.8, 0.5);
+        let model = SerialChain::anthropomorphic3(&Anthropomorphic3::<f64>::paper())
+            .with_armature(&armature)
+            .unwrap();
+        // Links 2 and 3 1.3× and 1.6× heavier (their inertias with them), within the chain's
+        // parameters (a size per inner link, the last link's mass and first moment).
+        let truth = model
+            .with_joints(|j| {
+                for (joint, k) in j.iter_mut().skip(1).zip([1.3, 1.6]) {
+                    joint.mass *= k;
+                    joint.inertia *= k;
+                }
+            })
+            .unwrap();
+        let est = identify(model, truth, Adaptation::Full, 4.0, 1e-4);
+        let mut adapted = model;
+        adapted.set_parameters(est.estimate());
+        assert_eq!(adapted.armature(), &armature, "the armature is the model's, not a parameter");
+        let worst = worst_torque_error(&adapted, &truth);
         assert!(worst <= 0.05, "adapted torques within 5% of the true ones: {worst}");
     }
 

@@ -84,12 +84,15 @@ pub struct MomentumRegressor<T: Real, const N: usize> {
     pub momentum: SMatrix<T, N, MAX_PARAMETERS>,
     /// ∂(Cᵀq̇ − G)/∂θ; row i is ½ q̇ᵀ (∂M_j/∂q_i) q̇ − G_j,i.
     pub drift: SMatrix<T, N, MAX_PARAMETERS>,
+    /// The momentum no parameter carries, known in full: the drives' reflected rotor inertia
+    /// times q̇ ([`crate::robot::SerialChain::with_armature`]); p = Σ θ_j `momentum`_j + `known`.
+    pub known: JointVector<T, N>,
 }
 
 impl<T: Real, const N: usize> MomentumRegressor<T, N> {
     /// All columns zero.
     pub fn zeros() -> Self {
-        MomentumRegressor { momentum: SMatrix::zeros(), drift: SMatrix::zeros() }
+        MomentumRegressor { momentum: SMatrix::zeros(), drift: SMatrix::zeros(), known: JointVector::zeros() }
     }
 }
 
@@ -277,6 +280,14 @@ mod tests {
         let composed = r.coriolis_matrix(&q, &qd) * qd + r.gravity(&q);
         assert!((d.bias - composed).amax() < 1e-10, "dynamics() bias equals C q̇ + G");
         assert!((d.mass - m).amax() < 1e-12);
+        let qdd = JointVector::<f64, N>::from_fn(|i, _| 0.3 * i as f64 - 0.5);
+        let tau = r.inverse_dynamics(&q, &qd, &qdd);
+        assert!((tau - (m * qdd + d.bias)).amax() < 1e-10, "inverse dynamics equals M q̈ + C q̇ + G");
+    }
+
+    /// Every joint of `chain` with a drive's reflected inertia (a different one each).
+    fn geared<const N: usize>(chain: &SerialChain<f64, N>) -> SerialChain<f64, N> {
+        chain.with_armature(&JointVector::from_fn(|i, _| 0.05 + 0.02 * i as f64)).expect("armature ≥ 0")
     }
 
     fn odd_planar() -> Planar2<f64> {
@@ -359,7 +370,8 @@ mod tests {
         let th = nalgebra::SVector::<f64, MAX_PARAMETERS>::from(theta.values);
         let p = adapted.mass_matrix(&q) * qd;
         let drift = adapted.coriolis_matrix(&q, &qd).transpose() * qd - adapted.gravity(&q);
-        assert!((reg.momentum * th - p).amax() < 1e-10, "momentum {} vs {p}", reg.momentum * th);
+        let predicted = reg.momentum * th + reg.known;
+        assert!((predicted - p).amax() < 1e-10, "momentum {predicted} vs {p}");
         assert!((reg.drift * th - drift).amax() < 1e-10, "drift {} vs {drift}", reg.drift * th);
         assert!(adapted.mass_matrix(&q).cholesky().is_some(), "projected θ keeps M positive definite");
     }
@@ -387,7 +399,13 @@ mod tests {
             let chain3 = SerialChain::anthropomorphic3(&odd_anthropomorphic());
             check_regressor(&chain3, V3::new(q[0], q[1], q[2]), V3::new(v[0], v[1], v[2]), &f);
             let chain2 = SerialChain::planar2(&odd_planar());
-            check_regressor(&chain2, Vector2::new(q[0], q[1]), Vector2::new(v[0], v[1]), &f);
+            let (q2, v2) = (Vector2::new(q[0], q[1]), Vector2::new(v[0], v[1]));
+            check_regressor(&chain2, q2, v2, &f);
+            // With armature: in base axes and in the planar forms of a parallel chain.
+            check_regressor(&geared(&odd_chain()), q6, v6, &f);
+            check_regressor(&geared(&chain2), q2, v2, &f);
+            check_properties(&geared(&odd_chain()), q6, v6);
+            check_properties(&geared(&chain2), q2, v2);
         }
 
         #[test]

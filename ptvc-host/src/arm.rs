@@ -534,7 +534,20 @@ impl<const N: usize> Arm<N> for ChainArm<N> {
             .as_ref()
             .ok_or_else(|| Error::Input("the URDF arm was not loaded with its scenario".into()))?;
         let arm = description.arm::<N>(spec.gravity).map_err(Error::Input)?;
-        Ok(ChainArm { chain: arm.chain, limits: JointLimits { lower: arm.lower, upper: arm.upper } })
+        let chain = match &spec.armature {
+            Some(a) if a.len() == N => arm
+                .chain
+                .with_armature(&SVector::from_column_slice(a))
+                .map_err(|e| Error::Input(format!("robot.armature: {e}")))?,
+            Some(a) => {
+                return Err(Error::Input(format!(
+                    "robot.armature needs {N} values (one per joint), has {}",
+                    a.len()
+                )))
+            }
+            None => arm.chain,
+        };
+        Ok(ChainArm { chain, limits: JointLimits { lower: arm.lower, upper: arm.upper } })
     }
     fn masses(&self) -> Vec<f64> {
         self.chain.joints().iter().map(|j| j.mass).collect()

@@ -178,6 +178,8 @@ impl Figures {
 /// Controller settings a batch applies to every scenario (to measure what each rule buys).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct Settings {
+    /// The robots the scenarios are drawn for.
+    pub arms: generate::Arms,
     /// The disturbance observer.
     pub observer: Observer,
     /// `controller.forward_only`.
@@ -222,6 +224,7 @@ pub struct Settings {
 impl Default for Settings {
     fn default() -> Self {
         Settings {
+            arms: generate::Arms::Paper,
             observer: Observer::End,
             forward_only: true,
             state_scaled_braking: true,
@@ -248,7 +251,7 @@ impl Default for Settings {
 fn run_case(seed: u64, index: usize, settings: Settings, out: Option<&Path>) -> Result<Case> {
     let mut last = None;
     for attempt in 0..ATTEMPTS {
-        let Ok(mut sc) = generate::scenario(seed, index, attempt) else { continue };
+        let Ok(mut sc) = generate::scenario_of(settings.arms, seed, index, attempt) else { continue };
         settings.observer.apply(&mut sc);
         sc.controller.forward_only = settings.forward_only;
         sc.controller.state_scaled_braking = settings.state_scaled_braking;

@@ -225,6 +225,10 @@ enum Command {
         /// Output folder.
         #[arg(long, default_value = "out/bench")]
         out: PathBuf,
+        /// The robots drawn: the paper's two (with the paper's parameters as the model), or
+        /// the URDF arms of tests/golden/urdf (UR5, Panda, SO-ARM101, their URDFs as the model).
+        #[arg(long, value_enum, default_value = "paper")]
+        arms: crate::generate::Arms,
         /// The disturbance observer in every scenario: off, at the end point only (the
         /// default), or always.
         #[arg(long, value_enum, default_value = "end")]
@@ -495,6 +499,7 @@ fn run(cli: Cli) -> Result<()> {
             seed,
             count,
             out,
+            arms,
             observer,
             no_forward_only,
             no_state_scaled_braking,
@@ -517,6 +522,7 @@ fn run(cli: Cli) -> Result<()> {
             json,
         } => {
             let settings = crate::batch::Settings {
+                arms,
                 observer,
                 forward_only: !no_forward_only,
                 state_scaled_braking: !no_state_scaled_braking,

@@ -144,6 +144,11 @@ pub struct RobotSpec {
     /// A `dh` arm's tool frame in its last DH frame.
     #[serde(default)]
     pub dh_tool: ToolPose,
+    /// URDF and DH arms: each moving joint's reflected rotor inertia (kg m², ≥ 0), added to
+    /// M's diagonal of the model and of the true robot alike (a drive's known property;
+    /// MuJoCo's and Pinocchio's `armature`). A URDF has no field for it. Omitted: none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub armature: Option<Vec<f64>>,
     /// The chain read from `urdf` when the scenario was loaded.
     #[serde(skip)]
     pub chain: Option<std::sync::Arc<crate::urdf::ChainDescription>>,
@@ -163,6 +168,7 @@ impl RobotSpec {
             dh: Vec::new(),
             convention: DhConvention::Standard,
             dh_tool: ToolPose::default(),
+            armature: None,
             chain: None,
         }
     }
@@ -971,7 +977,7 @@ impl Scenario {
     /// Builds a URDF or DH arm's chain (a URDF from `text` if given, else from its file), and
     /// fills the limits the scenario leaves out from it: torque limits from the joints' effort,
     /// the planner's joint speed limits from their velocity.
-    fn resolve_chain(&mut self, text: Option<&str>) -> Result<(), String> {
+    pub(crate) fn resolve_chain(&mut self, text: Option<&str>) -> Result<(), String> {
         let r = &self.robot;
         let chain_arm = matches!(r.kind, RobotKind::Urdf | RobotKind::Dh);
         if r.kind != RobotKind::Urdf
@@ -1077,6 +1083,15 @@ impl Scenario {
         }
         if let Some(m) = &self.true_robot.masses {
             len("true_robot.masses", m, n)?;
+        }
+        if let Some(a) = &self.robot.armature {
+            if !urdf {
+                return Err("robot.armature is for URDF and DH arms (the paper's robots have none)".into());
+            }
+            len("robot.armature", a, n)?;
+            if let Some(i) = a.iter().position(|x| *x < 0.0) {
+                return Err(format!("robot.armature[{i}] must be ≥ 0 (kg m²)"));
+            }
         }
         if let Some(p) = &self.true_robot.payload {
             finite("true_robot.payload", &[p.mass, p.offset[0], p.offset[1], p.offset[2]])?;

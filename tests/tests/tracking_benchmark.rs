@@ -44,6 +44,31 @@ fn tracking_benchmark_small() {
     std::fs::remove_dir_all(&out).ok();
 }
 
+/// The generator on the URDF arms (`ptvc bench tracking --arms urdf --seed 1 --count 6`): the
+/// UR5, the Panda and the SO-ARM101 (its servos' armature in the model), each on a Cartesian
+/// and a joint path, with drawn link masses, payloads and limit laws. Asserted: no torque
+/// outside the true limits in any run, PTVC finishes every case (the issue's ≥ 99% on six),
+/// and a written scenario (its URDF named by an absolute path) loads on its own. The full runs
+/// (150 cases on seeds 1 and 2) are in BENCHMARKS.md §4.
+#[test]
+fn tracking_benchmark_on_the_urdf_arms() {
+    let out = std::env::temp_dir().join(format!("ptvc-bench-urdf-{}", std::process::id()));
+    let settings = Settings { arms: ptvc_host::generate::Arms::Urdf, ..Settings::default() };
+    let (cases, figures) = batch::tracking(1, 6, settings, &out, false).unwrap();
+    print!("{}", figures.markdown());
+    assert_eq!(cases.len(), 6);
+    for k in &cases {
+        assert_eq!(k.robot, ptvc_host::scenario::RobotKind::Urdf);
+        for r in &k.runs {
+            assert_eq!(r.torque_violations, 0, "{} {}", k.name, r.controller.label());
+        }
+        assert!(batch::finished(k.run(Controller::Ptvc)), "{}: PTVC did not finish", k.name);
+    }
+    let first = std::fs::read_dir(out.join("scenarios")).unwrap().next().unwrap().unwrap().path();
+    assert!(ptvc_host::scenario::Scenario::load(&first).is_ok(), "{} loads", first.display());
+    std::fs::remove_dir_all(&out).ok();
+}
+
 /// The robustness issue's targets on its fixed-seed benchmark (seed 1, 300 scenarios over both
 /// robots and both path kinds, this project's defaults): PTVC finishes (at rest, within 2 mm of
 /// the end point) in ≥ 99% and wherever PVC does; its maximum deviation is at most PVC's in
@@ -86,10 +111,10 @@ fn the_fixed_seed_benchmark_meets_the_robustness_targets() {
 /// The worst cases of full runs, kept as files: `cases/open/` holds those of the latest runs
 /// (seeds 1–4) that PTVC does not finish, or where PTVC's maximum deviation is above 1.25×
 /// PVC's: gen-2-0158-1, a path the true robot cannot hold at rest, which neither law finishes;
-/// and s7-so101-heavier, s7 with every link 1.5× heavier, which neither finishes with the
-/// paper's gains on that light arm (the file says why);
-/// `cases/solved/` those that a change since solved. All run without a torque outside the true
-/// limits.
+/// and so101-without-armature, a generated joint path on the SO-ARM101's URDF without its
+/// servos' armature, which no controller finishes (the file says why);
+/// `cases/solved/` those that a change since solved (s7-so101-heavier, open until the
+/// SO-ARM101 got its armature, among them). All run without a torque outside the true limits.
 fn cases(which: &str) -> Vec<ptvc_host::scenario::Scenario> {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("cases").join(which);
     let mut files: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().path()).collect();
@@ -169,7 +194,7 @@ fn ptvc_finishes_the_solved_cases_no_worse_than_pvc() {
 }
 
 #[test]
-#[ignore = "open (robustness issue): gen-2-0158-1 (the true arm cannot hold the path) and s7-so101-heavier (the paper's gains on a light arm), which neither law finishes"]
+#[ignore = "open (robustness issue): gen-2-0158-1 (the true arm cannot hold the path) and so101-without-armature (a light arm's URDF without its drives' inertia), which neither law finishes"]
 fn ptvc_finishes_the_open_cases_no_worse_than_pvc() {
     for sc in cases("open") {
         finishes_no_worse_than_pvc(&sc);

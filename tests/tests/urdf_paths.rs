@@ -203,13 +203,15 @@ fn check_runs(runs: &[RunSummary; 3], orientation: bool) {
     }
 }
 
-/// s5 and s6: the paper's claims, RMS ≤ ½ PVC's and the largest deviation below PVC's and
+/// s5–s7: the paper's claims, RMS ≤ ½ PVC's and the largest deviation below PVC's and
 /// trajectory tracking's. s6 meets the first since the held end of the Cartesian laws
 /// (`ptvc_core::control::HeldEnd`: its hand runs past the end point along the tangent; 0.56
-/// of PVC's before, 0.47 after).
+/// of PVC's before, 0.47 after); s7 since its drives' armature is in the model (0.53 of PVC's
+/// without it: the URDF's links alone let the plan cross the 0.25 m circle in 0.18 s, less
+/// than the correction's time constant; 0.29 with it, in 0.23 s).
 #[test]
-fn s5_ur5_and_s6_panda_the_papers_claims_hold() {
-    for name in ["s5-ur5", "s6-panda"] {
+fn s5_to_s7_the_papers_claims_hold() {
+    for name in ["s5-ur5", "s6-panda", "s7-so101"] {
         let r = runs(name);
         check_runs(&r, true);
         let [ptvc, pvc, tt] = &r;
@@ -221,29 +223,56 @@ fn s5_ur5_and_s6_panda_the_papers_claims_hold() {
     }
 }
 
-/// s7: PTVC's largest deviation is below PVC's and trajectory tracking's, and its RMS below
-/// PVC's; the paper's "RMS ≤ ½ PVC" is not met (0.62 of PVC's when this was written: the path
-/// takes 0.18 s, less than the correction's time constant; see BENCHMARKS.md), so it is not
-/// asserted.
+/// The drives' armature (`robot.armature`) is in the model and in the true robot alike: M's
+/// diagonal grows by it, nothing else does, and a scenario that gives it where it does not
+/// apply, or of the wrong length or sign, is refused by name.
 #[test]
-fn s7_so101_ptvc_deviates_least() {
-    let name = "s7-so101";
-    let r = runs(name);
-    check_runs(&r, true);
-    let [ptvc, pvc, tt] = &r;
-    assert!(
-        ptvc.max_path_error_m < pvc.max_path_error_m && ptvc.max_path_error_m < tt.max_path_error_m,
-        "{name}"
+fn the_armature_is_on_the_diagonal_of_the_model_and_the_truth() {
+    let sc = scenario("s7-so101");
+    let armature = sc.robot.armature.clone().expect("s7 gives its drives' armature");
+    let bare = Scenario {
+        robot: ptvc_host::scenario::RobotSpec { armature: None, ..sc.robot.clone() },
+        ..sc.clone()
+    };
+    let (model, model_bare) = (chain::<5>(&sc).unwrap(), chain::<5>(&bare).unwrap());
+    let (truth, truth_bare) = (
+        ptvc_host::experiment::true_robot(&sc, &model),
+        ptvc_host::experiment::true_robot(&bare, &model_bare),
     );
-    assert!(ptvc.rms_path_error_m < pvc.rms_path_error_m, "{name}");
+    let q = SVector::<f64, 5>::from_iterator(sc.ik.seed.clone().unwrap());
+    let qd = SVector::<f64, 5>::from_fn(|i, _| 0.5 - 0.2 * i as f64);
+    let diag = nalgebra::SMatrix::<f64, 5, 5>::from_diagonal(&SVector::from_iterator(armature));
+    for (with, without) in [(&model, &model_bare), (&truth, &truth_bare)] {
+        assert!((with.mass_matrix(&q) - without.mass_matrix(&q) - diag).amax() < 1e-15);
+        assert!((with.coriolis_matrix(&q, &qd) - without.coriolis_matrix(&q, &qd)).amax() < 1e-15);
+        assert!((with.gravity(&q) - without.gravity(&q)).amax() < 1e-15);
+    }
+    let text = std::fs::read_to_string(format!("{}/../scenarios/s7-so101.toml", env!("CARGO_MANIFEST_DIR")))
+        .unwrap();
+    let line = "armature = [0.028, 0.028, 0.028, 0.028, 0.028]";
+    assert!(text.contains(line));
+    let base = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios"));
+    let refused = |changed: &str| {
+        Scenario::parse_in(&text.replace(line, changed), "x.toml", Some(base)).unwrap_err().to_string()
+    };
+    assert!(refused("armature = [0.028, 0.028]").contains("robot.armature needs 5 values"));
+    assert!(
+        refused("armature = [0.028, -0.01, 0.028, 0.028, 0.028]").contains("robot.armature[1] must be ≥ 0")
+    );
+    let s1 = std::fs::read_to_string(format!("{}/../scenarios/s1-circle.toml", env!("CARGO_MANIFEST_DIR")))
+        .unwrap();
+    let e = Scenario::parse(&s1.replace("gravity = 9.81", "gravity = 9.81\narmature = [0.1, 0.1]"), "s1")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("robot.armature is for URDF and DH arms"), "{e}");
 }
 
 /// s5–s7 with adaptation of every chain parameter (the chain's N + 3, `SerialChain`'s
 /// `Robot::parameters`) and the identification at rest before moving: every run still
-/// finishes at rest within 2 mm of the end point, inside the true limits, PTVC's RMS
-/// deviation is below PVC's, and in s5 and s6 its largest deviation too. (In s7 both peak at
-/// ≈ 10 mm within 3% of each other, 0.08 s into the motion: the SO-ARM101's plan starts at
-/// σ̈ ≈ 300 m/s², 2 m/s within 6 ms of a 1 kHz loop, and neither law's correction acts in
+/// finishes at rest within 2 mm of the end point, inside the true limits, and PTVC's RMS and
+/// largest deviation are below PVC's. (In s7 both peaked at ≈ 10 mm within 3% of each other
+/// before the drives' armature was in its model: the SO-ARM101's plan started at
+/// σ̈ ≈ 300 m/s², 2 m/s within 6 ms of a 1 kHz loop, and neither law's correction acted in
 /// that time.) Where the true arm differs from the URDF in the last link only
 /// (s6: the hand 20% heavier), the payload mode learns its mass to 5% and its first moment to
 /// 5% of the first moment's scale (issue 16's convergence requirement).
@@ -257,9 +286,7 @@ fn s5_to_s7_with_adaptation_finish_and_learn_the_hand() {
         check_runs(&r, true);
         let [ptvc, pvc, _] = &r;
         assert!(ptvc.rms_path_error_m < pvc.rms_path_error_m, "{name}");
-        if name != "s7-so101" {
-            assert!(ptvc.max_path_error_m < pvc.max_path_error_m, "{name}");
-        }
+        assert!(ptvc.max_path_error_m < pvc.max_path_error_m, "{name}");
         assert!(ptvc.adaptation.is_some(), "{name}: adaptation ran");
     }
     let mut sc = scenario("s6-panda");

@@ -59,6 +59,8 @@ pub struct SerialChain<T: Real, const N: usize> {
     tool_rotation: Matrix3<T>,
     tool_translation: Vector3<T>,
     gravity: Vector3<T>,
+    /// Reflected rotor inertia of each joint's drive (kg m²; [`SerialChain::with_armature`]).
+    armature: JointVector<T, N>,
     /// The links in their turned frames.
     links: [Link<T>; N],
     /// The tool frame's origin and orientation in the last link's turned frame.
@@ -85,6 +87,8 @@ pub enum ChainError {
     Rotation(usize),
     /// The tool frame's rotation is not a rotation.
     ToolRotation,
+    /// Joint `.0`'s armature is negative or not finite.
+    Armature(usize),
 }
 
 impl core::fmt::Display for ChainError {
@@ -93,6 +97,7 @@ impl core::fmt::Display for ChainError {
             ChainError::Axis(j) => write!(f, "joint {j}: the axis is zero or not finite"),
             ChainError::Rotation(j) => write!(f, "joint {j}: the origin's rotation is not a rotation"),
             ChainError::ToolRotation => write!(f, "the tool frame's rotation is not a rotation"),
+            ChainError::Armature(j) => write!(f, "joint {j}: the armature is negative or not finite"),
         }
     }
 }
@@ -300,6 +305,7 @@ impl<T: Real, const N: usize> SerialChain<T, N> {
             tool_rotation,
             tool_translation,
             gravity,
+            armature: JointVector::zeros(),
             links: [Link {
                 turn: Turn::Straight,
                 offset: Vector3::zeros(),
@@ -355,7 +361,54 @@ impl<T: Real, const N: usize> SerialChain<T, N> {
     pub fn with_joints(&self, change: impl FnOnce(&mut [ChainJoint<T>; N])) -> Result<Self, ChainError> {
         let mut joints = self.joints;
         change(&mut joints);
-        Self::new(joints, self.tool_rotation, self.tool_translation, self.gravity)
+        let chain = Self::new(joints, self.tool_rotation, self.tool_translation, self.gravity)?;
+        Ok(SerialChain { armature: self.armature, ..chain })
+    }
+
+    /// The chain with the reflected rotor inertia of each joint's drive, `armature` (kg m², ≥ 0):
+    /// a rotor of inertia J turning with joint i through a gearbox of ratio r adds A_i = r² J to
+    /// M_ii and nothing else (its own speed, r q̇_i, is all that drives it; the coupling through
+    /// the link's rotation is r times smaller and left out, as MuJoCo's and Pinocchio's
+    /// `armature` leave it). A URDF has no field for it; on a geared arm with light links (a
+    /// hobby servo arm) it is most of M's diagonal.
+    ///
+    /// ```
+    /// use nalgebra::{Matrix3, Vector1, Vector3};
+    /// use ptvc_core::robot::{ChainJoint, Robot, SerialChain};
+    ///
+    /// let link = ChainJoint::<f64> {
+    ///     rotation: Matrix3::identity(),
+    ///     translation: Vector3::zeros(),
+    ///     axis: Vector3::z(),
+    ///     mass: 1.0,
+    ///     com: Vector3::new(0.5, 0.0, 0.0),
+    ///     inertia: Matrix3::zeros(),
+    /// };
+    /// let bare = SerialChain::new([link], Matrix3::identity(), Vector3::zeros(), Vector3::zeros())?;
+    /// let geared = bare.with_armature(&Vector1::new(0.03))?;
+    /// let q = Vector1::new(0.2);
+    /// let added: f64 = geared.mass_matrix(&q)[0] - bare.mass_matrix(&q)[0];
+    /// assert!((added - 0.03).abs() < 1e-15);
+    /// assert!(bare.with_armature(&Vector1::new(-1.0)).is_err());
+    /// # Ok::<(), ptvc_core::robot::ChainError>(())
+    /// ```
+    pub fn with_armature(&self, armature: &JointVector<T, N>) -> Result<Self, ChainError> {
+        if let Some(i) = armature.iter().position(|a| !(a.finite() && *a >= T::zero())) {
+            return Err(ChainError::Armature(i));
+        }
+        Ok(SerialChain { armature: *armature, ..*self })
+    }
+
+    /// The reflected rotor inertias ([`SerialChain::with_armature`]; zero unless set).
+    pub fn armature(&self) -> &JointVector<T, N> {
+        &self.armature
+    }
+
+    /// M's diagonal gets the armature.
+    fn add_armature(&self, m: &mut JointMatrix<T, N>) {
+        for i in 0..N {
+            m[(i, i)] += self.armature[i];
+        }
     }
 
     /// θ into the description: the inner links scaled, the last link's mass and first moment
@@ -401,7 +454,7 @@ impl<T: Real, const N: usize> SerialChain<T, N> {
     pub fn cast<U: Real>(&self) -> SerialChain<U, N> {
         let v = |x: &Vector3<T>| x.map(|e| U::of(e.to_f64()));
         let m = |x: &Matrix3<T>| x.map(|e| U::of(e.to_f64()));
-        SerialChain::<U, N>::build(
+        let chain = SerialChain::<U, N>::build(
             core::array::from_fn(|i| {
                 let j = &self.joints[i];
                 ChainJoint {
@@ -416,7 +469,8 @@ impl<T: Real, const N: usize> SerialChain<T, N> {
             m(&self.tool_rotation),
             v(&self.tool_translation),
             v(&self.gravity),
-        )
+        );
+        SerialChain { armature: self.armature.map(|a| U::of(a.to_f64())), ..chain }
     }
 
     /// The parameter that scales link j (every link but the last): its mass, or the trace of
@@ -570,10 +624,13 @@ impl<T: Real, const N: usize> SerialChain<T, N> {
                 &JointVector::zeros(),
                 &self.lift,
             );
+            let mut mass = mass;
+            self.add_armature(&mut mass);
             return Dynamics { mass, bias };
         }
         let bodies = links::bodies(&self.links, pose);
-        let mass = links::mass_matrix_base(&self.links, pose, &bodies);
+        let mut mass = links::mass_matrix_base(&self.links, pose, &bodies);
+        self.add_armature(&mut mass);
         let bias = links::rnea_base(&self.links, pose, &bodies, qd, &JointVector::zeros(), &self.gravity);
         Dynamics { mass, bias }
     }
@@ -585,11 +642,12 @@ impl<T: Real, const N: usize> SerialChain<T, N> {
         qd: &JointVector<T, N>,
         qdd: &JointVector<T, N>,
     ) -> JointVector<T, N> {
-        if self.parallel {
+        let links = if self.parallel {
             links::rnea_parallel(&self.links, &pose.cos, &pose.sin, qd, qdd, &self.lift)
         } else {
             links::rnea_base(&self.links, pose, &links::bodies(&self.links, pose), qd, qdd, &self.gravity)
-        }
+        };
+        links + self.armature.component_mul(qdd)
     }
 
     /// The tool frame at a pose of the links.
@@ -724,11 +782,13 @@ impl<T: Real> SerialChain<T, 3> {
 impl<T: Real, const N: usize> Robot<T, N> for SerialChain<T, N> {
     fn mass_matrix(&self, q: &JointVector<T, N>) -> JointMatrix<T, N> {
         let pose = self.link_poses(q);
-        if self.parallel {
+        let mut m = if self.parallel {
             links::mass_matrix_parallel(&self.links, &pose.cos, &pose.sin)
         } else {
             links::mass_matrix_base(&self.links, &pose, &links::bodies(&self.links, &pose))
-        }
+        };
+        self.add_armature(&mut m);
+        m
     }
 
     fn coriolis_matrix(&self, q: &JointVector<T, N>, qd: &JointVector<T, N>) -> JointMatrix<T, N> {
@@ -763,8 +823,10 @@ impl<T: Real, const N: usize> Robot<T, N> for SerialChain<T, N> {
 
     fn fingerprint(&self) -> u32 {
         let () = Self::AT_MOST_SEVEN_JOINTS;
-        // 28 numbers per joint, 12 for the tool, 3 for gravity; N ≤ 7.
-        let mut params = [T::zero(); 7 * 28 + 15];
+        // 28 numbers per joint, 12 for the tool, 3 for gravity, and the armature where a joint
+        // has one (a chain without keeps the fingerprint it had before chains had armature);
+        // N ≤ 7.
+        let mut params = [T::zero(); 7 * 29 + 15];
         let mut n = 0;
         let mut push = |x: T| {
             if let Some(slot) = params.get_mut(n) {
@@ -782,6 +844,9 @@ impl<T: Real, const N: usize> Robot<T, N> for SerialChain<T, N> {
             .chain(self.tool_translation.iter())
             .chain(self.gravity.iter())
             .for_each(|&x| push(x));
+        if self.armature.iter().any(|a| *a != T::zero()) {
+            self.armature.iter().for_each(|&x| push(x));
+        }
         fingerprint_of(b"serial-chain", params.get(..n).unwrap_or(&params))
     }
 
@@ -916,6 +981,7 @@ impl<T: Real, const N: usize> Robot<T, N> for SerialChain<T, N> {
             let axis = axes.column(k).into_owned();
             column(inner + 1 + k, inner, &Inertia::moment_at(&p, &axis));
         }
+        r.known = self.armature.component_mul(qd);
         r
     }
 

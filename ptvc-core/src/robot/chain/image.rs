@@ -1,11 +1,12 @@
 //! The chain's description as bytes, for a firmware that keeps its robot's model in a flash
 //! sector of its own (as it keeps the trajectory table), written by the host from the URDF.
 //!
-//! Layout, little-endian: the magic `PTVCCHN1` (8 bytes), the joint count N (u32), then the
+//! Layout, little-endian: the magic `PTVCCHN2` (8 bytes), the joint count N (u32), then the
 //! description as f64 — per joint its frame rotation (9, column-major), translation (3), unit
 //! axis (3), mass (1), centre of mass (3) and inertia about it (9, column-major); then the tool
-//! rotation (9), tool translation (3) and gravity (3) — and last the CRC-32C of every byte
-//! before it (u32). [`SerialChain::from_image`] gives back the very chain (in f64 the same
+//! rotation (9), tool translation (3) and gravity (3); then each joint's armature (N) — and
+//! last the CRC-32C of every byte before it (u32). (`PTVCCHN1` images, without the armature,
+//! are refused by their magic.) [`SerialChain::from_image`] gives back the very chain (in f64 the same
 //! bits, so the same fingerprint; in f32 the same as [`SerialChain::cast`] of it).
 
 use super::{ChainError, ChainJoint, SerialChain};
@@ -14,10 +15,10 @@ use crate::table::CRC32C;
 use nalgebra::{Matrix3, Vector3};
 
 /// The first bytes of an image.
-pub const CHAIN_IMAGE_MAGIC: [u8; 8] = *b"PTVCCHN1";
+pub const CHAIN_IMAGE_MAGIC: [u8; 8] = *b"PTVCCHN2";
 
-/// Numbers per joint and after the joints in an image.
-const PER_JOINT: usize = 28;
+/// Numbers per joint (the armature included) and after the joints in an image.
+const PER_JOINT: usize = 29;
 const TAIL: usize = 15;
 
 /// Why [`SerialChain::from_image`] refused an image.
@@ -77,7 +78,7 @@ impl core::fmt::Display for ChainImageError {
 }
 
 impl<T: Real, const N: usize> SerialChain<T, N> {
-    /// Bytes of this chain's image: magic, N, the description's 28 N + 15 f64, CRC.
+    /// Bytes of this chain's image: magic, N, the description's 29 N + 15 f64, CRC.
     pub const IMAGE_BYTES: usize = CHAIN_IMAGE_MAGIC.len() + 4 + (PER_JOINT * N + TAIL) * 8 + 4;
 
     /// Writes the chain's image into `out` (at least [`Self::IMAGE_BYTES`]) and returns its
@@ -103,6 +104,7 @@ impl<T: Real, const N: usize> SerialChain<T, N> {
             .chain(self.tool_translation.iter())
             .chain(self.gravity.iter())
             .for_each(|&x| put(x));
+        self.armature.iter().for_each(|&x| put(x));
         let sum = CRC32C.checksum(&out[..body_end]);
         out[body_end..].copy_from_slice(&sum.to_le_bytes());
         Some(Self::IMAGE_BYTES)
@@ -171,7 +173,12 @@ impl<T: Real, const N: usize> SerialChain<T, N> {
         let tool_rotation = matrix(&mut next)?;
         let tool_translation = vector(&mut next)?;
         let gravity = vector(&mut next)?;
+        let mut armature = crate::robot::JointVector::<f64, N>::zeros();
+        for a in armature.iter_mut() {
+            *a = next()?;
+        }
         let checked = SerialChain::<f64, N>::new(joints, tool_rotation, tool_translation, gravity)
+            .and_then(|c| c.with_armature(&armature))
             .map_err(ChainImageError::Chain)?;
         // `new` normalised the axes again, which can move their last bits: keep the image's
         // own (so that the model, and its fingerprint, are the bits the host wrote) where
@@ -181,7 +188,8 @@ impl<T: Real, const N: usize> SerialChain<T, N> {
                 return Err(ChainImageError::NotUnitAxis(i));
             }
         }
-        Ok(SerialChain::<f64, N>::build(joints, tool_rotation, tool_translation, gravity).cast())
+        let chain = SerialChain::<f64, N>::build(joints, tool_rotation, tool_translation, gravity);
+        Ok(SerialChain { armature, ..chain }.cast())
     }
 }
 
@@ -204,7 +212,8 @@ mod tests {
 
     #[test]
     fn an_image_gives_back_the_chain_bit_for_bit() {
-        let chain = crate::robot::tests::odd_chain();
+        let armature = crate::robot::JointVector::<f64, 6>::from_fn(|i, _| 0.01 * i as f64);
+        let chain = crate::robot::tests::odd_chain().with_armature(&armature).unwrap();
         let mut image = [0u8; SerialChain::<f64, 6>::IMAGE_BYTES + 3];
         assert_eq!(chain.write_image(&mut image[..10]), None, "too short a buffer");
         assert_eq!(chain.write_image(&mut image), Some(SerialChain::<f64, 6>::IMAGE_BYTES));
@@ -246,6 +255,12 @@ mod tests {
         assert_eq!(
             SerialChain::<f64, 6>::from_image(&skewed),
             Err(ChainImageError::Chain(ChainError::Rotation(1)))
+        );
+        // Joint 2's armature, after the joints and the tool (6 × 28 + 15 + 2).
+        let negative = with_number(&image, 6 * 28 + 15 + 2, -0.1);
+        assert_eq!(
+            SerialChain::<f64, 6>::from_image(&negative),
+            Err(ChainImageError::Chain(ChainError::Armature(2)))
         );
     }
 }
