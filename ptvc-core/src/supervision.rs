@@ -165,6 +165,24 @@ impl<T: Real, const N: usize> Supervisor<T, N> {
         &self.last_good
     }
 
+    /// The velocity a safe command damps, from the measured `qd`: each finite component
+    /// clipped to ±[`SupervisionConfig::max_joint_speed`], the last good sample's where it is
+    /// not finite. A reading above the bound is refused as implausible, but an arm that really
+    /// runs that fast has to be braked, not driven on by a command made for the last good
+    /// sample (which, refused every tick, would never change); clipped, a glitch damps no
+    /// harder than a plausible reading could.
+    pub fn damping_velocity(&self, qd: &JointVector<T, N>) -> JointVector<T, N> {
+        let vmax = self.config.max_joint_speed;
+        JointVector::from_fn(|i, _| {
+            let v = qd[i];
+            if v.finite() {
+                v.larger(-vmax).smaller(vmax)
+            } else {
+                self.last_good.qd[i]
+            }
+        })
+    }
+
     /// The latched fault, if any.
     pub fn latched(&self) -> Option<TickFault> {
         self.latched

@@ -999,7 +999,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
         if let Some(o) = self.observer.as_mut() {
             o.reset();
         }
-        self.refuse(TickFault::MissingSample)
+        self.refuse(TickFault::MissingSample, None)
     }
 
     /// The estimate of the torque the model misses at this measurement (zero without the
@@ -1102,10 +1102,10 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
         let transversal_last = self.transversal_last.take();
         let finite = m.q.iter().chain(m.qd.iter()).all(|x| x.finite());
         if !finite {
-            return Err(self.refuse(TickFault::NonFiniteMeasurement));
+            return Err(self.refuse(TickFault::NonFiniteMeasurement, Some(&m.qd)));
         }
         if !(dt.finite() && dt > T::zero()) {
-            return Err(self.refuse(TickFault::BadTimeStep));
+            return Err(self.refuse(TickFault::BadTimeStep, Some(&m.qd)));
         }
         if let Some(fault) = self.supervisor.latched() {
             return Err(self.latched_hold(fault, m, dt));
@@ -1115,7 +1115,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
             Err(TickFault::InconsistentSensors) => {
                 return Err(self.latched_hold(TickFault::InconsistentSensors, m, T::zero()))
             }
-            Err(fault) => return Err(self.refuse(fault)),
+            Err(fault) => return Err(self.refuse(fault, Some(&m.qd))),
         }
         let (lower, upper) = self.config.limits.at(&m.qd);
         if self.finished {
@@ -1136,7 +1136,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
             self.cursor.sample(&self.table, self.sigma)
         };
         let Some(mut path) = sampled else {
-            return Err(self.refuse(TickFault::TableUnreadable));
+            return Err(self.refuse(TickFault::TableUnreadable, Some(&m.qd)));
         };
         if self.supervisor.check_following(m, &path.f).is_err() {
             if let Some(o) = self.observer.as_mut() {
@@ -1544,10 +1544,15 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
         }
     }
 
-    /// The safe command on bad input: hold σ, stop the reference, gravity compensation with
-    /// velocity damping K_v at the last good measurement, clipped to the limits at rest.
-    fn refuse(&mut self, fault: TickFault) -> TickError<T, N> {
-        let qd = self.supervisor.last_good().qd;
+    /// The safe command on bad input: hold σ, stop the reference, gravity compensation at the
+    /// last good position with velocity damping K_v of the velocity `measured` (as far as it
+    /// can be used, [`Supervisor::damping_velocity`]; the last good one without a sample),
+    /// clipped to the limits.
+    fn refuse(&mut self, fault: TickFault, measured: Option<&JointVector<T, N>>) -> TickError<T, N> {
+        let qd = match measured {
+            Some(qd) => self.supervisor.damping_velocity(qd),
+            None => self.supervisor.last_good().qd,
+        };
         self.safe_command(fault, &qd)
     }
 
@@ -1558,7 +1563,7 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
     /// q̇, the plain safe command.
     fn latched_hold(&mut self, fault: TickFault, m: &Measurement<T, N>, dt: T) -> TickError<T, N> {
         let Some((state, hold_q)) = self.supervisor.hold_estimate(m, dt) else {
-            let qd = self.supervisor.last_good().qd;
+            let qd = self.supervisor.damping_velocity(&m.qd);
             return self.safe_command(fault, &qd);
         };
         self.sigma_dot = T::zero();
@@ -1585,11 +1590,14 @@ impl<'a, T: Real, R: Robot<T, N>, const N: usize, const P: usize> Tracker<'a, T,
     }
 
     /// The safe command: σ held with σ̇ = 0, gravity compensation at the last good position
-    /// minus K_v q̇, clipped into the limits.
+    /// and the deceleration −K_v q̇ through the model's inertia, G − M K_v q̇ (the velocity term
+    /// of (36) alone), clipped into the limits. Through M, as in (36), the damping is the
+    /// loop's own on every joint: K_v as a torque per rad/s would be 10³ times what a light
+    /// wrist joint can take in a tick and chatter between its limits.
     fn safe_command(&mut self, fault: TickFault, qd: &JointVector<T, N>) -> TickError<T, N> {
         self.sigma_dot = T::zero();
-        let gravity = self.robot.gravity(&self.supervisor.last_good().q);
-        let tau = gravity - self.config.gains.kv.component_mul(qd);
+        let at_rest = self.robot.dynamics(&self.supervisor.last_good().q, &JointVector::zeros());
+        let tau = at_rest.bias - at_rest.mass * self.config.gains.kv.component_mul(qd);
         let (lower, upper) = self.config.limits.at(qd);
         let (torque, torque_clipped) = clip(&tau, &lower, &upper);
         let safe = Command {
@@ -2222,6 +2230,38 @@ mod tests {
         // A lasting offset (a re-zeroed encoder) is accepted after one refused tick.
         assert!(tracker.tick(&at(0.5), 1e-3).is_err());
         assert!(tracker.tick(&at(0.5), 1e-3).is_ok());
+    }
+
+    /// An arm that really runs faster than the speed bound (a runaway) is braked: every such
+    /// sample is refused as implausible, and the safe command damps the measured velocity
+    /// (clipped to the bound) through the model's inertia, G − M K_v q̇. It used to damp the
+    /// last good sample's velocity, which a refused sample never updates: the command stayed
+    /// what it was when the bound was crossed, and on a generated Panda case (gen-urdf-1-0118-0
+    /// with adaptation off, after a following error) it drove the wrist to 2·10⁴ rad/s.
+    #[test]
+    fn an_arm_faster_than_the_speed_bound_is_braked() {
+        let robot = Planar2::<f64>::paper();
+        let bytes = table_bytes_in(&robot);
+        let table = Table::<f64, 2>::from_bytes(&bytes).unwrap();
+        // Limits wide enough that the brake is not clipped (M K_v v_max ≈ 10³ N m here).
+        let cfg = TrackerConfig::paper(Mode::Ptvc, 10.0, TorqueLimits::symmetric(1e4));
+        let kv = cfg.gains.kv;
+        let mut tracker = Tracker::new(robot, table, cfg).unwrap();
+        let q = Vector2::new(0.3, 1.2);
+        for _ in 0..50 {
+            tracker.tick(&Measurement { q, qd: Vector2::zeros() }, 1e-3).unwrap();
+        }
+        let last = tracker.supervisor.last_good().q;
+        let vmax = SupervisionConfig::<f64>::standard().max_joint_speed;
+        for speed in [1.5 * vmax, 3.0 * vmax, -50.0 * vmax] {
+            let fast = Measurement { q, qd: Vector2::new(0.0, speed) };
+            let e = tracker.tick(&fast, 1e-3).unwrap_err();
+            assert_eq!(e.fault, TickFault::ImplausibleMeasurement);
+            let damped = Vector2::new(0.0, speed.clamp(-vmax, vmax));
+            let want = robot.gravity(&last) - robot.mass_matrix(&last) * kv.component_mul(&damped);
+            assert!((e.safe.torque - want).amax() < 1e-9, "{} vs {want}", e.safe.torque);
+            assert!(e.safe.torque[1] * speed < robot.gravity(&last)[1] * speed, "opposes the motion");
+        }
     }
 
     proptest! {

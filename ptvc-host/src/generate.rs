@@ -469,7 +469,7 @@ fn chain_path(start: Vector3<f64>, scale: f64, rng: &mut Rng) -> PathSpec {
 }
 
 /// The `index`-th URDF-arm scenario of `seed` (its `attempt`-th draw): the arm cycles through
-/// the three of [`URDF_ARMS`], the path kind alternates with every three.
+/// the UR5, the Panda and the SO-ARM101, the path kind alternates with every three.
 pub fn urdf_scenario(seed: u64, index: usize, attempt: u64) -> Result<Scenario> {
     let mut rng = draw_rng(seed, index, attempt);
     let choice = &URDF_ARMS[index % URDF_ARMS.len()];

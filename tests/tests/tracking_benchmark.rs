@@ -111,8 +111,10 @@ fn the_fixed_seed_benchmark_meets_the_robustness_targets() {
 /// The worst cases of full runs, kept as files: `cases/open/` holds those of the latest runs
 /// (seeds 1–4) that PTVC does not finish, or where PTVC's maximum deviation is above 1.25×
 /// PVC's: gen-2-0158-1, a path the true robot cannot hold at rest, which neither law finishes;
-/// and so101-without-armature, a generated joint path on the SO-ARM101's URDF without its
-/// servos' armature, which no controller finishes (the file says why);
+/// so101-without-armature, a generated joint path on the SO-ARM101's URDF without its
+/// servos' armature, which no controller finishes; and two of the URDF arms' benchmark
+/// (`--arms urdf`), gen-urdf-1-0087-0 (UR5, which neither law finishes under adaptation) and
+/// gen-urdf-1-0118-0 (Panda, PTVC 1.75× PVC's maximum); each file says what is known;
 /// `cases/solved/` those that a change since solved (s7-so101-heavier, open until the
 /// SO-ARM101 got its armature, among them). All run without a torque outside the true limits.
 fn cases(which: &str) -> Vec<ptvc_host::scenario::Scenario> {
@@ -194,7 +196,7 @@ fn ptvc_finishes_the_solved_cases_no_worse_than_pvc() {
 }
 
 #[test]
-#[ignore = "open (robustness issue): gen-2-0158-1 (the true arm cannot hold the path) and so101-without-armature (a light arm's URDF without its drives' inertia), which neither law finishes"]
+#[ignore = "open (robustness issue): gen-2-0158-1 (the true arm cannot hold the path), so101-without-armature (a light arm's URDF without its drives' inertia), gen-urdf-1-0087-0 and gen-urdf-1-0118-0 (URDF arms' benchmark)"]
 fn ptvc_finishes_the_open_cases_no_worse_than_pvc() {
     for sc in cases("open") {
         finishes_no_worse_than_pvc(&sc);
