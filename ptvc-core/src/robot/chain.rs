@@ -300,12 +300,24 @@ impl<T: Real, const N: usize> SerialChain<T, N> {
         tool_translation: Vector3<T>,
         gravity: Vector3<T>,
     ) -> Self {
+        Self::build_with(joints, tool_rotation, tool_translation, gravity, JointVector::zeros())
+    }
+
+    /// [`SerialChain::build`] with the armature (known to be ≥ 0), built in place: a firmware
+    /// that reads its chain from an image keeps one copy of it on the stack, not three.
+    fn build_with(
+        joints: [ChainJoint<T>; N],
+        tool_rotation: Matrix3<T>,
+        tool_translation: Vector3<T>,
+        gravity: Vector3<T>,
+        armature: JointVector<T, N>,
+    ) -> Self {
         let mut chain = SerialChain {
             joints,
             tool_rotation,
             tool_translation,
             gravity,
-            armature: JointVector::zeros(),
+            armature,
             links: [Link {
                 turn: Turn::Straight,
                 offset: Vector3::zeros(),
@@ -454,7 +466,7 @@ impl<T: Real, const N: usize> SerialChain<T, N> {
     pub fn cast<U: Real>(&self) -> SerialChain<U, N> {
         let v = |x: &Vector3<T>| x.map(|e| U::of(e.to_f64()));
         let m = |x: &Matrix3<T>| x.map(|e| U::of(e.to_f64()));
-        let chain = SerialChain::<U, N>::build(
+        SerialChain::<U, N>::build_with(
             core::array::from_fn(|i| {
                 let j = &self.joints[i];
                 ChainJoint {
@@ -469,8 +481,8 @@ impl<T: Real, const N: usize> SerialChain<T, N> {
             m(&self.tool_rotation),
             v(&self.tool_translation),
             v(&self.gravity),
-        );
-        SerialChain { armature: self.armature.map(|a| U::of(a.to_f64())), ..chain }
+            self.armature.map(|a| U::of(a.to_f64())),
+        )
     }
 
     /// The parameter that scales link j (every link but the last): its mass, or the trace of

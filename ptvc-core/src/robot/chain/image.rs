@@ -177,8 +177,10 @@ impl<T: Real, const N: usize> SerialChain<T, N> {
         for a in armature.iter_mut() {
             *a = next()?;
         }
+        if let Some(i) = armature.iter().position(|a| !(*a >= 0.0)) {
+            return Err(ChainImageError::Chain(ChainError::Armature(i)));
+        }
         let checked = SerialChain::<f64, N>::new(joints, tool_rotation, tool_translation, gravity)
-            .and_then(|c| c.with_armature(&armature))
             .map_err(ChainImageError::Chain)?;
         // `new` normalised the axes again, which can move their last bits: keep the image's
         // own (so that the model, and its fingerprint, are the bits the host wrote) where
@@ -188,8 +190,8 @@ impl<T: Real, const N: usize> SerialChain<T, N> {
                 return Err(ChainImageError::NotUnitAxis(i));
             }
         }
-        let chain = SerialChain::<f64, N>::build(joints, tool_rotation, tool_translation, gravity);
-        Ok(SerialChain { armature, ..chain }.cast())
+        Ok(SerialChain::<f64, N>::build_with(joints, tool_rotation, tool_translation, gravity, armature)
+            .cast())
     }
 }
 
