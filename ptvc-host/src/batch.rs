@@ -251,7 +251,15 @@ impl Default for Settings {
 fn run_case(seed: u64, index: usize, settings: Settings, out: Option<&Path>) -> Result<Case> {
     let mut last = None;
     for attempt in 0..ATTEMPTS {
-        let Ok(mut sc) = generate::scenario_of(settings.arms, seed, index, attempt) else { continue };
+        // A draw that cannot be made (a URDF that does not load, a path the IK cannot follow)
+        // is drawn again; if none can, the last reason is the error.
+        let mut sc = match generate::scenario_of(settings.arms, seed, index, attempt) {
+            Ok(sc) => sc,
+            Err(e) => {
+                last = Some(e);
+                continue;
+            }
+        };
         settings.observer.apply(&mut sc);
         sc.controller.forward_only = settings.forward_only;
         sc.controller.state_scaled_braking = settings.state_scaled_braking;

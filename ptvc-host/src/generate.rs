@@ -148,6 +148,33 @@ fn true_links(model: &RobotSpec, rng: &mut Rng) -> (Vec<LinkSpec>, f64) {
     (links, payload)
 }
 
+/// A random unit vector (in the x–y plane if `planar`), drawn in a shell of the unit cube so
+/// that none is near zero before it is normalised.
+fn random_unit(rng: &mut Rng, planar: bool) -> Vector3<f64> {
+    loop {
+        let v = Vector3::new(
+            rng.uniform(-1.0, 1.0),
+            rng.uniform(-1.0, 1.0),
+            if planar { 0.0 } else { rng.uniform(-1.0, 1.0) },
+        );
+        if v.norm() > 0.2 && v.norm() <= 1.0 {
+            return v.normalize();
+        }
+    }
+}
+
+/// An arc of `radius` about `axis` through `sweep_deg`, continuing the path's tangent (its
+/// centre and start follow from the previous segment).
+fn tangential_arc(radius: f64, axis: &Vector3<f64>, sweep_deg: f64) -> SegmentSpec {
+    SegmentSpec::Arc {
+        from: None,
+        center: None,
+        radius: Some(radius),
+        axis: [axis.x, axis.y, axis.z],
+        sweep_deg,
+    }
+}
+
 /// A random tangent-continuous Cartesian path inside the workspace of `kind`, or `None` if
 /// the draw left it (the caller draws again).
 fn cartesian_path(kind: RobotKind, rng: &mut Rng) -> Option<PathSpec> {
@@ -168,17 +195,7 @@ fn cartesian_path(kind: RobotKind, rng: &mut Rng) -> Option<PathSpec> {
         let (r, th, el) = (rng.uniform(1.5, 3.0), rng.uniform(-2.5, 2.5), rng.uniform(-0.6, 0.8));
         Vector3::new(r * el.cos() * th.cos(), r * el.cos() * th.sin(), r * el.sin())
     };
-    let random_unit = |rng: &mut Rng| loop {
-        let v = Vector3::new(
-            rng.uniform(-1.0, 1.0),
-            rng.uniform(-1.0, 1.0),
-            if planar { 0.0 } else { rng.uniform(-1.0, 1.0) },
-        );
-        if v.norm() > 0.2 && v.norm() <= 1.0 {
-            return v.normalize();
-        }
-    };
-    let mut tangent = random_unit(rng);
+    let mut tangent = random_unit(rng, planar);
     let tangent0 = tangent;
     let mut p = start;
     let mut segments = Vec::new();
@@ -201,7 +218,8 @@ fn cartesian_path(kind: RobotKind, rng: &mut Rng) -> Option<PathSpec> {
         } else if choice < 0.5 && previous_line {
             // A corner: a line in a new direction, the corner blended.
             let turn = rng.uniform(0.35, 1.2) * if rng.chance(0.5) { 1.0 } else { -1.0 };
-            let normal = if planar { Vector3::z() } else { tangent.cross(&random_unit(rng)).normalize() };
+            let normal =
+                if planar { Vector3::z() } else { tangent.cross(&random_unit(rng, planar)).normalize() };
             let direction =
                 nalgebra::Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(normal), turn) * tangent;
             let length = rng.uniform(0.5, 1.2);
@@ -222,7 +240,7 @@ fn cartesian_path(kind: RobotKind, rng: &mut Rng) -> Option<PathSpec> {
             let axis = if planar {
                 Vector3::z() * if rng.chance(0.5) { 1.0 } else { -1.0 }
             } else {
-                let a = random_unit(rng);
+                let a = random_unit(rng, planar);
                 let a = a - tangent * a.dot(&tangent);
                 if a.norm() < 0.2 {
                     return None;
@@ -241,13 +259,7 @@ fn cartesian_path(kind: RobotKind, rng: &mut Rng) -> Option<PathSpec> {
             let phi = sweep.to_radians();
             p = center + (u * phi.cos() + w * phi.sin()) * radius;
             tangent = -u * phi.sin() + w * phi.cos();
-            segments.push(SegmentSpec::Arc {
-                from: None,
-                center: None,
-                radius: Some(radius),
-                axis: [axis.x, axis.y, axis.z],
-                sweep_deg: sweep,
-            });
+            segments.push(tangential_arc(radius, &axis, sweep));
             previous_line = false;
         }
     }
@@ -421,17 +433,11 @@ fn random_configuration(limits: &[[f64; 4]], rng: &mut Rng) -> Vec<f64> {
         .collect()
 }
 
-/// A random chain of lines and arcs of `pieces` segments from `start` along `tangent`, with
-/// lengths and radii in proportion to `scale` (m); no workspace check (the inverse
-/// kinematics is the check).
+/// A random chain of 2–4 lines and arcs from `start` along a random tangent, with lengths and
+/// radii in proportion to `scale` (m); no workspace check (the inverse kinematics is the
+/// check).
 fn chain_path(start: Vector3<f64>, scale: f64, rng: &mut Rng) -> PathSpec {
-    let random_unit = |rng: &mut Rng| loop {
-        let v = Vector3::new(rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0));
-        if v.norm() > 0.2 && v.norm() <= 1.0 {
-            return v.normalize();
-        }
-    };
-    let tangent0 = random_unit(rng);
+    let tangent0 = random_unit(rng, false);
     let mut tangent = tangent0;
     let mut segments = Vec::new();
     for _ in 0..2 + rng.below(3) {
@@ -442,7 +448,7 @@ fn chain_path(start: Vector3<f64>, scale: f64, rng: &mut Rng) -> PathSpec {
                 length: Some(scale * rng.uniform(0.3, 1.0)),
             });
         } else {
-            let a = random_unit(rng);
+            let a = random_unit(rng, false);
             let a = a - tangent * a.dot(&tangent);
             let axis = if a.norm() > 0.2 { a.normalize() } else { tangent.cross(&Vector3::z()).normalize() };
             let sweep = rng.uniform(45.0, 180.0);
@@ -451,13 +457,7 @@ fn chain_path(start: Vector3<f64>, scale: f64, rng: &mut Rng) -> PathSpec {
             let w = axis.cross(&u);
             let phi = sweep.to_radians();
             tangent = -u * phi.sin() + w * phi.cos();
-            segments.push(SegmentSpec::Arc {
-                from: None,
-                center: None,
-                radius: Some(radius),
-                axis: [axis.x, axis.y, axis.z],
-                sweep_deg: sweep,
-            });
+            segments.push(tangential_arc(radius, &axis, sweep));
         }
     }
     PathSpec {
