@@ -28,9 +28,10 @@
 //! - **validation**: the estimate replaces the model only as far as it explains the measured
 //!   torque better than the model does on the same rows ([`Estimator::trust`]), so an
 //!   estimate led astray by noise, delay or an effect outside the model is not used;
-//! - **projection** into [`AdaptationConfig::range`] of the model's values and into the
-//!   parameters the model can represent with M positive definite
-//!   ([`Robot::project_parameters`]).
+//! - **projection** of the least-squares estimate into [`AdaptationConfig::range`] of the
+//!   model's values (a mass, [`Parameters::masses`], never below `range[0]` times the
+//!   model's), and of the estimate used into the parameters the model can represent with M
+//!   positive definite ([`Robot::project_parameters`]).
 //!
 //! Work: in the tick, every [`STRIDE`]-th one the regressor and 4·N·P filter updates, the
 //! others add the torque to a sum; between ticks ([`Estimator::fit_pending`], called by
@@ -74,7 +75,8 @@ pub struct AdaptationConfig<T> {
     /// Standard deviation of a filtered row's residual, as a fraction of the joint's torque
     /// range (what the estimator cannot explain: sensor noise, unmodelled friction).
     pub torque_noise: T,
-    /// The estimate of θ_j stays within θ̂_j ∈ θ_j + (k − 1) scale_j for k ∈ `range`.
+    /// The estimate of θ_j stays within θ̂_j ∈ θ_j + (k − 1) scale_j for k ∈ `range`, and a
+    /// mass ([`Parameters::masses`]) at least `range[0]` θ_j.
     pub range: [T; 2],
 }
 
@@ -415,6 +417,18 @@ impl<T: Real, const N: usize> Estimator<T, N> {
         true
     }
 
+    /// The range of θ_j ([`AdaptationConfig::range`]).
+    fn bounds(&self, j: usize) -> (T, T) {
+        let j = j.min(MAX_PARAMETERS - 1);
+        let (nom, scale) = (self.nominal.values[j], self.nominal.scales[j]);
+        let [lo, hi] = self.config.range;
+        let mut lower = nom + (lo - T::one()) * scale;
+        if self.nominal.masses & (1 << j) != 0 {
+            lower = lower.larger(lo * nom);
+        }
+        (lower, nom + (hi - T::one()) * scale)
+    }
+
     /// The rank-one least-squares update with joint i's filtered row.
     // Index loops over the P parameters: the covariance, φ and g are indexed together.
     #[allow(clippy::needless_range_loop)]
@@ -474,18 +488,16 @@ impl<T: Real, const N: usize> Estimator<T, N> {
             }
             self.covariance[(r, r)] = self.covariance[(r, r)].larger(T::zero());
         }
+        // The step, then the projection into the range: of the least-squares estimate itself
+        // (an estimate left outside would have to unlearn its excess before it moves the
+        // model again), and of the estimate used into what the model can represent.
         let mut theta = self.least_squares;
         for j in 0..len {
-            theta.values[j] += g[j] * step * self.nominal.scales[j];
+            let (lower, upper) = self.bounds(j);
+            let v = theta.values[j] + g[j] * step * self.nominal.scales[j];
+            theta.values[j] = v.larger(lower).smaller(upper);
         }
         let mut projected = theta;
-        let [lo, hi] = self.config.range;
-        for j in 0..len {
-            let (nom, scale) = (self.nominal.values[j], self.nominal.scales[j]);
-            let v = projected.values[j];
-            projected.values[j] =
-                v.larger(nom + (lo - T::one()) * scale).smaller(nom + (hi - T::one()) * scale);
-        }
         robot.project_parameters(&mut projected);
         // The covariance, θ and θ̂ are finite when g and the step are (P was before).
         let finite = step.finite() && g[..len].iter().all(|v| v.finite());
@@ -528,6 +540,18 @@ mod tests {
         seconds: f64,
         noise: f64,
     ) -> Estimator<f64, N> {
+        identify_watched(model, truth, mode, seconds, noise, |_| {})
+    }
+
+    /// [`identify`], with `watch` called with the estimator after every sample's fit.
+    fn identify_watched<R: Robot<f64, N> + Copy, const N: usize>(
+        model: R,
+        truth: R,
+        mode: Adaptation,
+        seconds: f64,
+        noise: f64,
+        mut watch: impl FnMut(&Estimator<f64, N>),
+    ) -> Estimator<f64, N> {
         let mut cfg = AdaptationConfig::off();
         cfg.mode = mode;
         let mut est = Estimator::new(cfg, model.parameters()).unwrap();
@@ -540,7 +564,9 @@ mod tests {
             let dither =
                 SVector::<f64, N>::from_fn(|i, _| noise * (((k * 7 + i * 3) % 5) as f64 - 2.0) / 2.0);
             est.update(&model, &(q + dither), &qd, dt, &range);
-            est.fit_pending(&model);
+            if est.fit_pending(&model) {
+                watch(&est);
+            }
             let w = |i: usize| 2.0 + 1.3 * i as f64;
             let qr = SVector::<f64, N>::from_fn(|i, _| q0[i] + 0.8 * (w(i) * t).sin());
             let qdr = SVector::<f64, N>::from_fn(|i, _| 0.8 * w(i) * (w(i) * t).cos());
@@ -665,6 +691,42 @@ mod tests {
         assert_eq!(adapted.armature(), &armature, "the armature is the model's, not a parameter");
         let worst = worst_torque_error(&adapted, &truth);
         assert!(worst <= 0.05, "adapted torques within 5% of the true ones: {worst}");
+    }
+
+    /// A chain's last link is measured by the arm's mean mass, to leave room for a payload, so
+    /// its scale says nothing about how much lighter than the model it can be. Its mass stays
+    /// at least ¼ of the model's ([`AdaptationConfig::range`], [`Parameters::masses`]), as
+    /// every other link's does: before, the fit could take it, and the last joint's inertia
+    /// with it, down to the projection's floor of a thousandth of the arm's mean mass, and
+    /// the computed torque then had almost no feedback on that joint (gen-urdf-1-0087-0, a
+    /// UR5's wrist, latched its following error). Here the true last link is a tenth of the
+    /// model's: the estimate comes down to the bound and stays on it, and the least-squares
+    /// estimate itself is kept there (no excess below it left to unlearn).
+    #[test]
+    fn the_last_links_mass_stays_within_the_range_of_the_models() {
+        use crate::robot::SerialChain;
+        let lighter = |chain: &SerialChain<f64, 3>, k: f64| {
+            chain
+                .with_joints(|j| {
+                    j[2].mass *= k;
+                    j[2].inertia *= k;
+                })
+                .unwrap()
+        };
+        // A light last link (a tenth of the paper arm’s): its scale is the mean link mass.
+        let model = lighter(&SerialChain::anthropomorphic3(&Anthropomorphic3::<f64>::paper()), 0.1);
+        let truth = lighter(&model, 0.1);
+        let nominal = model.parameters();
+        let last = 2; // The chain's parameters: links 1 and 2's sizes, then the last mass.
+        assert!(nominal.masses & (1 << last) != 0 && nominal.scales[last] > 2.0 * nominal.values[last]);
+        let floor = AdaptationConfig::<f64>::off().range[0] * nominal.values[last];
+        let mut lowest = f64::INFINITY;
+        let est = identify_watched(model, truth, Adaptation::Full, 3.0, 1e-4, |e| {
+            lowest = lowest.min(e.estimate().values[last]).min(e.least_squares.values[last]);
+        });
+        assert!(lowest >= floor, "the last link's mass {lowest} kg fell below {floor} kg");
+        let end = est.estimate().values[last];
+        assert!(end <= 1.01 * floor, "the data take it to the bound: {end} kg against {floor} kg");
     }
 
     #[test]

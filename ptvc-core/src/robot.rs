@@ -60,6 +60,14 @@ pub struct Parameters<T> {
     pub len: usize,
     /// Bit j set: θ_j belongs to the last link, which a payload at the tool changes.
     pub last_link: u16,
+    /// Bit j set: θ_j is a mass (or a size every part of one body scales with). A model's
+    /// error and a payload do not take a body's mass below [`AdaptationConfig::range`]`[0]`
+    /// times the model's, whatever the scale the parameter is measured by (the last link's
+    /// mass is measured by the arm's, to leave room for a payload).
+    ///
+    /// [`AdaptationConfig::range`]: crate::adaptation::AdaptationConfig::range
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub masses: u16,
 }
 
 impl<T: Real> Parameters<T> {
@@ -70,6 +78,7 @@ impl<T: Real> Parameters<T> {
             scales: [T::one(); MAX_PARAMETERS],
             len: 0,
             last_link: 0,
+            masses: 0,
         }
     }
 }

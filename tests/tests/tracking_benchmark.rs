@@ -112,11 +112,11 @@ fn the_fixed_seed_benchmark_meets_the_robustness_targets() {
 /// (seeds 1–4) that PTVC does not finish, or where PTVC's maximum deviation is above 1.25×
 /// PVC's: gen-2-0158-1, a path the true robot cannot hold at rest, which neither law finishes;
 /// so101-without-armature, a generated joint path on the SO-ARM101's URDF without its
-/// servos' armature, which no controller finishes; and two of the URDF arms' benchmark
-/// (`--arms urdf`), gen-urdf-1-0087-0 (UR5, which neither law finishes under adaptation) and
-/// gen-urdf-1-0118-0 (Panda, PTVC 1.75× PVC's maximum); each file says what is known;
+/// servos' armature, which no controller finishes; and gen-urdf-1-0118-0 of the URDF arms'
+/// benchmark (`--arms urdf`; Panda, PTVC 1.75× PVC's maximum); each file says what is known;
 /// `cases/solved/` those that a change since solved (s7-so101-heavier, open until the
-/// SO-ARM101 got its armature, among them). All run without a torque outside the true limits.
+/// SO-ARM101 got its armature, and gen-urdf-1-0087-0, open until a mass kept ¼ of the model's
+/// in the estimate, among them). All run without a torque outside the true limits.
 fn cases(which: &str) -> Vec<ptvc_host::scenario::Scenario> {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("cases").join(which);
     let mut files: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().path()).collect();
@@ -188,6 +188,11 @@ fn the_open_cases_run_within_the_limits() {
 /// before the arm could leave rest ((47) admits no σ̈ > 0 there), and the motion's law at
 /// σ̈ = 0 clips the feedback the hold's law shrank as a whole (holding on until the arm can
 /// leave rest gave 5.44 / 6.04 mm: tried, not kept).
+/// gen-urdf-1-0087-0 (UR5, joint path; open until 2026-12-24's third session): both laws
+/// latched their following error under adaptation, the fit having taken the last link's mass
+/// (measured by the arm's mean link mass, to leave room for a payload) to 2.8 g and the
+/// wrist's feedback with it; with a mass kept at ¼ of the model's and the least-squares
+/// estimate projected (`ptvc_core::adaptation`) PTVC 0.47 mm, PVC 3.67.
 #[test]
 fn ptvc_finishes_the_solved_cases_no_worse_than_pvc() {
     for sc in cases("solved") {
@@ -196,7 +201,7 @@ fn ptvc_finishes_the_solved_cases_no_worse_than_pvc() {
 }
 
 #[test]
-#[ignore = "open (robustness issue): gen-2-0158-1 (the true arm cannot hold the path), so101-without-armature (a light arm's URDF without its drives' inertia), gen-urdf-1-0087-0 and gen-urdf-1-0118-0 (URDF arms' benchmark)"]
+#[ignore = "open (robustness issue): gen-2-0158-1 (the true arm cannot hold the path), so101-without-armature (a light arm's URDF without its drives' inertia), gen-urdf-1-0118-0 (URDF arms' benchmark)"]
 fn ptvc_finishes_the_open_cases_no_worse_than_pvc() {
     for sc in cases("open") {
         finishes_no_worse_than_pvc(&sc);

@@ -244,6 +244,7 @@ impl<T: Real> Robot<T, 3> for Anthropomorphic3<T> {
         p.scales = [i2, i2, i2, i2, m2a2, self.m3, m3a3, i3, i3, i3];
         p.len = 10;
         p.last_link = 0b11_1110_0000;
+        p.masses = 0b00_0010_0000;
         p
     }
 

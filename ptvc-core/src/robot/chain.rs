@@ -895,6 +895,7 @@ impl<T: Real, const N: usize> Robot<T, N> for SerialChain<T, N> {
         }
         p.len = (N + 3).min(MAX_PARAMETERS);
         p.last_link = 0b1111 << inner;
+        p.masses = (1 << (inner + 1)) - 1;
         p
     }
 

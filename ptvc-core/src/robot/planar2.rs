@@ -130,6 +130,7 @@ impl<T: Real> Robot<T, 2> for Planar2<T> {
         p.scales[..5].copy_from_slice(&scales);
         p.len = 5;
         p.last_link = 0b11100;
+        p.masses = 0b00100;
         p
     }
 
