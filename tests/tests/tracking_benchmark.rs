@@ -112,8 +112,10 @@ fn the_fixed_seed_benchmark_meets_the_robustness_targets() {
 /// (seeds 1–4) that PTVC does not finish, or where PTVC's maximum deviation is above 1.25×
 /// PVC's: gen-2-0158-1, a path the true robot cannot hold at rest, which neither law finishes;
 /// so101-without-armature, a generated joint path on the SO-ARM101's URDF without its
-/// servos' armature, which no controller finishes; and gen-urdf-1-0118-0 of the URDF arms'
-/// benchmark (`--arms urdf`; Panda, PTVC 1.75× PVC's maximum); each file says what is known;
+/// servos' armature, which no controller finishes; and three of the URDF arms' benchmark
+/// (`--arms urdf`, all Panda): gen-urdf-1-0118-0 (PTVC 1.75× PVC's maximum), gen-urdf-3-0145-1
+/// and gen-urdf-3-0148-0 (every controller latches, with adaptation or without); each file
+/// says what is known;
 /// `cases/solved/` those that a change since solved (s7-so101-heavier, open until the
 /// SO-ARM101 got its armature, and gen-urdf-1-0087-0, open until a mass kept ¼ of the model's
 /// in the estimate, among them). All run without a torque outside the true limits.
@@ -201,7 +203,7 @@ fn ptvc_finishes_the_solved_cases_no_worse_than_pvc() {
 }
 
 #[test]
-#[ignore = "open (robustness issue): gen-2-0158-1 (the true arm cannot hold the path), so101-without-armature (a light arm's URDF without its drives' inertia), gen-urdf-1-0118-0 (URDF arms' benchmark)"]
+#[ignore = "open (robustness issue): gen-2-0158-1 (the true arm cannot hold the path), so101-without-armature (a light arm's URDF without its drives' inertia), gen-urdf-1-0118-0, gen-urdf-3-0145-1 and gen-urdf-3-0148-0 (URDF arms' benchmark)"]
 fn ptvc_finishes_the_open_cases_no_worse_than_pvc() {
     for sc in cases("open") {
         finishes_no_worse_than_pvc(&sc);
