@@ -114,8 +114,9 @@ fn the_fixed_seed_benchmark_meets_the_robustness_targets() {
 /// so101-without-armature, a generated joint path on the SO-ARM101's URDF without its
 /// servos' armature, which no controller finishes; and three of the URDF arms' benchmark
 /// (`--arms urdf`, all Panda): gen-urdf-1-0118-0 (PTVC 1.75× PVC's maximum), gen-urdf-3-0145-1
-/// and gen-urdf-3-0148-0 (every controller latches, with adaptation or without); each file
-/// says what is known;
+/// and gen-urdf-3-0148-0 (every controller latches, with adaptation or without, on the URDF's
+/// bare wrist inertias; all finish with MuJoCo Menagerie's armature); each file says what is
+/// known;
 /// `cases/solved/` those that a change since solved (s7-so101-heavier, open until the
 /// SO-ARM101 got its armature, and gen-urdf-1-0087-0, open until a mass kept ¼ of the model's
 /// in the estimate, among them). All run without a torque outside the true limits.
