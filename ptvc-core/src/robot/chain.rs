@@ -405,9 +405,7 @@ impl<T: Real, const N: usize> SerialChain<T, N> {
     /// # Ok::<(), ptvc_core::robot::ChainError>(())
     /// ```
     pub fn with_armature(&self, armature: &JointVector<T, N>) -> Result<Self, ChainError> {
-        if let Some(i) = armature.iter().position(|a| !(a.finite() && *a >= T::zero())) {
-            return Err(ChainError::Armature(i));
-        }
+        check_armature(armature)?;
         Ok(SerialChain { armature: *armature, ..*self })
     }
 
@@ -1042,6 +1040,14 @@ impl<T: Real, const N: usize> Robot<T, N> for SerialChain<T, N> {
     ) -> Option<(Dynamics<T, N>, ToolFrame<T, N>)> {
         let pose = self.link_poses(q);
         Some((self.dynamics_at(&pose, qd), self.frame_at(&pose)))
+    }
+}
+
+/// Every joint's armature finite and ≥ 0, else the first joint whose is not.
+fn check_armature<T: Real, const N: usize>(armature: &JointVector<T, N>) -> Result<(), ChainError> {
+    match armature.iter().position(|a| !(a.finite() && *a >= T::zero())) {
+        Some(i) => Err(ChainError::Armature(i)),
+        None => Ok(()),
     }
 }
 

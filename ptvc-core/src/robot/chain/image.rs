@@ -177,9 +177,7 @@ impl<T: Real, const N: usize> SerialChain<T, N> {
         for a in armature.iter_mut() {
             *a = next()?;
         }
-        if let Some(i) = armature.iter().position(|a| !(*a >= 0.0)) {
-            return Err(ChainImageError::Chain(ChainError::Armature(i)));
-        }
+        super::check_armature(&armature).map_err(ChainImageError::Chain)?;
         let checked = SerialChain::<f64, N>::new(joints, tool_rotation, tool_translation, gravity)
             .map_err(ChainImageError::Chain)?;
         // `new` normalised the axes again, which can move their last bits: keep the image's
